@@ -1,0 +1,56 @@
+# Uniform targets: every library gets the project's warnings, C++20 and its
+# public headers under <folder>/include.
+include_guard(GLOBAL)
+
+option(IRIS_WERROR "Treat warnings as errors" OFF)
+
+function(iris_apply_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow
+                                           -Wnon-virtual-dtor -Wno-missing-field-initializers)
+  if(IRIS_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+# iris_add_library(NAME iris_x ALIAS iris::x SRCS a.cc b.cc
+#                  PUBLIC_DEPS ... PRIVATE_DEPS ... [INCLUDE_DIR dir])
+function(iris_add_library)
+  cmake_parse_arguments(ARG "" "NAME;ALIAS;INCLUDE_DIR" "SRCS;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(${ARG_NAME} STATIC ${ARG_SRCS})
+  if(ARG_ALIAS)
+    add_library(${ARG_ALIAS} ALIAS ${ARG_NAME})
+  endif()
+  if(NOT ARG_INCLUDE_DIR)
+    set(ARG_INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  endif()
+  target_include_directories(${ARG_NAME} PUBLIC ${ARG_INCLUDE_DIR})
+  target_link_libraries(${ARG_NAME} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  target_compile_features(${ARG_NAME} PUBLIC cxx_std_20)
+  iris_apply_warnings(${ARG_NAME})
+endfunction()
+
+# iris_add_executable(NAME iris SRCS main.cc DEPS ...)
+function(iris_add_executable)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;DEPS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SRCS})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS})
+  iris_apply_warnings(${ARG_NAME})
+endfunction()
+
+# iris_add_test(NAME foo_test SRCS foo_test.cc DEPS ... [LABELS ...])
+# Tests run from the project root so that ../shared/data resolves as in CI.
+function(iris_add_test)
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SRCS})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  iris_apply_warnings(${ARG_NAME})
+  target_compile_definitions(${ARG_NAME} PRIVATE IRIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME ${ARG_NAME} COMMAND ${ARG_NAME} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  set_tests_properties(${ARG_NAME} PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+  if(ARG_LABELS)
+    set_tests_properties(${ARG_NAME} PROPERTIES LABELS "${ARG_LABELS}")
+  endif()
+endfunction()

@@ -1,0 +1,2 @@
+#include "iris/drivers/grabber.h"
+// Placeholder until the grabber lands.

@@ -1,0 +1,131 @@
+// Runs a FrameSource on its own thread and fans frames out to consumers.
+//
+// Each consumer has its own bounded queue, so a slow consumer loses frames
+// (counted) but never grows memory and never slows the others.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "iris/drivers/frame_source.h"
+
+namespace iris::drivers {
+
+enum class QueuePolicy {
+  kLatestFrame,  // hold only the newest frame: lowest latency (live view)
+  kDropOldest,   // hold up to `capacity` frames, drop the oldest when full
+};
+
+struct SubscriptionOptions {
+  QueuePolicy policy = QueuePolicy::kLatestFrame;
+  size_t capacity = 4;  // kDropOldest only; kLatestFrame holds 1
+};
+
+// One consumer's queue. Thread-safe; held by the consumer, fed by the grabber.
+class FrameQueue {
+ public:
+  explicit FrameQueue(SubscriptionOptions options);
+
+  // Blocks up to `timeout`. DeadlineExceeded when no frame came, Cancelled
+  // once the queue is closed and empty, or the grabber's error (e.g.
+  // Unavailable when the camera was lost and could not be reopened).
+  absl::StatusOr<Frame> Next(absl::Duration timeout);
+
+  uint64_t delivered() const { return delivered_.load(); }
+  uint64_t dropped() const { return dropped_.load(); }  // lost in this queue
+  size_t size() const;
+
+  // Producer side.
+  void Push(Frame frame);
+  void Close(absl::Status reason);  // later Next() return `reason` when empty
+
+ private:
+  const SubscriptionOptions options_;
+  mutable std::mutex mutex_;
+  std::condition_variable ready_;
+  std::deque<Frame> frames_;
+  absl::Status closed_ = absl::OkStatus();
+  bool is_closed_ = false;
+  std::atomic<uint64_t> delivered_{0};
+  std::atomic<uint64_t> dropped_{0};
+};
+
+struct GrabberStats {
+  uint64_t frames_grabbed = 0;  // frames the source delivered
+  uint64_t frames_missed = 0;   // sequence gaps: lost before reaching us
+  uint64_t grab_errors = 0;     // failed grabs other than timeouts
+  uint64_t reconnects = 0;
+  double fps = 0;  // over the last second or so
+  bool connected = false;
+};
+
+// Opens the source again after it was lost; used for reconnects.
+using SourceOpener = std::function<absl::StatusOr<std::unique_ptr<FrameSource>>()>;
+
+struct GrabberOptions {
+  StreamConfig stream;
+  absl::Duration grab_timeout = absl::Seconds(1);
+  // After Unavailable from the source: close it and retry `reopen` this often.
+  absl::Duration reconnect_interval = absl::Milliseconds(500);
+  SourceOpener reopen;  // empty: a lost camera ends the stream
+};
+
+class Grabber {
+ public:
+  // Starts streaming on its own thread at once.
+  static absl::StatusOr<std::unique_ptr<Grabber>> Start(std::unique_ptr<FrameSource> source,
+                                                        GrabberOptions options);
+  ~Grabber();  // stops and joins; queues are closed with Cancelled
+
+  // A new consumer; it sees frames grabbed from now on. Dropping the last
+  // reference unsubscribes.
+  std::shared_ptr<FrameQueue> Subscribe(SubscriptionOptions options = {});
+
+  GrabberStats Stats() const;
+  const CameraInfo& Info() const { return info_; }
+
+  // Control access while streaming; Unavailable while reconnecting.
+  std::vector<ControlInfo> Controls() const;
+  absl::StatusOr<double> GetControl(std::string_view name) const;
+  absl::Status SetControl(std::string_view name, double value);
+
+  void Stop();  // idempotent
+
+ private:
+  Grabber(std::unique_ptr<FrameSource> source, GrabberOptions options);
+  void Run();
+  void Publish(const Frame& frame);
+  void CloseAll(const absl::Status& reason);
+  bool Reconnect();
+
+  const GrabberOptions options_;
+  const CameraInfo info_;
+  mutable std::mutex source_mutex_;  // guards the pointer, not the source's calls
+  std::shared_ptr<FrameSource> source_;
+
+  mutable std::mutex subscribers_mutex_;
+  std::vector<std::weak_ptr<FrameQueue>> subscribers_;
+
+  mutable std::mutex stats_mutex_;
+  GrabberStats stats_;
+  std::deque<int64_t> recent_host_ns_;  // for the fps estimate
+  uint64_t last_sequence_ = 0;
+  bool have_sequence_ = false;
+
+  std::mutex stop_mutex_;
+  std::condition_variable stop_cv_;
+  std::atomic<bool> stopping_{false};
+  std::thread thread_;
+};
+
+}  // namespace iris::drivers

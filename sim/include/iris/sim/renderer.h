@@ -1,0 +1,65 @@
+// Renders the target through the scene's lens, and says exactly where every
+// corner landed.
+//
+// Rendering is by inverse mapping: each pixel's footprint is mapped through
+// the exact inverse distortion onto the board plane and the printed pattern
+// is integrated over it (supersampled where an edge crosses the pixel). Then
+// blur, vignetting, exposure and gain, shot and read noise, 8-bit output.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "iris/drivers/frame.h"
+#include "iris/geometry/rigid3.h"
+#include "iris/sim/scene.h"
+
+namespace iris::sim {
+
+struct CornerTruth {
+  int id = 0;                     // TargetSpec corner id
+  std::array<double, 2> pixel{};  // OpenCV convention: (0,0) centre of the top-left pixel
+};
+
+struct FrameTruth {
+  uint64_t sequence = 0;
+  geometry::Rigid3 cam_from_board;
+  std::vector<CornerTruth> corners;  // those inside the image, board facing the camera
+};
+
+// The board pose of frame `sequence`: a pure function of the scene (its
+// seed or scripted poses), so a run can be reproduced frame by frame.
+geometry::Rigid3 CamFromBoardForFrame(const SimScene& scene, uint64_t sequence);
+FrameTruth TruthForFrame(const SimScene& scene, uint64_t sequence);
+
+struct Exposure {
+  double exposure_us = 10000;
+  double gain_db = 0;
+};
+
+class Renderer {
+ public:
+  // Precomputes the per-pixel rays of the lens; InvalidArgument when the
+  // lens cannot be inverted over the image.
+  static absl::StatusOr<std::unique_ptr<Renderer>> Create(const SimScene& scene);
+
+  // A Mono8 frame of the scene at `sequence`, with noise drawn from a
+  // generator seeded by (scene.seed, sequence): the same call gives the same
+  // image. Thread-safe (const).
+  drivers::Frame Render(uint64_t sequence, const Exposure& exposure,
+                        drivers::BufferPool* pool = nullptr) const;
+  // The noise-free, unblurred image for a pose, as linear albedo in [0,1].
+  std::vector<float> RenderAlbedo(const geometry::Rigid3& cam_from_board) const;
+
+  const SimScene& scene() const { return scene_; }
+
+ private:
+  explicit Renderer(SimScene scene) : scene_(std::move(scene)) {}
+  SimScene scene_;
+  std::vector<float> ray_grid_;  // (w+1) x (h+1) pixel-corner rays, x,y at z=1
+};
+
+}  // namespace iris::sim

@@ -1,0 +1,1 @@
+#include "iris/sim/renderer.h"

@@ -1,0 +1,1 @@
+#include "iris/sim/scene.h"
