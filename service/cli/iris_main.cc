@@ -1,1 +1,17 @@
-int main() { return 0; }
+#include <CLI/CLI.hpp>
+
+#include "commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"iris: camera acquisition and calibration"};
+  app.require_subcommand(1);
+  int exit_code = 0;
+  iris::cli::AddListCommand(app, &exit_code);
+  iris::cli::AddGrabCommand(app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  return exit_code;
+}

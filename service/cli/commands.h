@@ -1,0 +1,15 @@
+// Subcommands of the `iris` command line tool. Each Add*Command registers
+// its options on `app`; when it runs it stores its exit code in `*exit_code`
+// (0 success, 1 failure while running, 2 bad input).
+#pragma once
+
+namespace CLI {
+class App;
+}
+
+namespace iris::cli {
+
+void AddListCommand(CLI::App& app, int* exit_code);
+void AddGrabCommand(CLI::App& app, int* exit_code);
+
+}  // namespace iris::cli
