@@ -23,9 +23,9 @@ absl::StatusOr<std::unique_ptr<FrameSource>> CameraRegistry::Open(std::string_vi
   for (const auto& backend : backends_) {
     if (backend->Scheme() == parsed->scheme) return backend->Open(*parsed);
   }
-  return absl::InvalidArgumentError(
-      fmt::format("camera URI '{}': unknown scheme '{}'; this build knows {}", uri, parsed->scheme,
-                  fmt::join(Schemes(), ", ")));
+  return absl::InvalidArgumentError(fmt::format(
+      "camera URI '{}': unknown scheme '{}'; this build knows {}", uri, parsed->scheme,
+      backends_.empty() ? "no backends" : fmt::format("{}", fmt::join(Schemes(), ", "))));
 }
 
 EnumerationResult CameraRegistry::EnumerateAll() const {

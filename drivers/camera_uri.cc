@@ -5,7 +5,9 @@
 
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <cstdlib>
+#include <type_traits>
 
 #include "absl/status/status.h"
 
@@ -33,7 +35,10 @@ template <typename T>
 bool ParseNumber(std::string_view text, T* value) {
   const char* end = text.data() + text.size();
   auto [ptr, ec] = std::from_chars(text.data(), end, *value);
-  return ec == std::errc() && ptr == end && !text.empty();
+  if (ec != std::errc() || ptr != end || text.empty()) return false;
+  // from_chars takes "nan" and "inf"; no camera parameter means either.
+  if constexpr (std::is_floating_point_v<T>) return std::isfinite(*value);
+  return true;
 }
 
 int HexValue(char c) {

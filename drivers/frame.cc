@@ -65,7 +65,7 @@ std::shared_ptr<uint8_t> BufferPool::Acquire(size_t size_bytes) {
   std::unique_ptr<std::vector<uint8_t>> buffer;
   {
     std::lock_guard lock(mutex_);
-    // Best fit among the idle buffers; frames of one stream share one size.
+    // First fit among the idle buffers: frames of one stream share one size.
     for (auto it = free_.begin(); it != free_.end(); ++it) {
       if ((*it)->size() >= size_bytes) {
         buffer = std::move(*it);

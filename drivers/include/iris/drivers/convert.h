@@ -1,5 +1,10 @@
 // Conversion of any PixelFormat to the two formats processing uses.
 // (OpenCV does the work; its headers stay out of here.)
+//
+// Results are packed (stride = PackedStride) and keep the sequence and
+// timestamps. A frame already packed in the wanted format is returned as is,
+// sharing its pixels. YUYV is limited-range BT.601 (as OpenCV reads it), so
+// its grey is Y stretched from 16..235 to 0..255, agreeing with ToBgr8.
 #pragma once
 
 #include "absl/status/statusor.h"

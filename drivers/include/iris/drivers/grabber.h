@@ -47,7 +47,9 @@ class FrameQueue {
 
   // Producer side.
   void Push(Frame frame);
-  void Close(absl::Status reason);  // later Next() return `reason` when empty
+  // Later Next() return `reason` (Cancelled for OK) once empty; later Push()
+  // are ignored and a second Close keeps the first reason.
+  void Close(absl::Status reason);
 
  private:
   const SubscriptionOptions options_;
@@ -82,31 +84,43 @@ struct GrabberOptions {
 
 class Grabber {
  public:
-  // Starts streaming on its own thread at once.
+  // Starts the source and streams on its own thread at once. Returns the
+  // source's Start error (naming the camera), or InvalidArgument for a null
+  // source or a grab_timeout (or, with reopen, reconnect_interval) not positive.
   static absl::StatusOr<std::unique_ptr<Grabber>> Start(std::unique_ptr<FrameSource> source,
                                                         GrabberOptions options);
   ~Grabber();  // stops and joins; queues are closed with Cancelled
 
   // A new consumer; it sees frames grabbed from now on. Dropping the last
-  // reference unsubscribes.
+  // reference unsubscribes. Once the stream has ended the queue comes closed,
+  // with the reason.
   std::shared_ptr<FrameQueue> Subscribe(SubscriptionOptions options = {});
 
   GrabberStats Stats() const;
   const CameraInfo& Info() const { return info_; }
+
+  // Queues currently fed. A dropped subscriber is removed when the next frame
+  // is published.
+  size_t SubscriberCount() const;
 
   // Control access while streaming; Unavailable while reconnecting.
   std::vector<ControlInfo> Controls() const;
   absl::StatusOr<double> GetControl(std::string_view name) const;
   absl::Status SetControl(std::string_view name, double value);
 
-  void Stop();  // idempotent
+  // Idempotent and thread-safe; returns once the thread has ended, which can
+  // take up to `grab_timeout` while a Grab is blocking.
+  void Stop();
 
  private:
   Grabber(std::unique_ptr<FrameSource> source, GrabberOptions options);
   void Run();
   void Publish(const Frame& frame);
   void CloseAll(const absl::Status& reason);
-  bool Reconnect();
+  bool Reconnect();  // false when stopped first
+  void Record(const Frame& frame);
+  std::shared_ptr<FrameSource> CurrentSource() const;
+  bool WaitForStop(absl::Duration timeout);  // true once stopping
 
   const GrabberOptions options_;
   const CameraInfo info_;
@@ -115,6 +129,8 @@ class Grabber {
 
   mutable std::mutex subscribers_mutex_;
   std::vector<std::weak_ptr<FrameQueue>> subscribers_;
+  bool ended_ = false;                          // queues closed; later ones start closed
+  absl::Status end_status_ = absl::OkStatus();  // why
 
   mutable std::mutex stats_mutex_;
   GrabberStats stats_;
@@ -125,6 +141,7 @@ class Grabber {
   std::mutex stop_mutex_;
   std::condition_variable stop_cv_;
   std::atomic<bool> stopping_{false};
+  std::once_flag stop_once_;
   std::thread thread_;
 };
 
