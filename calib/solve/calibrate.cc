@@ -1,0 +1,518 @@
+#include "iris/calib/calibrate.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <fmt/format.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <utility>
+
+#include "absl/status/status.h"
+#include "iris/calib/homography.h"
+#include "iris/calib/zhang.h"
+
+namespace iris::calib {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+constexpr int kPoseSize = 6;  // angle-axis (radians), then translation (metres)
+// Median absolute deviation to sigma for a Gaussian.
+constexpr double kMadToSigma = 1.4826;
+
+// Residual of one corner: the model's projection of the board corner through
+// cam_from_board (angle-axis + translation) minus the detected pixel.
+template <typename Model>
+class ReprojectionError {
+ public:
+  ReprojectionError(const Eigen::Vector3d& corner_in_board, const Eigen::Vector2d& observed)
+      : corner_in_board_{corner_in_board.x(), corner_in_board.y(), corner_in_board.z()},
+        observed_{observed.x(), observed.y()} {}
+
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* cam_from_board, T* residual) const {
+    const T corner[3] = {T(corner_in_board_[0]), T(corner_in_board_[1]), T(corner_in_board_[2])};
+    T corner_in_cam[3];
+    ceres::AngleAxisRotatePoint(cam_from_board, corner, corner_in_cam);
+    for (int i = 0; i < 3; ++i) corner_in_cam[i] += cam_from_board[3 + i];
+    T pixel[2];
+    if (!Model::ImgFromCam(intrinsics, corner_in_cam, pixel)) return false;
+    residual[0] = pixel[0] - T(observed_[0]);
+    residual[1] = pixel[1] - T(observed_[1]);
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const Eigen::Vector3d& corner_in_board,
+                                     const Eigen::Vector2d& observed) {
+    return new ceres::AutoDiffCostFunction<ReprojectionError, 2, Model::kNumParams, kPoseSize>(
+        new ReprojectionError(corner_in_board, observed));
+  }
+
+ private:
+  double corner_in_board_[3];
+  double observed_[2];
+};
+
+// x + E * delta: free intrinsics move, fixed ones stay, and with a fixed
+// aspect ratio fy moves with fx. ceres::SubsetManifold holds terms fixed but
+// cannot tie fy to fx; one linear map does both, and the covariance Ceres
+// reports in the ambient space then has fy's variance follow fx's.
+class IntrinsicsManifold : public ceres::Manifold {
+ public:
+  explicit IntrinsicsManifold(Eigen::MatrixXd basis)
+      : basis_(std::move(basis)),
+        pseudo_inverse_((basis_.transpose() * basis_).ldlt().solve(basis_.transpose())) {}
+
+  int AmbientSize() const override { return int(basis_.rows()); }
+  int TangentSize() const override { return int(basis_.cols()); }
+
+  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
+    const Eigen::VectorXd moved = Eigen::Map<const Eigen::VectorXd>(x, basis_.rows()) +
+                                  basis_ * Eigen::Map<const Eigen::VectorXd>(delta, basis_.cols());
+    Eigen::Map<Eigen::VectorXd>(x_plus_delta, basis_.rows()) = moved;
+    return true;
+  }
+  bool PlusJacobian(const double* /*x*/, double* jacobian) const override {
+    Eigen::Map<RowMajor>(jacobian, basis_.rows(), basis_.cols()) = basis_;
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* y_minus_x) const override {
+    const Eigen::VectorXd difference = Eigen::Map<const Eigen::VectorXd>(y, basis_.rows()) -
+                                       Eigen::Map<const Eigen::VectorXd>(x, basis_.rows());
+    Eigen::Map<Eigen::VectorXd>(y_minus_x, basis_.cols()) = pseudo_inverse_ * difference;
+    return true;
+  }
+  bool MinusJacobian(const double* /*x*/, double* jacobian) const override {
+    Eigen::Map<RowMajor>(jacobian, basis_.cols(), basis_.rows()) = pseudo_inverse_;
+    return true;
+  }
+
+ private:
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Eigen::MatrixXd basis_;           // ambient x tangent
+  Eigen::MatrixXd pseudo_inverse_;  // tangent x ambient
+};
+
+struct Corner {
+  int id;
+  Eigen::Vector3d in_board;
+  Eigen::Vector2d pixel;
+};
+
+struct View {
+  std::vector<Corner> corners;
+  std::array<double, kPoseSize> cam_from_board{};
+  bool active = false;       // in the problem
+  std::vector<bool> inlier;  // per corner
+  std::vector<Eigen::Vector2d> residuals;
+};
+
+std::array<double, kPoseSize> PoseFromRigid(const geometry::Rigid3& rigid) {
+  const std::array<double, 3> angle_axis = rigid.AngleAxis();
+  return {angle_axis[0],        angle_axis[1],        angle_axis[2],
+          rigid.translation[0], rigid.translation[1], rigid.translation[2]};
+}
+
+geometry::Rigid3 RigidFromPose(const std::array<double, kPoseSize>& pose) {
+  return geometry::Rigid3::FromAngleAxis({pose[0], pose[1], pose[2]}, {pose[3], pose[4], pose[5]});
+}
+
+ceres::CostFunction* MakeCost(geometry::ModelId model, const Corner& corner) {
+  return geometry::VisitModel(model, [&](auto m) -> ceres::CostFunction* {
+    return ReprojectionError<decltype(m)>::Create(corner.in_board, corner.pixel);
+  });
+}
+
+// Projected - observed, NaN when the corner is behind the camera.
+Eigen::Vector2d Residual(geometry::ModelId model, const double* intrinsics, const View& view,
+                         const Corner& corner) {
+  return geometry::VisitModel(model, [&](auto m) {
+    const ReprojectionError<decltype(m)> error(corner.in_board, corner.pixel);
+    Eigen::Vector2d residual;
+    if (!error(intrinsics, view.cam_from_board.data(), residual.data())) {
+      return Eigen::Vector2d(kNaN, kNaN);
+    }
+    return residual;
+  });
+}
+
+// The directions the intrinsics may move in (columns of E, see
+// IntrinsicsManifold).
+Eigen::MatrixXd FreeDirections(int num_params, const CalibrationOptions& options,
+                               double aspect_ratio) {
+  std::vector<bool> fixed(size_t(num_params), false);
+  if (options.fix_principal_point) fixed[2] = fixed[3] = true;
+  for (int index : options.fixed_distortion) fixed[size_t(4 + index)] = true;
+  std::vector<Eigen::VectorXd> columns;
+  for (int i = 0; i < num_params; ++i) {
+    if (fixed[size_t(i)] || (i == 1 && options.fix_aspect_ratio)) continue;
+    Eigen::VectorXd column = Eigen::VectorXd::Unit(num_params, i);
+    if (i == 0 && options.fix_aspect_ratio) column(1) = aspect_ratio;
+    columns.push_back(column);
+  }
+  Eigen::MatrixXd basis(num_params, Eigen::Index(columns.size()));
+  for (size_t c = 0; c < columns.size(); ++c) basis.col(Eigen::Index(c)) = columns[c];
+  return basis;
+}
+
+absl::Status CheckOptions(const CalibrationOptions& options, int width, int height) {
+  if (width <= 0 || height <= 0) {
+    return absl::InvalidArgumentError(
+        fmt::format("Calibrate: image size must be positive, got {}x{}", width, height));
+  }
+  const int num_distortion = geometry::NumParams(options.model) - 4;
+  for (int index : options.fixed_distortion) {
+    if (num_distortion == 0) {
+      return absl::InvalidArgumentError(fmt::format(
+          "Calibrate: fixed_distortion index {} given, but model {} has no distortion terms", index,
+          geometry::ModelName(options.model)));
+    }
+    if (index < 0 || index >= num_distortion) {
+      return absl::InvalidArgumentError(fmt::format(
+          "Calibrate: fixed_distortion index {} is out of range; model {} has {} distortion "
+          "terms (indices 0..{})",
+          index, geometry::ModelName(options.model), num_distortion, num_distortion - 1));
+    }
+  }
+  if (!(options.huber_px >= 0)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "Calibrate: huber_px must be >= 0 (0 = no robust loss), got {}", options.huber_px));
+  }
+  if (options.outlier_rounds < 0 || !(options.outlier_sigma > 0) ||
+      !(options.outlier_min_px >= 0)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "Calibrate: outlier options out of range: outlier_rounds={} (>= 0), outlier_sigma={} "
+        "(> 0), outlier_min_px={} (>= 0)",
+        options.outlier_rounds, options.outlier_sigma, options.outlier_min_px));
+  }
+  if (options.max_iterations <= 0) {
+    return absl::InvalidArgumentError(
+        fmt::format("Calibrate: max_iterations must be positive, got {}", options.max_iterations));
+  }
+  if (const auto& initial = options.initial_camera) {
+    if (initial->model != options.model || initial->width != width || initial->height != height) {
+      return absl::InvalidArgumentError(fmt::format(
+          "Calibrate: initial_camera is a {} {}x{} camera but the calibration is {} {}x{}",
+          geometry::ModelName(initial->model), initial->width, initial->height,
+          geometry::ModelName(options.model), width, height));
+    }
+    if (!(initial->params[0] > 0) || !(initial->params[1] > 0)) {
+      return absl::InvalidArgumentError(
+          fmt::format("Calibrate: initial_camera focal lengths must be positive, got {} {}",
+                      initial->params[0], initial->params[1]));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<View>> CollectCorners(const geometry::TargetSpec& target,
+                                                 std::span<const ViewObservations> views) {
+  const int num_corners = target.NumCorners();
+  std::vector<View> result(views.size());
+  for (size_t v = 0; v < views.size(); ++v) {
+    std::vector<bool> seen(size_t(num_corners), false);
+    for (const CornerObservation& observation : views[v].corners) {
+      if (observation.corner_id < 0 || observation.corner_id >= num_corners) {
+        return absl::InvalidArgumentError(fmt::format(
+            "Calibrate: view {} ('{}') has corner id {}, outside the target's ids 0..{}", v,
+            views[v].name, observation.corner_id, num_corners - 1));
+      }
+      if (seen[size_t(observation.corner_id)]) {
+        return absl::InvalidArgumentError(
+            fmt::format("Calibrate: view {} ('{}') has corner id {} more than once", v,
+                        views[v].name, observation.corner_id));
+      }
+      seen[size_t(observation.corner_id)] = true;
+      if (!observation.pixel.allFinite()) {
+        return absl::InvalidArgumentError(
+            fmt::format("Calibrate: view {} ('{}') has a non-finite pixel for corner {}", v,
+                        views[v].name, observation.corner_id));
+      }
+      const std::array<double, 3> in_board = target.CornerInBoard(observation.corner_id);
+      result[v].corners.push_back({observation.corner_id,
+                                   Eigen::Vector3d(in_board[0], in_board[1], in_board[2]),
+                                   observation.pixel});
+    }
+  }
+  return result;
+}
+
+ceres::Solver::Options SolverOptions(const CalibrationOptions& options) {
+  ceres::Solver::Options solver;
+  solver.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  // After eliminating the poses the reduced system is the intrinsics block
+  // alone: tiny and dense.
+  solver.linear_solver_type = ceres::DENSE_SCHUR;
+  solver.max_num_iterations = options.max_iterations;
+  solver.function_tolerance = 1e-12;
+  solver.gradient_tolerance = 1e-12;
+  solver.parameter_tolerance = 1e-12;
+  solver.logging_type = ceres::SILENT;
+  return solver;
+}
+
+// One least-squares problem over the inlier corners of the active views.
+std::unique_ptr<ceres::Problem> BuildProblem(geometry::ModelId model, double* intrinsics,
+                                             const Eigen::MatrixXd& free_directions,
+                                             std::vector<View>* views, double huber_px,
+                                             ceres::ParameterBlockOrdering* ordering) {
+  auto problem = std::make_unique<ceres::Problem>();
+  // One loss object for every residual; the problem frees it once.
+  ceres::LossFunction* loss = huber_px > 0 ? new ceres::HuberLoss(huber_px) : nullptr;
+  const int num_params = geometry::NumParams(model);
+  problem->AddParameterBlock(intrinsics, num_params);
+  if (free_directions.cols() < num_params) {
+    problem->SetManifold(intrinsics, new IntrinsicsManifold(free_directions));
+  }
+  ordering->AddElementToGroup(intrinsics, 1);
+  bool loss_used = false;
+  for (View& view : *views) {
+    if (!view.active) continue;
+    for (size_t c = 0; c < view.corners.size(); ++c) {
+      if (!view.inlier[c]) continue;
+      problem->AddResidualBlock(MakeCost(model, view.corners[c]), loss, intrinsics,
+                                view.cam_from_board.data());
+      loss_used = true;
+    }
+    ordering->AddElementToGroup(view.cam_from_board.data(), 0);
+  }
+  if (!loss_used) delete loss;
+  return problem;
+}
+
+void ComputeResiduals(geometry::ModelId model, const double* intrinsics, std::vector<View>* views) {
+  for (View& view : *views) {
+    if (view.inlier.empty()) continue;  // never usable
+    view.residuals.resize(view.corners.size());
+    for (size_t c = 0; c < view.corners.size(); ++c) {
+      view.residuals[c] = Residual(model, intrinsics, view, view.corners[c]);
+    }
+  }
+}
+
+// Flags corners beyond the threshold as outliers (and views left with fewer
+// than 4 corners as inactive); true when anything changed.
+bool ClassifyOutliers(const CalibrationOptions& options, std::vector<View>* views) {
+  std::vector<double> deviations;
+  for (const View& view : *views) {
+    if (!view.active) continue;
+    for (const Eigen::Vector2d& r : view.residuals) {
+      if (r.allFinite()) {
+        deviations.push_back(std::abs(r.x()));
+        deviations.push_back(std::abs(r.y()));
+      }
+    }
+  }
+  if (deviations.empty()) return false;
+  const auto middle = deviations.begin() + std::ptrdiff_t(deviations.size() / 2);
+  std::nth_element(deviations.begin(), middle, deviations.end());
+  const double robust_sigma = kMadToSigma * *middle;
+  const double threshold = std::max(options.outlier_sigma * robust_sigma, options.outlier_min_px);
+  bool changed = false;
+  for (View& view : *views) {
+    if (!view.active) continue;
+    int inliers = 0;
+    for (size_t c = 0; c < view.corners.size(); ++c) {
+      const bool inlier = view.residuals[c].norm() <= threshold;  // false for NaN
+      changed |= inlier != view.inlier[c];
+      view.inlier[c] = inlier;
+      inliers += inlier;
+    }
+    if (inliers < 4) {
+      view.active = false;
+      std::fill(view.inlier.begin(), view.inlier.end(), false);
+      changed = true;
+    }
+  }
+  return changed;
+}
+
+}  // namespace
+
+absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
+                                            std::span<const ViewObservations> observations,
+                                            int width, int height,
+                                            const CalibrationOptions& options) {
+  const auto start_time = std::chrono::steady_clock::now();
+  if (absl::Status status = CheckOptions(options, width, height); !status.ok()) return status;
+  absl::StatusOr<std::vector<View>> collected = CollectCorners(target, observations);
+  if (!collected.ok()) return collected.status();
+  std::vector<View>& views = *collected;
+  const geometry::ModelId model = options.model;
+  const int num_params = geometry::NumParams(model);
+
+  // 1. Homographies of the views with enough corners.
+  std::vector<Eigen::Matrix3d> homographies;
+  std::vector<size_t> homography_view;
+  for (size_t v = 0; v < views.size(); ++v) {
+    if (views[v].corners.size() < 4) continue;
+    std::vector<Eigen::Vector2d> in_board, pixels;
+    for (const Corner& corner : views[v].corners) {
+      in_board.push_back(corner.in_board.head<2>());
+      pixels.push_back(corner.pixel);
+    }
+    if (std::optional<Eigen::Matrix3d> h = FitHomography(in_board, pixels)) {
+      homographies.push_back(*h);
+      homography_view.push_back(v);
+    }
+  }
+  const size_t min_views = options.fix_principal_point ? 1 : 2;
+  if (homographies.size() < min_views) {
+    std::string listing;
+    for (size_t v = 0; v < views.size() && v < 8; ++v) {
+      listing += fmt::format("{}'{}': {} corners", v == 0 ? "" : ", ", observations[v].name,
+                             views[v].corners.size());
+    }
+    if (views.size() > 8) listing += ", ...";
+    return absl::FailedPreconditionError(fmt::format(
+        "Calibrate: need at least {} views with >= 4 non-collinear corners{}, got {} of {} "
+        "views{}{}",
+        min_views, options.fix_principal_point ? "" : " (1 with fix_principal_point)",
+        homographies.size(), views.size(), listing.empty() ? "" : ": ", listing));
+  }
+
+  // 2. Initial intrinsics and poses.
+  std::array<double, 16> intrinsics{};
+  const Eigen::Vector2d centre((width - 1) / 2.0, (height - 1) / 2.0);
+  if (options.initial_camera) {
+    intrinsics = options.initial_camera->params;
+  } else {
+    absl::StatusOr<Eigen::Matrix3d> k = IntrinsicsFromHomographies(homographies, width, height);
+    if (!k.ok()) {
+      return absl::Status(k.status().code(), fmt::format("Calibrate: initial intrinsics: {}",
+                                                         std::string(k.status().message())));
+    }
+    intrinsics[0] = (*k)(0, 0);
+    intrinsics[1] = (*k)(1, 1);
+    intrinsics[2] = (*k)(0, 2);
+    intrinsics[3] = (*k)(1, 2);
+    if (options.fix_principal_point) {
+      intrinsics[2] = centre.x();
+      intrinsics[3] = centre.y();
+    }
+    if (options.fix_aspect_ratio) {
+      intrinsics[0] = intrinsics[1] = std::sqrt(intrinsics[0] * intrinsics[1]);
+    }
+  }
+  const double aspect_ratio = intrinsics[1] / intrinsics[0];
+  Eigen::Matrix3d k_initial;
+  k_initial << intrinsics[0], 0, intrinsics[2], 0, intrinsics[1], intrinsics[3], 0, 0, 1;
+  for (size_t i = 0; i < homographies.size(); ++i) {
+    View& view = views[homography_view[i]];
+    view.cam_from_board = PoseFromRigid(CamFromBoardFromHomography(k_initial, homographies[i]));
+    view.active = true;
+    view.inlier.assign(view.corners.size(), true);
+  }
+
+  // 3-4. Refinement, with outlier rounds.
+  const Eigen::MatrixXd free_directions = FreeDirections(num_params, options, aspect_ratio);
+  const ceres::Solver::Options base_solver_options = SolverOptions(options);
+  std::unique_ptr<ceres::Problem> problem;
+  int iterations = 0;
+  for (int round = 0;; ++round) {
+    ceres::Solver::Options solver_options = base_solver_options;
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    problem = BuildProblem(model, intrinsics.data(), free_directions, &views, options.huber_px,
+                           ordering.get());
+    solver_options.linear_solver_ordering = ordering;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, problem.get(), &summary);
+    iterations += int(summary.iterations.size()) - 1;
+    if (!summary.IsSolutionUsable()) {
+      return absl::InternalError(
+          fmt::format("Calibrate: the refinement failed: {}", summary.message));
+    }
+    ComputeResiduals(model, intrinsics.data(), &views);
+    if (round >= options.outlier_rounds || !ClassifyOutliers(options, &views)) break;
+    int active_views = 0;
+    for (const View& view : views) active_views += view.active;
+    if (size_t(active_views) < min_views) {
+      return absl::FailedPreconditionError(fmt::format(
+          "Calibrate: outlier rejection left {} usable views (need {}); the corners disagree "
+          "with the {} model by more than {} robust sigmas",
+          active_views, min_views, geometry::ModelName(model), options.outlier_sigma));
+    }
+  }
+
+  // 5. Results.
+  CalibrationResult result;
+  absl::StatusOr<geometry::Camera> camera = geometry::Camera::Create(
+      model, width, height, intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3],
+      std::span<const double>(intrinsics.data() + 4, size_t(num_params - 4)));
+  if (!camera.ok()) {
+    return absl::InternalError(fmt::format("Calibrate: the refinement gave an invalid camera: {}",
+                                           std::string(camera.status().message())));
+  }
+  result.camera = *camera;
+  double total_squared = 0;
+  int total_used = 0, total_outliers = 0, active_views = 0;
+  for (size_t v = 0; v < views.size(); ++v) {
+    const View& view = views[v];
+    ViewResult& out = result.views.emplace_back();
+    out.name = observations[v].name;
+    out.corners_used = 0;
+    out.outliers = 0;
+    out.rms_px = kNaN;
+    if (view.inlier.empty()) continue;  // never usable: identity pose, no residuals
+    out.cam_from_board = RigidFromPose(view.cam_from_board);
+    double view_squared = 0;
+    for (size_t c = 0; c < view.corners.size(); ++c) {
+      const bool outlier = !view.inlier[c];
+      out.residuals.push_back(
+          {view.corners[c].id, view.corners[c].pixel, view.residuals[c], outlier});
+      if (outlier) {
+        ++out.outliers;
+      } else {
+        ++out.corners_used;
+        view_squared += view.residuals[c].squaredNorm();
+      }
+    }
+    if (out.corners_used > 0) out.rms_px = std::sqrt(view_squared / out.corners_used);
+    total_squared += view_squared;
+    total_used += out.corners_used;
+    total_outliers += out.outliers;
+    active_views += view.active;
+  }
+  result.rms_px = std::sqrt(total_squared / std::max(total_used, 1));
+  result.corners_used = total_used;
+  result.outliers = total_outliers;
+  result.iterations = iterations;
+
+  if (options.compute_covariance) {
+    result.param_std.assign(size_t(num_params), 0.0);
+    const int free_params = int(free_directions.cols()) + kPoseSize * active_views;
+    const int dof = 2 * total_used - free_params;
+    ceres::Covariance::Options covariance_options;
+    // The information matrix of the least-squares fit, not Huber-reweighted.
+    covariance_options.apply_loss_function = false;
+    ceres::Covariance covariance(covariance_options);
+    const std::vector<std::pair<const double*, const double*>> blocks = {
+        {intrinsics.data(), intrinsics.data()}};
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> unscaled(num_params,
+                                                                                    num_params);
+    if (dof > 0 && covariance.Compute(blocks, problem.get()) &&
+        covariance.GetCovarianceBlock(intrinsics.data(), intrinsics.data(), unscaled.data())) {
+      const double sigma2 = total_squared / dof;
+      result.param_covariance = sigma2 * unscaled;
+      for (int i = 0; i < num_params; ++i) {
+        result.param_std[size_t(i)] = std::sqrt(std::max(0.0, result.param_covariance(i, i)));
+      }
+    } else {
+      // Rank-deficient: some free combination of intrinsics is unobserved.
+      for (int i = 0; i < num_params; ++i) {
+        if (free_directions.row(i).squaredNorm() > 0) result.param_std[size_t(i)] = kInfinity;
+      }
+    }
+  }
+  result.solve_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+  return result;
+}
+
+}  // namespace iris::calib
