@@ -17,12 +17,13 @@ std::string_view ModelName(ModelId id) {
 }
 
 absl::StatusOr<ModelId> ParseModelName(std::string_view name) {
-  for (ModelId id : {ModelId::kPinhole, ModelId::kRadTan5, ModelId::kKannalaBrandt4}) {
+  for (ModelId id :
+       {ModelId::kPinhole, ModelId::kRadTan5, ModelId::kRadTan8, ModelId::kKannalaBrandt4}) {
     if (name == ModelName(id)) return id;
   }
   if (name == "fisheye") return ModelId::kKannalaBrandt4;
   return absl::InvalidArgumentError(
-      fmt::format("unknown camera model '{}'; expected pinhole, radtan5 or kb4", name));
+      fmt::format("unknown camera model '{}'; expected pinhole, radtan5, radtan8 or kb4", name));
 }
 
 absl::StatusOr<Camera> Camera::Create(ModelId model, int width, int height, double fx, double fy,

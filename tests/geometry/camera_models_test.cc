@@ -23,6 +23,12 @@ struct ModelCase<RadTan5> {
   }
 };
 template <>
+struct ModelCase<RadTan8> {
+  static std::vector<double> Params() {
+    return {900, 905, 640.5, 479.5, -0.28, 0.09, 0.0008, -0.0005, 0.01, 0.02, -0.01, 0.005};
+  }
+};
+template <>
 struct ModelCase<KannalaBrandt4> {
   static std::vector<double> Params() {
     return {700, 701, 640.5, 479.5, 0.02, -0.01, 0.003, -0.001};
@@ -32,7 +38,7 @@ struct ModelCase<KannalaBrandt4> {
 template <typename Model>
 class CameraModelTest : public ::testing::Test {};
 
-using Models = ::testing::Types<Pinhole, RadTan5, KannalaBrandt4>;
+using Models = ::testing::Types<Pinhole, RadTan5, RadTan8, KannalaBrandt4>;
 TYPED_TEST_SUITE(CameraModelTest, Models);
 
 TYPED_TEST(CameraModelTest, UnprojectInvertsProjectAcrossTheImage) {
@@ -85,6 +91,17 @@ TEST(RadTan5, MatchesOpenCvFormulaAtAKnownPoint) {
   EXPECT_NEAR(pixel[1], 905 * yd + 480, 1e-9);
 }
 
+TEST(RadTan8, EqualsRadTan5WhenTheDenominatorIsOne) {
+  const double five[9] = {900, 905, 640, 480, -0.28, 0.09, 0.0008, -0.0005, 0.01};
+  const double eight[12] = {900, 905, 640, 480, -0.28, 0.09, 0.0008, -0.0005, 0.01, 0, 0, 0};
+  const double point[3] = {0.4, -0.3, 1};
+  double a[2], b[2];
+  ASSERT_TRUE(RadTan5::ImgFromCam(five, point, a));
+  ASSERT_TRUE(RadTan8::ImgFromCam(eight, point, b));
+  EXPECT_DOUBLE_EQ(a[0], b[0]);
+  EXPECT_DOUBLE_EQ(a[1], b[1]);
+}
+
 TEST(KannalaBrandt4, MapsAngleNotTangentForZeroDistortion) {
   // With k = 0 the equidistant model puts a ray at angle theta at f * theta.
   const double params[8] = {500, 500, 0, 0, 0, 0, 0, 0};
@@ -118,11 +135,13 @@ TEST(Camera, RoundTripsThroughRuntimeDispatch) {
 TEST(ModelNames, ParseEveryNameAndRejectOthers) {
   EXPECT_EQ(*ParseModelName("pinhole"), ModelId::kPinhole);
   EXPECT_EQ(*ParseModelName("radtan5"), ModelId::kRadTan5);
+  EXPECT_EQ(*ParseModelName("radtan8"), ModelId::kRadTan8);
   EXPECT_EQ(*ParseModelName("kb4"), ModelId::kKannalaBrandt4);
   EXPECT_EQ(*ParseModelName("fisheye"), ModelId::kKannalaBrandt4);
   auto bad = ParseModelName("brown");
   ASSERT_FALSE(bad.ok());
-  EXPECT_NE(bad.status().message().find("expected pinhole, radtan5 or kb4"), std::string::npos);
+  EXPECT_NE(bad.status().message().find("expected pinhole, radtan5, radtan8 or kb4"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 // Parameters are laid out as OpenCV orders them:
 //   pinhole : fx fy cx cy
 //   radtan5 : fx fy cx cy k1 k2 p1 p2 k3          (cv::calibrateCamera)
+//   radtan8 : fx fy cx cy k1 k2 p1 p2 k3 k4 k5 k6 (CALIB_RATIONAL_MODEL)
 //   kb4     : fx fy cx cy k1 k2 k3 k4             (cv::fisheye)
 //
 // WARNING: `ImgFromCam` expects z > 0. For points behind the camera it
@@ -26,7 +27,7 @@
 
 namespace iris::geometry {
 
-enum class ModelId { kPinhole, kRadTan5, kKannalaBrandt4 };
+enum class ModelId { kPinhole, kRadTan5, kRadTan8, kKannalaBrandt4 };
 
 struct PinholeModel {
   static constexpr ModelId kId = ModelId::kPinhole;
@@ -57,6 +58,27 @@ struct RadTan5Model {
     const T& k3 = dist[4];
     const T r2 = x * x + y * y;
     const T radial = T(1) + r2 * (k1 + r2 * (k2 + r2 * k3));
+    *xd = x * radial + T(2) * p1 * x * y + p2 * (r2 + T(2) * x * x);
+    *yd = y * radial + p1 * (r2 + T(2) * y * y) + T(2) * p2 * x * y;
+  }
+};
+
+// OpenCV's rational model: the radial factor is a ratio of cubics in r^2.
+// WARNING: it fits well where corners were seen and can run wild beyond.
+struct RadTan8Model {
+  static constexpr ModelId kId = ModelId::kRadTan8;
+  static constexpr std::string_view kName = "radtan8";
+  static constexpr int kNumParams = 12;
+  static constexpr int kNumDistortion = 8;
+
+  template <typename T>
+  static void Distort(const T* dist, T x, T y, T* xd, T* yd) {
+    const T& p1 = dist[2];
+    const T& p2 = dist[3];
+    const T r2 = x * x + y * y;
+    const T numerator = T(1) + r2 * (dist[0] + r2 * (dist[1] + r2 * dist[4]));
+    const T denominator = T(1) + r2 * (dist[5] + r2 * (dist[6] + r2 * dist[7]));
+    const T radial = numerator / denominator;
     *xd = x * radial + T(2) * p1 * x * y + p2 * (r2 + T(2) * x * x);
     *yd = y * radial + p1 * (r2 + T(2) * y * y) + T(2) * p2 * x * y;
   }
@@ -144,6 +166,7 @@ struct CameraModel : Model {
 
 using Pinhole = CameraModel<PinholeModel>;
 using RadTan5 = CameraModel<RadTan5Model>;
+using RadTan8 = CameraModel<RadTan8Model>;
 using KannalaBrandt4 = CameraModel<KannalaBrandt4Model>;
 
 // The only switch on ModelId: calls f with a default-constructed model type.
@@ -154,6 +177,8 @@ decltype(auto) VisitModel(ModelId id, F&& f) {
       return std::forward<F>(f)(Pinhole{});
     case ModelId::kRadTan5:
       return std::forward<F>(f)(RadTan5{});
+    case ModelId::kRadTan8:
+      return std::forward<F>(f)(RadTan8{});
     case ModelId::kKannalaBrandt4:
       return std::forward<F>(f)(KannalaBrandt4{});
   }
@@ -162,7 +187,7 @@ decltype(auto) VisitModel(ModelId id, F&& f) {
 
 int NumParams(ModelId id);
 std::string_view ModelName(ModelId id);
-// "pinhole", "radtan5", "kb4" (also "fisheye" for kb4).
+// "pinhole", "radtan5", "radtan8", "kb4" (also "fisheye" for kb4).
 absl::StatusOr<ModelId> ParseModelName(std::string_view name);
 
 // A model with its parameters, for code that chooses the model at run time.
