@@ -1,1 +1,434 @@
 #include "iris/sim/scene.h"
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string_view>
+#include <utility>
+
+#include "absl/status/status.h"
+
+namespace iris::sim {
+namespace {
+
+using drivers::CameraUri;
+using geometry::TargetSpec;
+
+const std::vector<std::string_view>& KnownKeys() {
+  static const std::vector<std::string_view> keys = {
+      "width",
+      "height",
+      "fx",
+      "fy",
+      "cx",
+      "cy",
+      "model",
+      "dist",
+      "target",
+      "format",
+      "fps",
+      "blur",
+      "noise",
+      "shot_noise",
+      "full_well",
+      "vignetting",
+      "exposure_us",
+      "gain_db",
+      "white",
+      "black",
+      "background",
+      "seed",
+      "hold",
+      "supersample",
+      "max_tilt",
+      "max_roll",
+      "full_board",
+      "min_distance",
+      "max_distance",
+      "disconnect_after",
+      "corner_squares",
+  };
+  return keys;
+}
+
+TargetSpec DefaultCheckerboard() {
+  return TargetSpec{geometry::CheckerboardSpec{
+      .cols = 9, .rows = 6, .row_spacing_m = 0.03, .col_spacing_m = 0.03}};
+}
+
+TargetSpec DefaultAprilGrid() {
+  return TargetSpec{geometry::AprilGridSpec{
+      .tag_cols = 6, .tag_rows = 6, .tag_size_m = 0.04, .tag_spacing = 0.3, .border_bits = 2}};
+}
+
+std::vector<double> DefaultDistortion(geometry::ModelId model) {
+  switch (model) {
+    case geometry::ModelId::kPinhole:
+      return {};
+    case geometry::ModelId::kRadTan5:
+      return {-0.12, 0.03, 0, 0, 0};
+    case geometry::ModelId::kRadTan8:
+      return {-0.12, 0.03, 0, 0, 0, 0, 0, 0};
+    case geometry::ModelId::kKannalaBrandt4:
+      return {0.02, -0.005, 0.001, 0};
+  }
+  return {};
+}
+
+// Everything a scene is built from, before validation: the scalar keys as
+// text (URI query, or a scene file's scalars), and what only a file can give.
+struct SceneSource {
+  std::string name;
+  CameraUri keys;
+  std::optional<TargetSpec> target;  // from a scene file; the `target` key wins
+  std::vector<geometry::Rigid3> poses;
+};
+
+// Reads and validates the keys of one SceneSource; every error names the
+// key, its value and what was expected.
+class KeyReader {
+ public:
+  explicit KeyReader(const CameraUri& keys) : keys_(keys) {}
+
+  bool Has(std::string_view key) const { return keys_.query.count(std::string(key)) > 0; }
+  std::string Raw(std::string_view key) const { return keys_.Get(key); }
+
+  absl::Status Error(std::string_view key, std::string_view expected) const {
+    return absl::InvalidArgumentError(
+        fmt::format("'{}={}': expected {}", key, keys_.Get(key), expected));
+  }
+
+  // A finite number in [lo, hi]; `expected` says so in words.
+  absl::Status Double(std::string_view key, double lo, double hi, std::string_view expected,
+                      double* value) const {
+    if (!Has(key)) return absl::OkStatus();
+    auto parsed = keys_.GetDouble(key, *value);
+    if (!parsed.ok() || !std::isfinite(*parsed) || *parsed < lo || *parsed > hi) {
+      return Error(key, expected);
+    }
+    *value = *parsed;
+    return absl::OkStatus();
+  }
+
+  absl::Status Int(std::string_view key, int lo, int hi, std::string_view expected,
+                   int* value) const {
+    if (!Has(key)) return absl::OkStatus();
+    auto parsed = keys_.GetInt(key, *value);
+    if (!parsed.ok() || *parsed < lo || *parsed > hi) return Error(key, expected);
+    *value = *parsed;
+    return absl::OkStatus();
+  }
+
+  absl::Status Bool(std::string_view key, bool* value) const {
+    if (!Has(key)) return absl::OkStatus();
+    const std::string text = Raw(key);
+    if (text == "1" || text == "true") {
+      *value = true;
+    } else if (text == "0" || text == "false") {
+      *value = false;
+    } else {
+      return Error(key, "0 or 1");
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status Uint64(std::string_view key, uint64_t* value) const {
+    if (!Has(key)) return absl::OkStatus();
+    const std::string text = Raw(key);
+    uint64_t parsed = 0;
+    auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), parsed);
+    if (text.empty() || ec != std::errc() || ptr != text.data() + text.size()) {
+      return Error(key, "an unsigned whole number");
+    }
+    *value = parsed;
+    return absl::OkStatus();
+  }
+
+ private:
+  const CameraUri& keys_;
+};
+
+#define IRIS_RETURN_IF_ERROR(expr)          \
+  do {                                      \
+    if (absl::Status s = (expr); !s.ok()) { \
+      return s;                             \
+    }                                       \
+  } while (false)
+
+absl::StatusOr<geometry::Camera> ReadCamera(const KeyReader& keys) {
+  int width = 1280;
+  int height = 960;
+  IRIS_RETURN_IF_ERROR(keys.Int("width", 16, 16384, "an image width of 16..16384 pixels", &width));
+  IRIS_RETURN_IF_ERROR(
+      keys.Int("height", 16, 16384, "an image height of 16..16384 pixels", &height));
+  double fx = 900;
+  double fy = 900;
+  IRIS_RETURN_IF_ERROR(keys.Double("fx", 1e-3, 1e7, "a focal length > 0 in pixels", &fx));
+  IRIS_RETURN_IF_ERROR(keys.Double("fy", 1e-3, 1e7, "a focal length > 0 in pixels", &fy));
+  double cx = (width - 1) / 2.0;
+  double cy = (height - 1) / 2.0;
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("cx", 0, width - 1,
+                  fmt::format("a principal point inside the image, 0..{}", width - 1), &cx));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("cy", 0, height - 1,
+                  fmt::format("a principal point inside the image, 0..{}", height - 1), &cy));
+
+  geometry::ModelId model = geometry::ModelId::kRadTan5;
+  if (keys.Has("model")) {
+    auto parsed = geometry::ParseModelName(keys.Raw("model"));
+    if (!parsed.ok()) return keys.Error("model", "pinhole, radtan5 or kb4");
+    model = *parsed;
+  }
+  const int num_dist = geometry::NumParams(model) - 4;
+  std::vector<double> dist = DefaultDistortion(model);
+  if (keys.Has("dist")) {
+    CameraUri one;
+    one.query["dist"] = keys.Raw("dist");
+    auto parsed = one.GetDoubles("dist");
+    bool finite = parsed.ok();
+    if (finite)
+      for (double d : *parsed) finite = finite && std::isfinite(d);
+    if (!finite || int(parsed->size()) != num_dist) {
+      return keys.Error("dist", fmt::format("{} comma-separated numbers for model {}", num_dist,
+                                            geometry::ModelName(model)));
+    }
+    dist = *parsed;
+  }
+  return geometry::Camera::Create(model, width, height, fx, fy, cx, cy, dist);
+}
+
+absl::StatusOr<TargetSpec> ReadTargetFile(const std::string& key_value, const std::string& path) {
+  auto target = geometry::LoadTargetYaml(path);
+  if (target.ok()) return target;
+  return absl::InvalidArgumentError(
+      fmt::format("'target={}': expected a readable Kalibr target.yaml: {}", key_value,
+                  std::string(target.status().message())));
+}
+
+absl::StatusOr<SimScene> BuildScene(const SceneSource& source) {
+  if (auto s = source.keys.CheckKeys(KnownKeys()); !s.ok()) return s;
+  const KeyReader keys(source.keys);
+  SimScene scene;
+  scene.name = source.name;
+
+  auto camera = ReadCamera(keys);
+  if (!camera.ok()) return camera.status();
+  scene.camera = *camera;
+
+  if (keys.Has("target")) {
+    auto target = ReadTargetFile(keys.Raw("target"), keys.Raw("target"));
+    if (!target.ok()) return target.status();
+    scene.target = *target;
+  } else if (source.target) {
+    scene.target = *source.target;
+  } else {
+    scene.target = source.name == "aprilgrid" ? DefaultAprilGrid() : DefaultCheckerboard();
+  }
+
+  if (keys.Has("format")) {
+    auto format = drivers::ParsePixelFormat(keys.Raw("format"));
+    if (!format.ok()) {
+      return keys.Error("format", fmt::format("a pixel format name ({})",
+                                              std::string(format.status().message())));
+    }
+    scene.format = *format;
+  }
+
+  IRIS_RETURN_IF_ERROR(keys.Double("fps", 0.1, 240, "frames per second in 0.1..240", &scene.fps));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("blur", 0, 20, "a blur sigma of 0..20 pixels", &scene.blur_sigma_px));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("noise", 0, 100, "a read noise sigma of 0..100 grey levels", &scene.read_noise));
+  IRIS_RETURN_IF_ERROR(keys.Bool("shot_noise", &scene.shot_noise));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("full_well", 1, 1e9, "a full-well capacity >= 1 electron", &scene.full_well));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("vignetting", 0, 0.99, "a fraction of light lost in 0..0.99", &scene.vignetting));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("exposure_us", 10, 1e6, "an exposure of 10..1000000 us", &scene.exposure_us));
+  IRIS_RETURN_IF_ERROR(keys.Double("gain_db", 0, 24, "a gain of 0..24 dB", &scene.gain_db));
+  IRIS_RETURN_IF_ERROR(keys.Double("white", 1, 255, "a grey level of 1..255", &scene.white));
+  IRIS_RETURN_IF_ERROR(keys.Double("black", 0, 254, "a grey level of 0..254", &scene.black));
+  if (scene.black >= scene.white) {
+    return keys.Error(keys.Has("black") ? "black" : "white",
+                      fmt::format("black ({}) darker than white ({})", scene.black, scene.white));
+  }
+  IRIS_RETURN_IF_ERROR(keys.Double("background", 0, 1, "an albedo of 0..1", &scene.background));
+  IRIS_RETURN_IF_ERROR(keys.Uint64("seed", &scene.seed));
+  IRIS_RETURN_IF_ERROR(
+      keys.Int("hold", 1, 1 << 30, "a whole number of frames >= 1", &scene.hold_frames));
+  IRIS_RETURN_IF_ERROR(
+      keys.Int("supersample", 1, 16, "1..16 samples per pixel edge", &scene.supersample));
+
+  ViewRange& views = scene.views;
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("max_tilt", 0, 75, "a tilt of 0..75 degrees", &views.max_tilt_deg));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("max_roll", 0, 180, "a roll of 0..180 degrees", &views.max_roll_deg));
+  IRIS_RETURN_IF_ERROR(keys.Bool("full_board", &views.full_board));
+  IRIS_RETURN_IF_ERROR(keys.Bool("corner_squares", &scene.corner_squares));
+  IRIS_RETURN_IF_ERROR(keys.Double("min_distance", 0, 1e4,
+                                   "a distance of 0..10000 m (0: from the focal length)",
+                                   &views.min_distance_m));
+  IRIS_RETURN_IF_ERROR(keys.Double("max_distance", 0, 1e4,
+                                   "a distance of 0..10000 m (0: from the focal length)",
+                                   &views.max_distance_m));
+  if (views.min_distance_m > 0 && views.max_distance_m > 0 &&
+      views.min_distance_m > views.max_distance_m) {
+    return keys.Error("max_distance",
+                      fmt::format("at least min_distance ({})", views.min_distance_m));
+  }
+  IRIS_RETURN_IF_ERROR(keys.Int("disconnect_after", 0, 1 << 30,
+                                "a whole number of frames >= 0 (0: never)",
+                                &scene.disconnect_after_frames));
+  scene.scripted_cam_from_board = source.poses;
+  return scene;
+}
+
+// ---- Scene files ---------------------------------------------------------
+
+absl::Status FileError(const std::string& path, std::string_view what) {
+  return absl::InvalidArgumentError(fmt::format("scene file '{}': {}", path, what));
+}
+
+absl::StatusOr<std::array<double, 3>> ReadVector3(const YAML::Node& node, const std::string& path,
+                                                  const std::string& where) {
+  if (!node || !node.IsSequence() || node.size() != 3) {
+    return FileError(path, fmt::format("{}: expected a list of 3 numbers", where));
+  }
+  std::array<double, 3> v{};
+  for (size_t i = 0; i < 3; ++i) {
+    try {
+      v[i] = node[i].as<double>();
+    } catch (const YAML::Exception&) {
+      return FileError(path, fmt::format("{}: item {} is not a number", where, i));
+    }
+  }
+  return v;
+}
+
+absl::StatusOr<std::vector<geometry::Rigid3>> ReadPoses(const YAML::Node& node,
+                                                        const std::string& path) {
+  if (!node.IsSequence()) {
+    return FileError(path, "'poses' must be a list of {angle_axis: [3], translation: [3]}");
+  }
+  std::vector<geometry::Rigid3> poses;
+  for (size_t i = 0; i < node.size(); ++i) {
+    const YAML::Node pose = node[i];
+    const std::string where = fmt::format("poses[{}]", i);
+    if (!pose.IsMap()) {
+      return FileError(path,
+                       fmt::format("{}: expected {{angle_axis: [3], translation: [3]}}", where));
+    }
+    for (const auto& item : pose) {
+      const std::string key = item.first.as<std::string>();
+      if (key != "angle_axis" && key != "translation") {
+        return FileError(path, fmt::format("{}: unknown key '{}'; expected angle_axis and "
+                                           "translation",
+                                           where, key));
+      }
+    }
+    auto angle_axis = ReadVector3(pose["angle_axis"], path, where + ".angle_axis");
+    if (!angle_axis.ok()) return angle_axis.status();
+    auto translation = ReadVector3(pose["translation"], path, where + ".translation");
+    if (!translation.ok()) return translation.status();
+    poses.push_back(geometry::Rigid3::FromAngleAxis(*angle_axis, *translation));
+  }
+  return poses;
+}
+
+absl::Status ReadSceneKeys(const YAML::Node& root, const std::string& path, SceneSource* source) {
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  for (const auto& item : root) {
+    const std::string key = item.first.as<std::string>();
+    const YAML::Node& value = item.second;
+    if (key == "poses") {
+      auto poses = ReadPoses(value, path);
+      if (!poses.ok()) return poses.status();
+      source->poses = *std::move(poses);
+    } else if (key == "target" && value.IsMap()) {
+      auto target = geometry::ParseTargetYaml(YAML::Dump(value));
+      if (!target.ok()) {
+        return FileError(path,
+                         fmt::format("inline target: {}", std::string(target.status().message())));
+      }
+      source->target = *target;
+    } else if (key == "target" && value.IsScalar()) {
+      const std::string target_path = (dir / value.Scalar()).string();
+      auto target = ReadTargetFile(value.Scalar(), target_path);
+      if (!target.ok()) return FileError(path, std::string(target.status().message()));
+      source->target = *target;
+    } else if (key == "target") {
+      return FileError(path, "'target' must be a Kalibr target mapping or a path");
+    } else if (key == "dist" && value.IsSequence()) {
+      std::string joined;
+      for (const auto& d : value) joined += (joined.empty() ? "" : ",") + d.Scalar();
+      source->keys.query[key] = joined;
+    } else if (value.IsScalar()) {
+      source->keys.query[key] = value.Scalar();
+    } else {
+      return FileError(path, fmt::format("key '{}' must be a single value", key));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<SceneSource> ReadSceneFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return absl::NotFoundError(fmt::format("cannot open scene file '{}'", path));
+  std::stringstream text;
+  text << in.rdbuf();
+  SceneSource source;
+  source.name = path;
+  source.keys.scheme = "sim";
+  source.keys.path = path;
+  try {
+    const YAML::Node root = YAML::Load(text.str());
+    if (!root.IsMap()) return FileError(path, "expected a mapping of scene keys");
+    if (absl::Status s = ReadSceneKeys(root, path, &source); !s.ok()) return s;
+  } catch (const YAML::Exception& e) {
+    return FileError(path, fmt::format("not valid YAML: {}", e.what()));
+  }
+  return source;
+}
+
+absl::StatusOr<SimScene> WithFileContext(absl::StatusOr<SimScene> scene, const std::string& path) {
+  if (scene.ok() || scene.status().message().find("scene file") == 0) return scene;
+  return absl::Status(scene.status().code(), fmt::format("scene file '{}': {}", path,
+                                                         std::string(scene.status().message())));
+}
+
+}  // namespace
+
+absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri) {
+  if (uri.path == "checkerboard" || uri.path == "aprilgrid") {
+    SceneSource source;
+    source.name = uri.path;
+    source.keys = uri;
+    return BuildScene(source);
+  }
+  auto source = ReadSceneFile(uri.path);
+  if (!source.ok()) return source.status();
+  // Query keys override the file's; unknown ones still fail in BuildScene.
+  for (const auto& [key, value] : uri.query) {
+    source->keys.query[key] = value;
+    if (key == "target") source->target.reset();
+  }
+  return WithFileContext(BuildScene(*source), uri.path);
+}
+
+absl::StatusOr<SimScene> LoadSceneYaml(const std::string& path) {
+  auto source = ReadSceneFile(path);
+  if (!source.ok()) return source.status();
+  // A `target:` path was already resolved against the file's directory.
+  return WithFileContext(BuildScene(*source), path);
+}
+
+}  // namespace iris::sim

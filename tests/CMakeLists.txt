@@ -1,4 +1,13 @@
 add_subdirectory(geometry)
 add_subdirectory(drivers)
 add_subdirectory(sim)
+add_subdirectory(calib)
 add_subdirectory(service)
+
+# Every tracked C++ file is clang-formatted with the repo's .clang-format.
+find_program(CLANG_FORMAT clang-format)
+if(CLANG_FORMAT)
+  add_test(NAME clang_format_check
+    COMMAND bash -c "git ls-files '*.cc' '*.h' | xargs -r ${CLANG_FORMAT} --dry-run -Werror"
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+endif()

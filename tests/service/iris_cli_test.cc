@@ -19,7 +19,7 @@ struct Result {
   std::string output;  // stdout and stderr
 };
 
-Result Run(const std::string& args) {
+Result RunIris(const std::string& args) {
   const std::string command = std::string(IRIS_CLI_PATH) + " " + args + " 2>&1";
   Result result;
   FILE* pipe = popen(command.c_str(), "r");
@@ -47,14 +47,14 @@ class TempDir {
 };
 
 TEST(IrisList, ShowsTheSimulatedCameras) {
-  const Result result = Run("list");
+  const Result result = RunIris("list");
   EXPECT_EQ(result.exit_code, 0) << result.output;
   EXPECT_NE(result.output.find("sim:checkerboard"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("backend sim"), std::string::npos) << result.output;
 }
 
 TEST(IrisList, JsonIsParseableAndNamesBackends) {
-  const Result result = Run("list --json 2>/dev/null");
+  const Result result = RunIris("list --json 2>/dev/null");
   ASSERT_EQ(result.exit_code, 0) << result.output;
   const auto json = nlohmann::json::parse(result.output);
   ASSERT_TRUE(json.is_array());
@@ -65,7 +65,7 @@ TEST(IrisList, JsonIsParseableAndNamesBackends) {
 
 TEST(IrisGrab, SavesFramesAndGroundTruthFromTheSimulator) {
   TempDir dir;
-  const Result result = Run(
+  const Result result = RunIris(
       "grab 'sim:checkerboard?width=640&height=480&fx=500&fy=500&fps=60&seed=3' --count 3 --out " +
       dir.path());
   ASSERT_EQ(result.exit_code, 0) << result.output;
@@ -96,7 +96,7 @@ TEST(IrisGrab, SavesFramesAndGroundTruthFromTheSimulator) {
 
 TEST(IrisGrab, UnknownSchemeSaysWhatIsExpected) {
   TempDir dir;
-  const Result result = Run("grab 'usb:/dev/video0' --count 1 --out " + dir.path());
+  const Result result = RunIris("grab 'usb:/dev/video0' --count 1 --out " + dir.path());
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("unknown scheme 'usb'"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("sim"), std::string::npos) << result.output;
@@ -104,20 +104,20 @@ TEST(IrisGrab, UnknownSchemeSaysWhatIsExpected) {
 
 TEST(IrisGrab, MalformedUriIsRejected) {
   TempDir dir;
-  const Result result = Run("grab 'checkerboard' --count 1 --out " + dir.path());
+  const Result result = RunIris("grab 'checkerboard' --count 1 --out " + dir.path());
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("has no scheme"), std::string::npos) << result.output;
 }
 
 TEST(IrisGrab, BadSimulatorParameterNamesTheKey) {
   TempDir dir;
-  const Result result = Run("grab 'sim:checkerboard?fx=abc' --count 1 --out " + dir.path());
+  const Result result = RunIris("grab 'sim:checkerboard?fx=abc' --count 1 --out " + dir.path());
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("fx"), std::string::npos) << result.output;
 }
 
 TEST(IrisGrab, MissingArgumentsAreAUsageError) {
-  const Result result = Run("grab");
+  const Result result = RunIris("grab");
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("required"), std::string::npos) << result.output;
 }

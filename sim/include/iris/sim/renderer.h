@@ -5,6 +5,15 @@
 // the exact inverse distortion onto the board plane and the printed pattern
 // is integrated over it (supersampled where an edge crosses the pixel). Then
 // blur, vignetting, exposure and gain, shot and read noise, 8-bit output.
+//
+// Conventions: pixel (0,0) is the centre of the top-left pixel, which covers
+// [-0.5, 0.5]^2 (OpenCV's convention; the AprilTag library's corners are
+// 0.5 px larger). Paper has albedo 1, ink `black / white`, the surround
+// `background`; the back of a board is plain grey. The sensor is linear:
+//   grey = white * albedo * vignetting(pixel) * (exposure_us / 10000) * gain,
+// gain = 10^(gain_db / 20), plus Gaussian noise of variance
+//   read_noise^2 + grey * (white / full_well) * gain      (shot noise)
+// then rounded and clipped to 0..255.
 #pragma once
 
 #include <array>
@@ -18,6 +27,9 @@
 #include "iris/sim/scene.h"
 
 namespace iris::sim {
+namespace internal {
+class Pattern;
+}  // namespace internal
 
 struct CornerTruth {
   int id = 0;                     // TargetSpec corner id
@@ -45,10 +57,12 @@ class Renderer {
   // Precomputes the per-pixel rays of the lens; InvalidArgument when the
   // lens cannot be inverted over the image.
   static absl::StatusOr<std::unique_ptr<Renderer>> Create(const SimScene& scene);
+  ~Renderer();
 
   // A Mono8 frame of the scene at `sequence`, with noise drawn from a
   // generator seeded by (scene.seed, sequence): the same call gives the same
-  // image. Thread-safe (const).
+  // image. Thread-safe (const); uses up to two threads, and keeps two float
+  // scratch images per calling thread. `pool` (borrowed) supplies the pixels.
   drivers::Frame Render(uint64_t sequence, const Exposure& exposure,
                         drivers::BufferPool* pool = nullptr) const;
   // The noise-free, unblurred image for a pose, as linear albedo in [0,1].
@@ -57,9 +71,15 @@ class Renderer {
   const SimScene& scene() const { return scene_; }
 
  private:
-  explicit Renderer(SimScene scene) : scene_(std::move(scene)) {}
+  explicit Renderer(SimScene scene);
+  void RenderAlbedoInto(const geometry::Rigid3& cam_from_board, float* albedo) const;
+  void RenderRows(const std::array<double, 9>& board_from_ray, bool front, int row_begin,
+                  int row_end, float* albedo) const;
+
   SimScene scene_;
   std::vector<float> ray_grid_;  // (w+1) x (h+1) pixel-corner rays, x,y at z=1
+  std::unique_ptr<const internal::Pattern> pattern_;
+  std::vector<float> vignette_;  // w x h, fraction of the light reaching each pixel
 };
 
 }  // namespace iris::sim

@@ -5,8 +5,57 @@
 //       &model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=1
 //   sim:aprilgrid?target=board/target.yaml&blur=0.7&noise=2
 //   sim:scenes/lab.yaml             (any path that is not a built-in name)
+//   sim:scenes/lab.yaml?seed=7      (query keys override the file's)
 //
-// Every key has a default; unknown keys are an error (typos must not pass).
+// Built-in targets: `checkerboard` is 9x6 inner corners at 0.03 m; `aprilgrid`
+// is 6x6 tag36h11 tags of 0.04 m, tagSpacing 0.3, 2-bit border (as Kalibr
+// prints them).
+//
+// Query keys, all optional (default in brackets):
+//   width, height [1280, 960]       image size, pixels
+//   fx, fy [900]; cx, cy [(w-1)/2, (h-1)/2]   pinhole intrinsics, pixels
+//   model [radtan5]                 pinhole | radtan5 | kb4
+//   dist                            distortion terms, as many as the model has
+//                                   [radtan5: -0.12,0.03,0,0,0; kb4: 0.02,-0.005,0.001,0]
+//   target                          a Kalibr target.yaml (relative to the working
+//                                   directory; in a scene file, to that file)
+//   format [mono8]                  PixelFormat name of the delivered frames
+//   fps [30]                        initial frame rate, 0.1..240
+//   blur [0.5]                      Gaussian optical blur sigma, pixels
+//   noise [1]                       read noise sigma, grey levels
+//   shot_noise [1]                  0 | 1: photon noise from `full_well`
+//   full_well [4000]                electrons collected by white paper at 10 ms, 0 dB
+//   vignetting [0.15]               fraction of light lost in the image corners, 0..<1
+//   exposure_us [10000], gain_db [0]  initial control values
+//   white [230], black [25]         grey levels of paper and ink at 10 ms, 0 dB
+//   background [0.45]               albedo around the target, 0..1
+//   seed [1]                        random views and noise (unsigned 64-bit)
+//   hold [1]                        frames each random view is held still
+//   supersample [4]                 samples per pixel edge where an edge crosses a pixel
+//   max_tilt [40], max_roll [20]    degrees; see ViewRange
+//   full_board [1]                  0 | 1: every corner of the target in view
+//   corner_squares [1]              0 | 1: an aprilgrid's black squares at the gap
+//                                   crossings, as Kalibr prints them. WARNING: they
+//                                   cut the white quiet zone around each tag, and the
+//                                   AprilTag 3 library then misses most tags (only
+//                                   Kalibr's own detector copes); 0 leaves the
+//                                   crossings white so that it finds them all.
+//   min_distance, max_distance [0]  metres; 0 chooses from the focal length
+//   disconnect_after [0]            simulated unplug: after this many frames Grab
+//                                   returns Unavailable ("camera disconnected") for
+//                                   the rest of that opened instance; a fresh Open
+//                                   starts over. 0: never.
+//
+// Every key has a default; unknown keys are an error (typos must not pass),
+// and a bad value is InvalidArgument naming the key, the value and what is
+// expected. A missing scene file is NotFound.
+//
+// A scene file is a YAML mapping with the same keys (numbers as YAML scalars,
+// `dist` a list or a comma string), plus:
+//   target: {target_type: aprilgrid, tagCols: 6, ...}   # inline Kalibr form, or
+//   target: board.yaml                                   # a path relative to the file
+//   poses:                                                # scripted cam_from_board
+//     - {angle_axis: [0, 0, 0], translation: [-0.12, -0.075, 0.5]}
 #pragma once
 
 #include <cstdint>
@@ -22,6 +71,8 @@
 
 namespace iris::sim {
 
+// How random views are drawn. The board's front always faces the camera,
+// and is seen at most 15 degrees more obliquely than `max_tilt_deg`.
 struct ViewRange {
   double min_distance_m = 0;  // 0: chosen from the focal length so the board fills the view
   double max_distance_m = 0;
@@ -45,17 +96,22 @@ struct SimScene {
   double vignetting = 0.15;    // fraction of light lost at the image corners
   double exposure_us = 10000;  // initial control values
   double gain_db = 0;
-  double white = 230;        // grey level of white paper at exposure 10 ms, gain 0
-  double black = 25;         // grey level of black ink likewise
-  double background = 0.45;  // albedo around the target, 0..1
-  int supersample = 4;       // samples per pixel edge, on edges
+  double white = 230;          // grey level of white paper at exposure 10 ms, gain 0
+  double black = 25;           // grey level of black ink likewise
+  double background = 0.45;    // albedo around the target, 0..1
+  int supersample = 4;         // samples per pixel edge, on edges
+  bool corner_squares = true;  // aprilgrid: black squares at the gap crossings (Kalibr)
 
   uint64_t seed = 1;
   int hold_frames = 1;  // frames each random view is held still
   ViewRange views;
   // Scripted trajectory; when non-empty it replaces the random views and
-  // frame n shows poses[n % size].
+  // frame n shows poses[n % size] (`hold_frames` does not apply).
   std::vector<geometry::Rigid3> scripted_cam_from_board;
+
+  // Simulated unplug: Grab fails with Unavailable after this many frames of
+  // one opened camera. 0: never.
+  int disconnect_after_frames = 0;
 };
 
 absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri);

@@ -9,12 +9,23 @@
 
 namespace iris::sim {
 
-// Frames are paced at the frame_rate control; a consumer that grabs late
-// finds the sequence advanced by the frames it missed, as on a real camera.
-// Controls: exposure_us, gain_db, frame_rate, trigger_mode, trigger_software.
-// In software-trigger mode Grab waits for a trigger.
+// Frames are paced at the frame_rate control: frame n is due n / fps after
+// Start (device_timestamp_ns = that offset). A consumer that grabs late gets
+// the newest due frame, the sequence advanced by the frames it missed, as on
+// a real camera. A frame is rendered when it is grabbed (1280x960: about
+// 25 ms on one core, 13 ms on two), so a frame rate above the render rate
+// drops frames.
+// Controls: exposure_us [10, 1e6], gain_db [0, 24], frame_rate [0.1, 240],
+// trigger_mode {0 free-running, 1 software}, trigger_software (write 1 in
+// trigger mode to release one frame; FailedPrecondition when free-running).
+// In trigger mode Grab waits up to its timeout for a trigger.
+// Start accepts only the scene's size and format (or leaves them unset);
+// query key disconnect_after=N makes Grab fail with Unavailable after N
+// frames (see scene.h). Info().uri is the URI with its keys sorted, and the
+// serial "SIM-" + a hash of it.
 absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenSimCamera(const std::string& uri);
 
+// Scheme "sim"; Enumerate lists sim:checkerboard and sim:aprilgrid.
 std::unique_ptr<drivers::CameraBackend> MakeSimBackend();
 
 }  // namespace iris::sim

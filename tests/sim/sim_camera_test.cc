@@ -1,0 +1,300 @@
+#include "iris/sim/sim_camera.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <optional>
+#include <set>
+#include <thread>
+
+#include "iris/drivers/camera_uri.h"
+
+namespace iris::sim {
+namespace {
+
+using ::testing::HasSubstr;
+namespace controls = drivers::controls;
+
+// Small frames keep the tests fast where the size does not matter.
+constexpr const char* kSmall = "sim:checkerboard?width=640&height=480&fx=450&fy=450";
+
+std::unique_ptr<drivers::FrameSource> OpenOrDie(const std::string& uri_text) {
+  auto uri = drivers::ParseCameraUri(uri_text);
+  EXPECT_TRUE(uri.ok()) << uri.status();
+  auto camera = MakeSimBackend()->Open(*uri);
+  EXPECT_TRUE(camera.ok()) << camera.status();
+  return camera.ok() ? *std::move(camera) : nullptr;
+}
+
+double Mean(const drivers::Frame& frame) {
+  double sum = 0;
+  for (uint8_t v : frame.Bytes()) sum += v;
+  return sum / double(frame.size_bytes);
+}
+
+TEST(SimBackend, EnumeratesACheckerboardAndAnAprilGridCamera) {
+  auto backend = MakeSimBackend();
+  EXPECT_EQ(backend->Scheme(), "sim");
+  auto cameras = backend->Enumerate();
+  ASSERT_TRUE(cameras.ok()) << cameras.status();
+  ASSERT_EQ(cameras->size(), 2u);
+  EXPECT_EQ((*cameras)[0].uri, "sim:checkerboard");
+  EXPECT_EQ((*cameras)[1].uri, "sim:aprilgrid");
+  for (const auto& info : *cameras) {
+    EXPECT_EQ(info.backend, "sim");
+    EXPECT_EQ(info.model, "Iris synthetic camera");
+    EXPECT_THAT(info.serial, HasSubstr("SIM-"));
+    ASSERT_EQ(info.formats.size(), 1u);
+    EXPECT_EQ(info.formats[0].format, drivers::PixelFormat::kMono8);
+    EXPECT_EQ(info.formats[0].width, 1280);
+    EXPECT_EQ(info.formats[0].height, 960);
+  }
+  EXPECT_NE((*cameras)[0].serial, (*cameras)[1].serial);
+}
+
+TEST(SimBackend, SerialFollowsTheSceneNotTheKeyOrder) {
+  auto a = OpenOrDie("sim:checkerboard?width=640&height=480&fx=450");
+  auto b = OpenOrDie("sim:checkerboard?fx=450&height=480&width=640");
+  auto c = OpenOrDie("sim:checkerboard?width=640&height=480&fx=451");
+  EXPECT_EQ(a->Info().serial, b->Info().serial);
+  EXPECT_EQ(a->Info().uri, b->Info().uri);
+  EXPECT_NE(a->Info().serial, c->Info().serial);
+  EXPECT_EQ(a->Info().uri, "sim:checkerboard?fx=450&height=480&width=640");
+}
+
+TEST(SimBackend, OpenRejectsABadSceneWithTheBackendsError) {
+  auto uri = drivers::ParseCameraUri("sim:checkerboard?fx=abc");
+  ASSERT_TRUE(uri.ok());
+  auto camera = MakeSimBackend()->Open(*uri);
+  ASSERT_FALSE(camera.ok());
+  EXPECT_EQ(camera.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(camera.status().message()), HasSubstr("fx=abc"));
+  auto missing = OpenSimCamera("sim:no/such/scene.yaml");
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST(SimCamera, GrabsMono8FramesOfTheSceneSizeWithIncreasingSequence) {
+  auto camera = OpenOrDie("sim:checkerboard?fps=60");
+  ASSERT_NE(camera, nullptr);
+  ASSERT_TRUE(camera->Start({}).ok());
+  const drivers::StreamConfig active = camera->ActiveConfig();
+  EXPECT_EQ(active.width, 1280);
+  EXPECT_EQ(active.height, 960);
+  EXPECT_EQ(active.fps, 60);
+  uint64_t last_sequence = 0;
+  int64_t last_device_ns = -1;
+  for (int n = 0; n < 3; ++n) {
+    auto frame = camera->Grab(absl::Seconds(2));
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    EXPECT_EQ(frame->format, drivers::PixelFormat::kMono8);
+    EXPECT_EQ(frame->width, 1280);
+    EXPECT_EQ(frame->height, 960);
+    EXPECT_EQ(frame->stride, 1280);
+    EXPECT_EQ(frame->size_bytes, 1280u * 960u);
+    if (n > 0) {
+      EXPECT_GT(frame->sequence, last_sequence);
+    }
+    EXPECT_GT(frame->device_timestamp_ns, last_device_ns);
+    EXPECT_LE(frame->host_timestamp_ns, drivers::MonotonicNowNs());
+    EXPECT_GT(Mean(*frame), 20);
+    last_sequence = frame->sequence;
+    last_device_ns = frame->device_timestamp_ns;
+  }
+}
+
+TEST(SimCamera, PacesFramesAtTheFrameRate) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=20");
+  ASSERT_TRUE(camera->Start({}).ok());
+  const auto start = std::chrono::steady_clock::now();
+  std::optional<uint64_t> last;
+  for (int n = 0; n < 5; ++n) {
+    auto frame = camera->Grab(absl::Seconds(2));
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    // A consumer that keeps up sees 0, 1, 2, ... (a stall on a loaded
+    // machine may skip one; the clock never lies).
+    if (last) {
+      EXPECT_GT(frame->sequence, *last);
+    }
+    EXPECT_EQ(frame->device_timestamp_ns, int64_t(frame->sequence) * 50'000'000);
+    last = frame->sequence;
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_GE(seconds, 0.195);  // frames 0..4 are due 0, 50, ..., 200 ms after Start
+  EXPECT_LT(seconds, 2.0);
+}
+
+TEST(SimCamera, ALateConsumerSeesSequenceGaps) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=50");
+  ASSERT_TRUE(camera->Start({}).ok());
+  auto first = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(first.ok()) << first.status();
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  auto late = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(late.ok()) << late.status();
+  const uint64_t gap = late->sequence - first->sequence;
+  EXPECT_GE(gap, 9u);  // 200 ms at 50 fps
+  const int64_t device_ns = late->device_timestamp_ns - first->device_timestamp_ns;
+  EXPECT_EQ(device_ns, int64_t(gap) * 20'000'000);
+  // The frame delivered is the newest due one: no older than a period or so.
+  const int64_t host_ns = late->host_timestamp_ns - first->host_timestamp_ns;
+  EXPECT_NEAR(double(device_ns), double(host_ns), 45e6);
+}
+
+TEST(SimCamera, GrabTimesOutBeforeTheNextFrameIsDue) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=1");
+  ASSERT_TRUE(camera->Start({}).ok());
+  ASSERT_TRUE(camera->Grab(absl::Seconds(2)).ok());
+  auto frame = camera->Grab(absl::Milliseconds(50));
+  EXPECT_EQ(frame.status().code(), absl::StatusCode::kDeadlineExceeded) << frame.status();
+}
+
+TEST(SimCamera, ControlsHaveRangesAndDefaults) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&exposure_us=8000&gain_db=2&fps=25");
+  std::set<std::string> names;
+  for (const auto& info : camera->Controls()) {
+    names.insert(info.name);
+    if (info.name == controls::kExposureUs) {
+      EXPECT_EQ(info.min, 10);
+      EXPECT_EQ(info.max, 1e6);
+      EXPECT_EQ(info.default_value, 8000);
+    } else if (info.name == controls::kGainDb) {
+      EXPECT_EQ(info.min, 0);
+      EXPECT_EQ(info.max, 24);
+    } else if (info.name == controls::kFrameRate) {
+      EXPECT_EQ(info.min, 0.1);
+      EXPECT_EQ(info.max, 240);
+    }
+  }
+  EXPECT_EQ(names, (std::set<std::string>{"exposure_us", "gain_db", "frame_rate", "trigger_mode",
+                                          "trigger_software"}));
+  EXPECT_EQ(*camera->GetControl(controls::kExposureUs), 8000);
+  EXPECT_EQ(*camera->GetControl(controls::kGainDb), 2);
+  EXPECT_EQ(*camera->GetControl(controls::kFrameRate), 25);
+  EXPECT_EQ(*camera->GetControl(controls::kTriggerMode), 0);
+
+  EXPECT_TRUE(camera->SetControl(controls::kExposureUs, 20000).ok());
+  EXPECT_EQ(*camera->GetControl(controls::kExposureUs), 20000);
+  EXPECT_TRUE(camera->SetControl(controls::kGainDb, 24).ok());
+  EXPECT_TRUE(camera->SetControl(controls::kFrameRate, 0.1).ok());
+  EXPECT_EQ(camera->ActiveConfig().fps, 0.1);
+}
+
+TEST(SimCamera, UnknownControlIsNotFoundListingTheControls) {
+  auto camera = OpenOrDie(kSmall);
+  const absl::Status set = camera->SetControl(controls::kFocus, 3);
+  EXPECT_EQ(set.code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(std::string(set.message()), HasSubstr("focus"));
+  EXPECT_THAT(std::string(set.message()), HasSubstr("exposure_us"));
+  EXPECT_EQ(camera->GetControl("brightness").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST(SimCamera, OutOfRangeControlValuesAreRejected) {
+  auto camera = OpenOrDie(kSmall);
+  for (const auto& [name, value] : std::initializer_list<std::pair<std::string_view, double>>{
+           {controls::kExposureUs, 5},
+           {controls::kExposureUs, 2e6},
+           {controls::kGainDb, -1},
+           {controls::kGainDb, 25},
+           {controls::kFrameRate, 0},
+           {controls::kFrameRate, 500},
+           {controls::kTriggerMode, 2},
+           {controls::kTriggerMode, 0.5},
+       }) {
+    const absl::Status status = camera->SetControl(name, value);
+    EXPECT_EQ(status.code(), absl::StatusCode::kOutOfRange) << name << "=" << value;
+    EXPECT_THAT(std::string(status.message()), HasSubstr(std::string(name)));
+  }
+  EXPECT_EQ(*camera->GetControl(controls::kExposureUs), 10000) << "rejected values change nothing";
+}
+
+TEST(SimCamera, ExposureControlBrightensTheNextFrames) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=100&noise=0&shot_noise=0&hold=1000");
+  ASSERT_TRUE(camera->Start({}).ok());
+  ASSERT_TRUE(camera->SetControl(controls::kExposureUs, 4000).ok());
+  auto dim = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(dim.ok()) << dim.status();
+  ASSERT_TRUE(camera->SetControl(controls::kExposureUs, 8000).ok());
+  auto bright = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(bright.ok()) << bright.status();
+  EXPECT_NEAR(Mean(*bright) / Mean(*dim), 2.0, 0.05);
+}
+
+TEST(SimCamera, SoftwareTriggerReleasesExactlyOneFrame) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=100");
+  ASSERT_TRUE(camera->Start({}).ok());
+  EXPECT_EQ(camera->SetControl(controls::kTriggerSoftware, 1).code(),
+            absl::StatusCode::kFailedPrecondition)
+      << "a trigger needs trigger mode";
+  ASSERT_TRUE(camera->SetControl(controls::kTriggerMode, 1).ok());
+  EXPECT_EQ(camera->Grab(absl::Milliseconds(100)).status().code(),
+            absl::StatusCode::kDeadlineExceeded);
+
+  ASSERT_TRUE(camera->SetControl(controls::kTriggerSoftware, 1).ok());
+  auto first = camera->Grab(absl::Milliseconds(500));
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_EQ(camera->Grab(absl::Milliseconds(50)).status().code(),
+            absl::StatusCode::kDeadlineExceeded)
+      << "one trigger, one frame";
+
+  // A trigger from another thread wakes a blocked Grab.
+  std::thread trigger([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    EXPECT_TRUE(camera->SetControl(controls::kTriggerSoftware, 1).ok());
+  });
+  const auto start = std::chrono::steady_clock::now();
+  auto second = camera->Grab(absl::Seconds(5));
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  trigger.join();
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_EQ(second->sequence, first->sequence + 1);
+  EXPECT_LT(seconds, 2.0);
+
+  ASSERT_TRUE(camera->SetControl(controls::kTriggerMode, 0).ok());
+  EXPECT_TRUE(camera->Grab(absl::Seconds(2)).ok()) << "free-running again";
+}
+
+TEST(SimCamera, DisconnectAfterMakesGrabUnavailableUntilReopened) {
+  const std::string uri = std::string(kSmall) + "&fps=100&disconnect_after=2";
+  auto camera = OpenOrDie(uri);
+  ASSERT_TRUE(camera->Start({}).ok());
+  EXPECT_TRUE(camera->Grab(absl::Seconds(2)).ok());
+  EXPECT_TRUE(camera->Grab(absl::Seconds(2)).ok());
+  for (int n = 0; n < 2; ++n) {
+    auto gone = camera->Grab(absl::Seconds(2));
+    EXPECT_EQ(gone.status().code(), absl::StatusCode::kUnavailable);
+    EXPECT_THAT(std::string(gone.status().message()), HasSubstr("disconnected"));
+  }
+  auto again = OpenOrDie(uri);
+  ASSERT_TRUE(again->Start({}).ok());
+  EXPECT_TRUE(again->Grab(absl::Seconds(2)).ok());
+}
+
+TEST(SimCamera, StartAcceptsOnlyWhatTheCameraOffers) {
+  auto camera = OpenOrDie(kSmall);
+  const absl::Status wrong_size = camera->Start({.width = 1280, .height = 960});
+  EXPECT_EQ(wrong_size.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(wrong_size.message()), HasSubstr("offers mono8 640x480"));
+  EXPECT_EQ(camera->Start({.format = drivers::PixelFormat::kRgb8}).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(camera->Start({.fps = 1000}).code(), absl::StatusCode::kInvalidArgument);
+
+  EXPECT_EQ(camera->Grab(absl::Milliseconds(10)).status().code(),
+            absl::StatusCode::kFailedPrecondition)
+      << "not started";
+  ASSERT_TRUE(
+      camera
+          ->Start({.format = drivers::PixelFormat::kMono8, .width = 640, .height = 480, .fps = 40})
+          .ok());
+  EXPECT_EQ(camera->ActiveConfig().fps, 40);
+  EXPECT_TRUE(camera->Grab(absl::Seconds(2)).ok());
+  camera->Stop();
+  camera->Stop();  // idempotent
+  EXPECT_EQ(camera->Grab(absl::Milliseconds(10)).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
+}  // namespace
+}  // namespace iris::sim
