@@ -28,6 +28,8 @@ find_package(fmt REQUIRED)
 find_package(Ceres REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
 
 # OpenCV's CMake config exports plain library names; wrap them once.
 add_library(iris_opencv INTERFACE)
@@ -39,6 +41,7 @@ add_subdirectory(geometry)
 add_subdirectory(drivers)
 add_subdirectory(sim)
 add_subdirectory(calib)
+add_subdirectory(proto)
 add_subdirectory(service)
 
 if(IRIS_BUILD_TESTS)

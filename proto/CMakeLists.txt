@@ -1,0 +1,56 @@
+# Generated protobuf and gRPC code for the iris.v1 API: its own library, so
+# that only service/ sees gRPC headers.
+set(IRIS_PROTO_FILES
+  ${CMAKE_CURRENT_SOURCE_DIR}/iris/v1/common.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/iris/v1/camera.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/iris/v1/calibration.proto)
+
+find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+set(generated_dir ${CMAKE_CURRENT_BINARY_DIR}/gen)
+file(MAKE_DIRECTORY ${generated_dir})
+set(generated_srcs)
+foreach(proto ${IRIS_PROTO_FILES})
+  get_filename_component(name ${proto} NAME_WE)
+  set(base ${generated_dir}/iris/v1/${name})
+  list(APPEND generated_srcs ${base}.pb.cc ${base}.grpc.pb.cc)
+  add_custom_command(
+    OUTPUT ${base}.pb.cc ${base}.pb.h ${base}.grpc.pb.cc ${base}.grpc.pb.h
+    COMMAND protobuf::protoc
+      --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+      --cpp_out=${generated_dir}
+      --grpc_out=${generated_dir}
+      --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
+      ${proto}
+    DEPENDS ${proto}
+    COMMENT "protoc ${name}.proto")
+endforeach()
+
+add_library(iris_proto STATIC ${generated_srcs})
+add_library(iris::proto ALIAS iris_proto)
+target_include_directories(iris_proto SYSTEM PUBLIC ${generated_dir})
+target_link_libraries(iris_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+# Python stubs for clients and the end-to-end tests (Debian's python3-grpcio).
+find_program(GRPC_PYTHON_PLUGIN grpc_python_plugin)
+if(GRPC_PYTHON_PLUGIN)
+  set(python_dir ${CMAKE_CURRENT_BINARY_DIR}/python)
+  set(python_outputs)
+  foreach(proto ${IRIS_PROTO_FILES})
+    get_filename_component(name ${proto} NAME_WE)
+    list(APPEND python_outputs ${python_dir}/iris/v1/${name}_pb2.py ${python_dir}/iris/v1/${name}_pb2_grpc.py)
+  endforeach()
+  add_custom_command(
+    OUTPUT ${python_outputs}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${python_dir}
+    COMMAND protobuf::protoc
+      --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+      --python_out=${python_dir}
+      --grpc_out=${python_dir}
+      --plugin=protoc-gen-grpc=${GRPC_PYTHON_PLUGIN}
+      ${IRIS_PROTO_FILES}
+    COMMAND ${CMAKE_COMMAND} -E touch ${python_dir}/iris/__init__.py ${python_dir}/iris/v1/__init__.py
+    DEPENDS ${IRIS_PROTO_FILES}
+    COMMENT "protoc python stubs")
+  add_custom_target(iris_proto_python ALL DEPENDS ${python_outputs})
+  set(IRIS_PYTHON_STUBS_DIR ${python_dir} PARENT_SCOPE)
+endif()
