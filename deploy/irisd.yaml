@@ -1,0 +1,13 @@
+# Example irisd configuration (flags of the same name override it).
+listen: 127.0.0.1:50051
+# Cameras to open at start, by URI. `discover: true` also opens every camera
+# the backends enumerate.
+cameras:
+  - "sim:checkerboard?fps=30&hold=5"
+discover: false
+# Calibrations, one JSON file per version, keyed by serial and resolution.
+store: /var/lib/iris/store
+# TLS and bearer-token authentication (both optional).
+# tls_cert: /etc/iris/tls/server.crt
+# tls_key: /etc/iris/tls/server.key
+# token_file: /etc/iris/token
