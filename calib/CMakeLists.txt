@@ -5,3 +5,7 @@ iris_add_library(NAME iris_calib ALIAS iris::calib
        detect/detect.cc detect/checkerboard.cc detect/saddle_refine.cc
   PUBLIC_DEPS iris::geometry Eigen3::Eigen absl::status absl::statusor
   PRIVATE_DEPS Ceres::ceres fmt::fmt iris::opencv)
+
+# Undistortion by precomputed fixed-point maps (calib/undistort/).
+target_sources(iris_calib PRIVATE undistort/undistort.cc undistort/remap_kernels.cc)
+target_link_libraries(iris_calib PUBLIC iris::drivers)

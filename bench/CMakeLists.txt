@@ -1,0 +1,26 @@
+# Benchmarks, each beside the baseline it beats. A quick "smoke" run of each
+# is a CTest entry (label "bench") so they stay built and runnable; no speed
+# is asserted there.
+
+# Calibration accuracy and speed beside OpenCV (plain executable, --quick).
+iris_add_executable(NAME iris_calib_bench SRCS calib_bench.cc
+  DEPS iris::calib iris::sim iris::opencv fmt::fmt)
+if(IRIS_BUILD_TESTS)
+  add_test(NAME calib_bench_smoke COMMAND iris_calib_bench --quick)
+  set_tests_properties(calib_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
+endif()
+
+# iris_add_bench(NAME foo_bench SRCS foo_bench.cc DEPS ...): a Google
+# Benchmark executable and its smoke run (--benchmark_min_time=0.01).
+function(iris_add_bench)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;DEPS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SRCS})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} benchmark::benchmark)
+  iris_apply_warnings(${ARG_NAME})
+  if(IRIS_BUILD_TESTS)
+    add_test(NAME ${ARG_NAME}_smoke COMMAND ${ARG_NAME} --benchmark_min_time=0.01)
+    set_tests_properties(${ARG_NAME}_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
+  endif()
+endfunction()
+
+iris_add_bench(NAME undistort_bench SRCS undistort_bench.cc DEPS iris::calib iris::opencv)

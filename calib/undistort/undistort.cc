@@ -1,0 +1,599 @@
+#include "iris/calib/undistort.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <condition_variable>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <mutex>
+#include <numbers>
+#include <string>
+#include <thread>
+#include <utility>
+
+#include "absl/status/status.h"
+#include "remap_kernels.h"
+
+namespace iris::calib {
+namespace {
+
+constexpr int kMaxThreads = 8;
+constexpr int kChunksPerThread = 8;
+constexpr int kOne = 1 << internal::kFractionBits;
+
+// Work per pixel, to split rows evenly between threads.
+constexpr int64_t kInteriorCost = 16;
+constexpr int64_t kBorderCost = 64;
+constexpr int64_t kBlackCost = 1;
+
+struct Ray {
+  double x;
+  double y;
+};
+
+// The border of a w x h image's area, [-0.5, w-0.5] x [-0.5, h-0.5], about
+// one sample per pixel along each edge, corners included in two edges.
+struct BorderSamples {
+  std::vector<std::array<double, 2>> top, bottom, left, right;
+};
+
+BorderSamples SampleBorder(int width, int height) {
+  BorderSamples border;
+  for (int i = 0; i <= width; ++i) {
+    border.top.push_back({i - 0.5, -0.5});
+    border.bottom.push_back({i - 0.5, height - 0.5});
+  }
+  for (int i = 0; i <= height; ++i) {
+    border.left.push_back({-0.5, i - 0.5});
+    border.right.push_back({width - 0.5, i - 0.5});
+  }
+  return border;
+}
+
+// Smallest radius (of the ray at z = 1, in any of 16 directions, up to
+// `max_radius`) beyond which the model stops moving outwards: rays further
+// out would fold back onto pixels that nearer rays already own.
+template <typename Model>
+double FoldRadius(const double* params, double max_radius) {
+  constexpr int kDirections = 16;
+  constexpr int kSteps = 4096;
+  const double step = max_radius / kSteps;
+  double fold = std::numeric_limits<double>::infinity();
+  for (int d = 0; d < kDirections; ++d) {
+    const double angle = 2 * std::numbers::pi * d / kDirections;
+    const double dx = std::cos(angle), dy = std::sin(angle);
+    double previous = -1;
+    for (int s = 0; s <= kSteps + 1; ++s) {
+      const double r = s * step;
+      const double point[3] = {r * dx, r * dy, 1};
+      double pixel[2];
+      if (!Model::ImgFromCam(params, point, pixel)) break;
+      const double distance = std::hypot(pixel[0] - params[2], pixel[1] - params[3]);
+      if (!(distance > previous)) {
+        fold = std::min(fold, r - step);
+        break;
+      }
+      previous = distance;
+    }
+  }
+  return fold;
+}
+
+}  // namespace
+
+enum class RunKind : uint8_t { kBlack, kInterior, kBorder };
+
+// Consecutive output pixels [x_begin, x_end) of one row, handled alike.
+struct UndistortMap::Run {
+  int32_t x_begin;
+  int32_t x_end;
+  RunKind kind;
+  int32_t data;  // first index into entries_ (interior) or edge_taps_ (border)
+  int32_t base;  // interior: source pixel index the entries are relative to
+};
+
+// A pixel whose 2x2 taps reach past the image: taps clamped to the image.
+struct UndistortMap::EdgeTap {
+  int32_t top_left;  // source pixel index y0 * width + x0
+  uint8_t fx;
+  uint8_t fy;
+  uint8_t right;  // 1 when x0 + 1 is inside, else the right taps repeat x0
+  uint8_t down;   // likewise for y0 + 1
+};
+
+// Helper threads kept between frames. Work is handed out in chunks under a
+// mutex, so a helper the scheduler wakes late only takes what is left and
+// the caller never waits for one that has not started. One Apply at a time
+// uses the helpers; a concurrent one runs alone.
+class UndistortMap::Helpers {
+ public:
+  Helpers() = default;
+  ~Helpers() {
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    for (auto& thread : threads_) thread.join();
+  }
+
+  // Calls chunk(c) once for every c in [0, chunks), on the caller and up to
+  // `helpers` helper threads; returns when all calls have returned.
+  void Run(int helpers, int chunks, const std::function<void(int)>& chunk) {
+    std::unique_lock run_lock(run_mutex_, std::try_to_lock);
+    if (helpers <= 0 || !run_lock.owns_lock()) {
+      for (int c = 0; c < chunks; ++c) chunk(c);
+      return;
+    }
+    std::unique_lock lock(mutex_);
+    while (int(threads_.size()) < helpers) {
+      const int index = int(threads_.size());
+      threads_.emplace_back([this, index] { Loop(index); });
+    }
+    chunk_ = &chunk;
+    next_ = 0;
+    chunks_ = chunks;
+    active_helpers_ = helpers;
+    ++generation_;
+    lock.unlock();
+    wake_.notify_all();
+    lock.lock();
+    RunChunks(lock);
+    idle_.wait(lock, [&] { return in_flight_ == 0; });
+    chunk_ = nullptr;
+    chunks_ = 0;
+  }
+
+ private:
+  // Claims and runs chunks until none are left; `lock` holds mutex_.
+  void RunChunks(std::unique_lock<std::mutex>& lock) {
+    while (next_ < chunks_) {
+      const int c = next_++;
+      const std::function<void(int)>* chunk = chunk_;
+      ++in_flight_;
+      lock.unlock();
+      (*chunk)(c);
+      lock.lock();
+      if (--in_flight_ == 0 && next_ >= chunks_) idle_.notify_all();
+    }
+  }
+
+  void Loop(int index) {
+    uint64_t seen = 0;
+    std::unique_lock lock(mutex_);
+    for (;;) {
+      wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
+      if (stop_) return;
+      seen = generation_;
+      if (index < active_helpers_) RunChunks(lock);
+    }
+  }
+
+  std::mutex run_mutex_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::condition_variable idle_;
+  std::vector<std::thread> threads_;
+  const std::function<void(int)>* chunk_ = nullptr;
+  int next_ = 0;
+  int chunks_ = 0;
+  int in_flight_ = 0;
+  int active_helpers_ = 0;
+  uint64_t generation_ = 0;
+  bool stop_ = false;
+};
+
+absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& source,
+                                                   const UndistortedCameraOptions& options) {
+  if (!(options.balance >= 0 && options.balance <= 1)) {
+    return absl::InvalidArgumentError(
+        fmt::format("balance must be in [0, 1], got {}", options.balance));
+  }
+  if (options.width < 0 || options.height < 0) {
+    return absl::InvalidArgumentError(
+        fmt::format("output size must be positive (or 0 for the source's), got {}x{}",
+                    options.width, options.height));
+  }
+  if (source.width <= 0 || source.height <= 0) {
+    return absl::InvalidArgumentError(
+        fmt::format("source camera has no size ({}x{})", source.width, source.height));
+  }
+  const int width = options.width > 0 ? options.width : source.width;
+  const int height = options.height > 0 ? options.height : source.height;
+
+  // Rays through the border of the source image, edge by edge.
+  const BorderSamples border = SampleBorder(source.width, source.height);
+  double outer_x0 = std::numeric_limits<double>::infinity(), outer_x1 = -outer_x0;
+  double outer_y0 = outer_x0, outer_y1 = -outer_x0;
+  auto unproject_edge = [&](const std::vector<std::array<double, 2>>& pixels, const char* name,
+                            std::vector<Ray>* rays) -> absl::Status {
+    for (const auto& pixel : pixels) {
+      const auto ray = source.CamFromImg(pixel);
+      if (!ray) continue;
+      rays->push_back({(*ray)[0], (*ray)[1]});
+      outer_x0 = std::min(outer_x0, (*ray)[0]);
+      outer_x1 = std::max(outer_x1, (*ray)[0]);
+      outer_y0 = std::min(outer_y0, (*ray)[1]);
+      outer_y1 = std::max(outer_y1, (*ray)[1]);
+    }
+    if (2 * rays->size() < pixels.size()) {
+      return absl::InvalidArgumentError(fmt::format(
+          "the {} lens ({}x{}) cannot be inverted at {} of the {} points of its {} edge; check "
+          "the distortion terms",
+          geometry::ModelName(source.model), source.width, source.height,
+          pixels.size() - rays->size(), pixels.size(), name));
+    }
+    return absl::OkStatus();
+  };
+  std::vector<Ray> top, bottom, left, right;
+  for (auto status :
+       {unproject_edge(border.top, "top", &top), unproject_edge(border.bottom, "bottom", &bottom),
+        unproject_edge(border.left, "left", &left),
+        unproject_edge(border.right, "right", &right)}) {
+    if (!status.ok()) return status;
+  }
+  // The rectangle inside every edge (OpenCV's inner rectangle, from every
+  // border pixel rather than a 9x9 grid).
+  double inner_x0 = -std::numeric_limits<double>::infinity(), inner_x1 = -inner_x0;
+  double inner_y0 = inner_x0, inner_y1 = inner_x1;
+  for (const Ray& ray : left) inner_x0 = std::max(inner_x0, ray.x);
+  for (const Ray& ray : right) inner_x1 = std::min(inner_x1, ray.x);
+  for (const Ray& ray : top) inner_y0 = std::max(inner_y0, ray.y);
+  for (const Ray& ray : bottom) inner_y1 = std::min(inner_y1, ray.y);
+  if (!(inner_x1 > inner_x0 && inner_y1 > inner_y0)) {
+    return absl::InvalidArgumentError(
+        fmt::format("the undistorted {} image has no inner rectangle (x {}..{}, y {}..{} at "
+                    "z = 1); check the distortion terms",
+                    geometry::ModelName(source.model), inner_x0, inner_x1, inner_y0, inner_y1));
+  }
+
+  // Focal length fx of the output (fy = aspect * fx): the smallest view that
+  // still fits inside the inner rectangle, the largest that holds the outer.
+  const double aspect = source.params[1] / source.params[0];
+  const double f_inner =
+      std::max(width / (inner_x1 - inner_x0), height / (aspect * (inner_y1 - inner_y0)));
+  const double f_outer =
+      std::min(width / (outer_x1 - outer_x0), height / (aspect * (outer_y1 - outer_y0)));
+  const double b = options.balance;
+  double f = 1 / ((1 - b) / f_inner + b / f_outer);
+  const double centre_x = (1 - b) * (inner_x0 + inner_x1) / 2 + b * (outer_x0 + outer_x1) / 2;
+  const double centre_y = (1 - b) * (inner_y0 + inner_y1) / 2 + b * (outer_y0 + outer_y1) / 2;
+
+  auto camera_for = [&](double focal) {
+    const double fy = aspect * focal;
+    const std::array<double, 0> no_distortion{};
+    return geometry::Camera::Create(geometry::ModelId::kPinhole, width, height, focal, fy,
+                                    (width - 1) / 2.0 - focal * centre_x,
+                                    (height - 1) / 2.0 - fy * centre_y, no_distortion);
+  };
+  if (b > 0) return camera_for(f);
+
+  // Balance 0 promises no black pixel: the whole output area must map inside
+  // the source's. Where the edges' innermost points do not bound the
+  // inscribed rectangle (tangential or uneven distortion), zoom in until it
+  // does.
+  const BorderSamples output_border = SampleBorder(width, height);
+  constexpr double kTolerancePx = 1e-6;
+  for (int attempt = 0; attempt < 1000; ++attempt, f *= 1.001) {
+    auto camera = camera_for(f);
+    if (!camera.ok()) return camera.status();
+    bool inside = true;
+    for (const auto* edge :
+         {&output_border.top, &output_border.bottom, &output_border.left, &output_border.right}) {
+      for (const auto& pixel : *edge) {
+        const std::array<double, 3> ray = {(pixel[0] - camera->params[2]) / camera->params[0],
+                                           (pixel[1] - camera->params[3]) / camera->params[1], 1};
+        const auto in_source = source.ImgFromCam(ray);
+        if (!in_source || !((*in_source)[0] >= -0.5 - kTolerancePx) ||
+            !((*in_source)[0] <= source.width - 0.5 + kTolerancePx) ||
+            !((*in_source)[1] >= -0.5 - kTolerancePx) ||
+            !((*in_source)[1] <= source.height - 0.5 + kTolerancePx)) {
+          inside = false;
+          break;
+        }
+      }
+      if (!inside) break;
+    }
+    if (inside) return camera;
+  }
+  return absl::InvalidArgumentError(fmt::format(
+      "found no undistorted {} view of {}x{} without black pixels; check the distortion terms",
+      geometry::ModelName(source.model), source.width, source.height));
+}
+
+UndistortMap::UndistortMap() : helpers_(std::make_unique<Helpers>()) {}
+UndistortMap::UndistortMap(UndistortMap&&) noexcept = default;
+UndistortMap& UndistortMap::operator=(UndistortMap&&) noexcept = default;
+UndistortMap::~UndistortMap() = default;
+
+absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source,
+                                                  const UndistortedCameraOptions& options) {
+  auto output = UndistortedCamera(source, options);
+  if (!output.ok()) return output.status();
+  return Create(source, *output);
+}
+
+absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source,
+                                                  const geometry::Camera& output) {
+  if (output.model != geometry::ModelId::kPinhole) {
+    return absl::InvalidArgumentError(fmt::format("the undistorted camera must be pinhole, got {}",
+                                                  geometry::ModelName(output.model)));
+  }
+  if (output.width <= 0 || output.height <= 0 || source.width <= 0 || source.height <= 0) {
+    return absl::InvalidArgumentError(
+        fmt::format("cameras must have a size, got source {}x{} and output {}x{}", source.width,
+                    source.height, output.width, output.height));
+  }
+  if (!(output.params[0] > 0) || !(output.params[1] > 0)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "output focal lengths must be positive, got {} {}", output.params[0], output.params[1]));
+  }
+  const int64_t source_pixels = int64_t(source.width) * source.height;
+  if (source_pixels * 3 + internal::kReadSlackPixels * 3 >
+      int64_t(std::numeric_limits<int32_t>::max())) {
+    return absl::InvalidArgumentError(
+        fmt::format("a {}x{} source is too large to undistort", source.width, source.height));
+  }
+
+  UndistortMap map;
+  map.source_ = source;
+  map.output_ = output;
+  const int width = source.width;
+  const int height = source.height;
+  const double ofx = output.params[0], ofy = output.params[1];
+  const double ocx = output.params[2], ocy = output.params[3];
+
+  // Rays beyond the output's corners are never asked for; beyond the fold
+  // radius they would alias pixels nearer the centre.
+  double max_radius = 0;
+  for (double u : {-0.5, output.width - 0.5}) {
+    for (double v : {-0.5, output.height - 0.5}) {
+      max_radius = std::max(max_radius, std::hypot((u - ocx) / ofx, (v - ocy) / ofy));
+    }
+  }
+  const double fold_radius = geometry::VisitModel(source.model, [&](auto model) {
+    return FoldRadius<decltype(model)>(source.params.data(), 1.01 * max_radius);
+  });
+  const double fold_radius2 = fold_radius * fold_radius;
+
+  map.row_runs_.reserve(size_t(output.height) + 1);
+  map.row_cost_.reserve(size_t(output.height) + 1);
+  map.row_runs_.push_back(0);
+  map.row_cost_.push_back(0);
+  struct Pending {
+    int32_t index;
+    int fx, fy;
+  };
+  std::vector<Pending> pending;  // the open interior run, before its base is known
+  geometry::VisitModel(source.model, [&](auto model) {
+    using Model = decltype(model);
+    for (int y = 0; y < output.height; ++y) {
+      int64_t cost = 0;
+      Run run{0, 0, RunKind::kBlack, 0, 0};
+      int32_t run_min = 0, run_max = 0;
+      auto close_run = [&](int x_end) {
+        run.x_end = x_end;
+        if (run.x_end == run.x_begin) return;
+        const int64_t n = run.x_end - run.x_begin;
+        if (run.kind == RunKind::kInterior) {
+          run.base = run_min;
+          run.data = int32_t(map.entries_.size());
+          for (const Pending& p : pending) {
+            map.entries_.push_back(internal::PackEntry(uint32_t(p.index - run_min), p.fx, p.fy));
+          }
+          pending.clear();
+          cost += n * kInteriorCost;
+        } else {
+          cost += n * (run.kind == RunKind::kBorder ? kBorderCost : kBlackCost);
+        }
+        map.runs_.push_back(run);
+      };
+      auto open_run = [&](int x, RunKind kind) {
+        close_run(x);
+        run = Run{x, x, kind, int32_t(map.edge_taps_.size()), 0};
+      };
+      for (int x = 0; x < output.width; ++x) {
+        const double ray_x = (x - ocx) / ofx, ray_y = (y - ocy) / ofy;
+        double pixel[2] = {-1e9, -1e9};
+        const double point[3] = {ray_x, ray_y, 1};
+        const bool seen = ray_x * ray_x + ray_y * ray_y <= fold_radius2 &&
+                          Model::ImgFromCam(source.params.data(), point, pixel) &&
+                          pixel[0] >= -0.5 && pixel[0] <= width - 0.5 && pixel[1] >= -0.5 &&
+                          pixel[1] <= height - 0.5;
+        if (!seen) {
+          if (run.kind != RunKind::kBlack) open_run(x, RunKind::kBlack);
+          continue;
+        }
+        // Round to 1/32 px as cv::convertMaps does (nearest, ties to even).
+        const int64_t ix = std::llrint(pixel[0] * kOne), iy = std::llrint(pixel[1] * kOne);
+        const int64_t x0 = ix >> internal::kFractionBits, y0 = iy >> internal::kFractionBits;
+        const int64_t bottom_right_tap = (y0 + 1) * width + x0;
+        if (x0 >= 0 && x0 + 1 < width && y0 >= 0 && y0 + 1 < height &&
+            bottom_right_tap + internal::kReadSlackPixels <= source_pixels) {
+          const auto index = int32_t(y0 * width + x0);
+          if (run.kind != RunKind::kInterior ||
+              std::max(run_max, index) - std::min(run_min, index) >
+                  int32_t(internal::kOffsetMask)) {
+            open_run(x, RunKind::kInterior);
+            run_min = run_max = index;
+          }
+          run_min = std::min(run_min, index);
+          run_max = std::max(run_max, index);
+          pending.push_back({index, int(ix & (kOne - 1)), int(iy & (kOne - 1))});
+          continue;
+        }
+        // Within the last half pixel of the border: repeat the outermost pixels.
+        const int64_t cx = std::clamp<int64_t>(ix, 0, int64_t(width - 1) * kOne);
+        const int64_t cy = std::clamp<int64_t>(iy, 0, int64_t(height - 1) * kOne);
+        const int64_t cx0 = cx >> internal::kFractionBits, cy0 = cy >> internal::kFractionBits;
+        if (run.kind != RunKind::kBorder) open_run(x, RunKind::kBorder);
+        map.edge_taps_.push_back(EdgeTap{int32_t(cy0 * width + cx0), uint8_t(cx & (kOne - 1)),
+                                         uint8_t(cy & (kOne - 1)), uint8_t(cx0 + 1 < width),
+                                         uint8_t(cy0 + 1 < height)});
+      }
+      close_run(output.width);
+      map.row_runs_.push_back(int32_t(map.runs_.size()));
+      map.row_cost_.push_back(map.row_cost_.back() + cost);
+    }
+  });
+  map.runs_.shrink_to_fit();
+  map.entries_.shrink_to_fit();
+  map.edge_taps_.shrink_to_fit();
+  return map;
+}
+
+std::optional<std::array<double, 2>> UndistortMap::SourcePixel(int x, int y) const {
+  if (x < 0 || y < 0 || x >= output_.width || y >= output_.height) return std::nullopt;
+  const auto first = runs_.begin() + row_runs_[size_t(y)];
+  const auto last = runs_.begin() + row_runs_[size_t(y) + 1];
+  const auto run =
+      std::upper_bound(first, last, x, [](int value, const Run& r) { return value < r.x_begin; }) -
+      1;
+  const int k = x - run->x_begin;
+  int64_t index = 0;
+  int fx = 0, fy = 0;
+  switch (run->kind) {
+    case RunKind::kBlack:
+      return std::nullopt;
+    case RunKind::kInterior: {
+      const uint32_t entry = entries_[size_t(run->data + k)];
+      index = run->base + int64_t(entry & internal::kOffsetMask);
+      fx = int(entry >> internal::kOffsetBits) & (kOne - 1);
+      fy = int(entry >> (internal::kOffsetBits + internal::kFractionBits));
+      break;
+    }
+    case RunKind::kBorder: {
+      const EdgeTap& tap = edge_taps_[size_t(run->data + k)];
+      index = tap.top_left;
+      fx = tap.fx;
+      fy = tap.fy;
+      break;
+    }
+  }
+  return std::array<double, 2>{double(index % source_.width) + double(fx) / kOne,
+                               double(index / source_.width) + double(fy) / kOne};
+}
+
+void UndistortMap::ApplyRows(const uint8_t* src, int bytes_per_pixel, bool use_simd, int row_begin,
+                             int row_end, uint8_t* out) const {
+  const internal::RemapKernels kernels =
+      use_simd ? internal::BestKernels() : internal::ScalarKernels();
+  const internal::RemapRunFn interior = bytes_per_pixel == 1 ? kernels.mono8 : kernels.bgr8;
+  const size_t src_stride = size_t(source_.width) * size_t(bytes_per_pixel);
+  const size_t out_stride = size_t(output_.width) * size_t(bytes_per_pixel);
+  const size_t bpp = size_t(bytes_per_pixel);
+  for (int y = row_begin; y < row_end; ++y) {
+    uint8_t* row = out + size_t(y) * out_stride;
+    for (int32_t r = row_runs_[size_t(y)]; r < row_runs_[size_t(y) + 1]; ++r) {
+      const Run& run = runs_[size_t(r)];
+      const int count = run.x_end - run.x_begin;
+      uint8_t* dst = row + size_t(run.x_begin) * bpp;
+      switch (run.kind) {
+        case RunKind::kBlack:
+          std::memset(dst, 0, size_t(count) * bpp);
+          break;
+        case RunKind::kInterior:
+          interior(src + size_t(run.base) * bpp, src_stride, entries_.data() + run.data, count,
+                   dst);
+          break;
+        case RunKind::kBorder:
+          for (int i = 0; i < count; ++i) {
+            const EdgeTap& tap = edge_taps_[size_t(run.data + i)];
+            const uint8_t* top = src + size_t(tap.top_left) * bpp;
+            const uint8_t* bottom = top + (tap.down ? src_stride : 0);
+            const size_t right = tap.right ? bpp : 0;
+            for (size_t c = 0; c < bpp; ++c) {
+              const int h0 = top[c] * kOne + (top[c + right] - top[c]) * tap.fx;
+              const int h1 = bottom[c] * kOne + (bottom[c + right] - bottom[c]) * tap.fx;
+              dst[c] = uint8_t((h0 * kOne + (h1 - h0) * tap.fy + kOne * kOne / 2) >>
+                               (2 * internal::kFractionBits));
+            }
+            dst += bpp;
+          }
+          break;
+      }
+    }
+  }
+}
+
+absl::StatusOr<drivers::Frame> UndistortMap::Apply(const drivers::Frame& in,
+                                                   const UndistortApplyOptions& options) const {
+  if (in.format != drivers::PixelFormat::kMono8 && in.format != drivers::PixelFormat::kBgr8) {
+    return absl::InvalidArgumentError(fmt::format("can undistort mono8 or bgr8 frames, got {}",
+                                                  drivers::PixelFormatName(in.format)));
+  }
+  if (in.width != source_.width || in.height != source_.height) {
+    return absl::InvalidArgumentError(fmt::format("the map is for {}x{} frames, got {}x{}",
+                                                  source_.width, source_.height, in.width,
+                                                  in.height));
+  }
+  const int bytes_per_pixel = drivers::BytesPerPixel(in.format);
+  const size_t packed_stride = size_t(in.width) * size_t(bytes_per_pixel);
+  if (in.data == nullptr || size_t(in.stride) < packed_stride ||
+      in.size_bytes < size_t(in.stride) * size_t(in.height)) {
+    return absl::InvalidArgumentError(
+        fmt::format("a {}x{} {} frame with stride {} needs {} bytes, got {}", in.width, in.height,
+                    drivers::PixelFormatName(in.format), in.stride,
+                    size_t(in.stride) * size_t(in.height), in.data == nullptr ? 0 : in.size_bytes));
+  }
+  if (options.threads < 1 || options.threads > kMaxThreads) {
+    return absl::InvalidArgumentError(
+        fmt::format("threads must be 1 to {}, got {}", kMaxThreads, options.threads));
+  }
+
+  const uint8_t* src = in.data.get();
+  std::vector<uint8_t> packed;
+  if (size_t(in.stride) != packed_stride) {
+    packed.resize(packed_stride * size_t(in.height));
+    for (int y = 0; y < in.height; ++y) {
+      std::memcpy(packed.data() + size_t(y) * packed_stride, in.Row(y), packed_stride);
+    }
+    src = packed.data();
+  }
+
+  const size_t out_stride = size_t(output_.width) * size_t(bytes_per_pixel);
+  const size_t out_bytes = out_stride * size_t(output_.height);
+  std::shared_ptr<uint8_t> buffer =
+      options.pool != nullptr
+          ? options.pool->Acquire(out_bytes)
+          : std::shared_ptr<uint8_t>(new uint8_t[out_bytes], std::default_delete<uint8_t[]>());
+  uint8_t* out = buffer.get();
+
+  if (options.threads <= 1 || helpers_ == nullptr) {
+    ApplyRows(src, bytes_per_pixel, options.use_simd, 0, output_.height, out);
+  } else {
+    // Bands of rows of equal work (the black bands of a wide view cost
+    // little), a few per thread so that a late thread costs no time.
+    const int chunks = std::min(output_.height, kChunksPerThread * options.threads);
+    std::vector<int> bounds(size_t(chunks) + 1, output_.height);
+    bounds[0] = 0;
+    for (int c = 1; c < chunks; ++c) {
+      const int64_t share = row_cost_.back() * c / chunks;
+      const int row =
+          int(std::lower_bound(row_cost_.begin(), row_cost_.end(), share) - row_cost_.begin());
+      bounds[size_t(c)] = std::clamp(row, bounds[size_t(c) - 1], output_.height);
+    }
+    const std::function<void(int)> chunk = [&](int c) {
+      ApplyRows(src, bytes_per_pixel, options.use_simd, bounds[size_t(c)], bounds[size_t(c) + 1],
+                out);
+    };
+    helpers_->Run(options.threads - 1, chunks, chunk);
+  }
+
+  drivers::Frame frame;
+  frame.width = output_.width;
+  frame.height = output_.height;
+  frame.stride = int(out_stride);
+  frame.format = in.format;
+  frame.size_bytes = out_bytes;
+  frame.data = std::move(buffer);
+  frame.sequence = in.sequence;
+  frame.device_timestamp_ns = in.device_timestamp_ns;
+  frame.host_timestamp_ns = in.host_timestamp_ns;
+  return frame;
+}
+
+}  // namespace iris::calib
