@@ -121,8 +121,13 @@ size_t Grabber::SubscriberCount() const {
 }
 
 GrabberStats Grabber::Stats() const {
+  // Read before taking stats_mutex_: a source may take its time to answer.
+  std::shared_ptr<FrameSource> source = CurrentSource();
+  std::map<std::string, uint64_t> source_stats;
+  if (source != nullptr) source_stats = source->Statistics();
   std::lock_guard lock(stats_mutex_);
   GrabberStats stats = stats_;
+  stats.source = std::move(source_stats);
   // Frames of the last second; none lately reads as 0 fps.
   const int64_t now = MonotonicNowNs();
   const auto first =

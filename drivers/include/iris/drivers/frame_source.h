@@ -1,6 +1,8 @@
 // One camera, whatever its backend.
 #pragma once
 
+#include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -87,6 +89,11 @@ class FrameSource {
   // OutOfRange when `value` is outside the control's range, NotFound for a
   // control the camera lacks.
   virtual absl::Status SetControl(std::string_view name, double value) = 0;
+
+  // Counters of the transport since Open (completed and failed buffers,
+  // underruns, resent and missing packets...), named by the backend; empty
+  // when it keeps none. Callable from any thread, like the controls.
+  virtual std::map<std::string, uint64_t> Statistics() const { return {}; }
 };
 
 // Shared error for an unsupported control: lists what the camera has.

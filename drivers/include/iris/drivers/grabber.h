@@ -9,8 +9,10 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -69,6 +71,9 @@ struct GrabberStats {
   uint64_t reconnects = 0;
   double fps = 0;  // over the last second or so
   bool connected = false;
+  // The source's own counters (FrameSource::Statistics); empty while
+  // reconnecting.
+  std::map<std::string, uint64_t> source;
 };
 
 // Opens the source again after it was lost; used for reconnects.

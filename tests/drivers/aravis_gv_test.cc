@@ -1,0 +1,215 @@
+// The aravis: backend over the real GigE Vision protocol (GVCP control, GVSP
+// stream) on 127.0.0.1, against Aravis's GigE Vision fake camera running in
+// this process. One fake per address: CTest runs these one at a time.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
+#include "aravis_testing.h"
+#include "iris/drivers/aravis/aravis_backend.h"
+#include "iris/drivers/aravis/fake_gv_camera.h"
+#include "iris/drivers/frame_source.h"
+#include "iris/drivers/grabber.h"
+
+namespace iris::drivers::aravis {
+namespace {
+
+// A byte pattern that differs between frames almost everywhere, so that a
+// packet of another frame (or a hole) shows.
+uint8_t PatternByte(uint64_t frame_id, size_t index) {
+  const uint32_t mixed = uint32_t(index) * 2654435761u ^ uint32_t(frame_id) * 40503u;
+  return uint8_t(mixed >> 13);
+}
+
+void FillPattern(const FakeFrameRequest& request) {
+  for (size_t i = 0; i < request.pixels.size(); ++i) {
+    request.pixels[i] = PatternByte(request.frame_id, i);
+  }
+}
+
+uint64_t FrameIdOf(uint64_t sequence) { return (sequence - 1) % 65535 + 1; }
+
+// Every byte as the fake wrote it for this frame's id.
+bool HasPattern(const Frame& frame) {
+  const uint64_t id = FrameIdOf(frame.sequence);
+  const size_t row_bytes = size_t(PackedStride(frame.format, frame.width));
+  for (int y = 0; y < frame.height; ++y) {
+    const uint8_t* row = frame.Row(y);
+    for (size_t x = 0; x < row_bytes; ++x) {
+      if (row[x] != PatternByte(id, size_t(y) * row_bytes + x)) return false;
+    }
+  }
+  return true;
+}
+
+class AravisGv : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<std::unique_ptr<FakeGvCamera>> fake = FakeGvCamera::Create();
+    ASSERT_TRUE(fake.ok()) << fake.status();
+    fake_ = *std::move(fake);
+    fake_->SetImageSource(FillPattern);
+  }
+
+  std::unique_ptr<FrameSource> Open(const std::string& query = "") {
+    absl::StatusOr<std::unique_ptr<FrameSource>> source =
+        testing::OpenWithRetry(fake_->Uri() + query);
+    EXPECT_TRUE(source.ok()) << source.status();
+    return source.ok() ? *std::move(source) : nullptr;
+  }
+
+  std::unique_ptr<FakeGvCamera> fake_;
+};
+
+TEST_F(AravisGv, OpensByAddressWithTheFakesIdentity) {
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  EXPECT_EQ(source->Info().uri, "aravis:127.0.0.1");
+  EXPECT_EQ(source->Info().backend, "aravis");
+  EXPECT_EQ(source->Info().model, "Aravis Fake");
+  EXPECT_EQ(source->Info().serial, "GV01");
+}
+
+TEST_F(AravisGv, StreamsCompleteFramesInOrderOverLoopback) {
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  ASSERT_TRUE(source->Start({.format = PixelFormat::kMono8, .fps = 100}).ok());
+  uint64_t first = 0, last = 0;
+  constexpr int kFrames = 100;
+  for (int i = 0; i < kFrames; ++i) {
+    absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(2));
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_EQ(frame->width, 512);
+    ASSERT_EQ(frame->stride, 512);
+    ASSERT_TRUE(HasPattern(*frame)) << "frame " << frame->sequence;
+    EXPECT_LT(MonotonicNowNs() - frame->host_timestamp_ns, 500'000'000);
+    if (i == 0) first = frame->sequence;
+    EXPECT_GT(frame->sequence, last);
+    last = frame->sequence;
+  }
+  // Loopback loses nothing at this rate unless the machine is starved.
+  EXPECT_LE(last - first + 1 - kFrames, uint64_t(kFrames / 10));
+  std::map<std::string, uint64_t> stats = source->Statistics();
+  EXPECT_GE(stats.at("completed_buffers"), uint64_t(kFrames));
+  EXPECT_EQ(stats.at("frames_delivered"), uint64_t(kFrames));
+  EXPECT_GT(stats.at("n_received_packets"), 0u);
+}
+
+TEST_F(AravisGv, MeasuresLoopbackThroughputAtTheFakesFullRate) {
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  ASSERT_TRUE(source->Start({.format = PixelFormat::kMono8, .fps = 1000}).ok());
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE(source->Grab(absl::Seconds(2)).ok());  // warm up
+  const int64_t start_ns = MonotonicNowNs();
+  uint64_t first = 0, last = 0;
+  int frames = 0;
+  while (MonotonicNowNs() - start_ns < 1'000'000'000) {
+    absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(2));
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_TRUE(HasPattern(*frame)) << "frame " << frame->sequence;
+    if (frames == 0) first = frame->sequence;
+    last = frame->sequence;
+    ++frames;
+  }
+  const double fps = frames / ((MonotonicNowNs() - start_ns) / 1e9);
+  // The fake sends from one thread, which is the limit on loopback.
+  std::printf("GigE Vision loopback: %.0f frames/s of 512x512 mono8 (%.0f MB/s), %llu missed\n",
+              fps, fps * 512 * 512 / 1e6,
+              static_cast<unsigned long long>(last - first + 1 - uint64_t(frames)));
+  RecordProperty("loopback_fps", std::to_string(fps));
+  EXPECT_GT(fps, 30);
+}
+
+TEST_F(AravisGv, WithPacketLossEveryDeliveredFrameIsCorrectAndTheRestAreCounted) {
+  // ~190 packets per 512x512 frame: 0.2% loss spoils about a third of them.
+  // Aravis asks for resends the fake never sends, holds the incomplete frames
+  // until they time out, and meanwhile runs short of buffers (underruns): all
+  // of it shows as sequence gaps, none as a bad frame.
+  fake_->SetLostPacketRatio(0.002);
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  absl::StatusOr<std::unique_ptr<Grabber>> grabber =
+      Grabber::Start(std::move(source), {.stream = {.fps = 100}});
+  ASSERT_TRUE(grabber.ok()) << grabber.status();
+  std::shared_ptr<FrameQueue> queue =
+      (*grabber)->Subscribe({.policy = QueuePolicy::kDropOldest, .capacity = 4});
+  int delivered = 0;
+  while (delivered < 80) {
+    absl::StatusOr<Frame> frame = queue->Next(absl::Seconds(5));
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_TRUE(HasPattern(*frame)) << "corrupt frame " << frame->sequence << " handed on";
+    ++delivered;
+  }
+  const GrabberStats stats = (*grabber)->Stats();
+  const std::map<std::string, uint64_t>& source_stats = stats.source;
+  std::printf(
+      "0.2%% GVSP loss: %llu frames grabbed, %llu missed (sequence gaps); %llu buffers rejected, "
+      "%llu underruns, %llu missing packets, %llu resend requests (the fake never resends)\n",
+      static_cast<unsigned long long>(stats.frames_grabbed),
+      static_cast<unsigned long long>(stats.frames_missed),
+      static_cast<unsigned long long>(source_stats.at("buffers_rejected")),
+      static_cast<unsigned long long>(source_stats.at("underruns")),
+      static_cast<unsigned long long>(source_stats.at("missing_packets")),
+      static_cast<unsigned long long>(source_stats.at("n_resend_requests")));
+  EXPECT_GT(source_stats.at("buffers_rejected"), 0u);
+  EXPECT_GT(source_stats.at("failures"), 0u);
+  EXPECT_GT(source_stats.at("missing_packets"), 0u);
+  EXPECT_GT(source_stats.at("n_resend_requests"), 0u);  // resend is on
+  EXPECT_GT(stats.frames_missed, 0u);
+}
+
+TEST_F(AravisGv, SoftwareTriggerReleasesOneFrameAtATime) {
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  ASSERT_TRUE(source->SetControl(controls::kTriggerMode, 1).ok());
+  ASSERT_TRUE(source->Start({.fps = 100}).ok());
+  EXPECT_EQ(source->Grab(absl::Milliseconds(300)).status().code(),
+            absl::StatusCode::kDeadlineExceeded);
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(source->SetControl(controls::kTriggerSoftware, 1).ok());
+    absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(2));
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    EXPECT_TRUE(HasPattern(*frame));
+    EXPECT_EQ(source->Grab(absl::Milliseconds(150)).status().code(),
+              absl::StatusCode::kDeadlineExceeded);
+  }
+  ASSERT_TRUE(source->SetControl(controls::kTriggerMode, 0).ok());
+  EXPECT_TRUE(source->Grab(absl::Seconds(2)).ok());
+}
+
+TEST_F(AravisGv, ControlsReachTheCameraOverGvcp) {
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  ASSERT_TRUE(source->SetControl(controls::kExposureUs, 2500).ok());
+  EXPECT_EQ(*source->GetControl(controls::kExposureUs), 2500);
+  std::vector<double> exposures;
+  fake_->SetImageSource(
+      [&exposures](const FakeFrameRequest& request) { exposures.push_back(request.exposure_us); });
+  ASSERT_TRUE(source->Start({.width = 256, .height = 128, .fps = 100}).ok());
+  absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(2));
+  ASSERT_TRUE(frame.ok()) << frame.status();
+  EXPECT_EQ(frame->width, 256);
+  EXPECT_EQ(frame->height, 128);
+  source->Stop();
+  fake_->SetImageSource(FillPattern);  // the fake's thread is done with `exposures`
+  ASSERT_FALSE(exposures.empty());
+  EXPECT_EQ(exposures.back(), 2500);
+}
+
+TEST_F(AravisGv, SecondOpenOfAControlledCameraIsUnavailableAsInUse) {
+  std::unique_ptr<FrameSource> first = Open();
+  ASSERT_NE(first, nullptr);
+  absl::StatusOr<std::unique_ptr<FrameSource>> second = OpenAravisCamera(fake_->Uri());
+  ASSERT_EQ(second.status().code(), absl::StatusCode::kUnavailable) << second.status();
+  EXPECT_NE(second.status().message().find("in use"), std::string::npos) << second.status();
+}
+
+}  // namespace
+}  // namespace iris::drivers::aravis
