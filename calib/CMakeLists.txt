@@ -6,6 +6,17 @@ iris_add_library(NAME iris_calib ALIAS iris::calib
   PUBLIC_DEPS iris::geometry Eigen3::Eigen absl::status absl::statusor
   PRIVATE_DEPS Ceres::ceres fmt::fmt iris::opencv)
 
+# Quality checks and exports (calib/quality/, calib/export/).
+target_sources(iris_calib PRIVATE
+  quality/quality.cc quality/region.cc quality/model_choice.cc
+  export/record.cc export/opencv_yaml.cc export/ros_yaml.cc export/json.cc export/atomic_file.cc)
+target_link_libraries(iris_calib PRIVATE nlohmann_json::nlohmann_json)
+
 # Undistortion by precomputed fixed-point maps (calib/undistort/).
 target_sources(iris_calib PRIVATE undistort/undistort.cc undistort/remap_kernels.cc)
 target_link_libraries(iris_calib PUBLIC iris::drivers)
+
+# Target detection beyond the checkerboard core: blur measure, AprilTag grids.
+target_sources(iris_calib PRIVATE
+  detect/sharpness.cc detect/apriltag.cc detect/aprilgrid.cc)
+target_link_libraries(iris_calib PRIVATE PkgConfig::APRILTAG)

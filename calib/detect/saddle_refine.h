@@ -1,28 +1,61 @@
-// Sub-pixel refinement of checkerboard corners by fitting the saddle point
-// of the intensity surface (private to calib).
+// Sub-pixel refinement of X-junctions (checkerboard corners, and aprilgrid
+// tag corners where Kalibr's black squares touch them), private to calib.
 //
-// An X-junction is point-symmetric about its centre, blurred or not, so the
-// saddle of a quadratic fitted over a window centred on the junction lies
-// on it; iterating the fit with the window re-centred converges there. It
-// beats cv::cornerSubPix's gradient-orthogonality estimate on blurred,
-// noisy corners.
+// An X-junction is point-symmetric about its centre c: I(c + v) = I(c - v)
+// for every offset v inside the junction's pure region, however it is
+// blurred (a symmetric blur keeps the symmetry), foreshortened (a projective
+// map keeps straight lines through c) or lit (to first order). The
+// refinement finds the c that minimises
+//   sum_v w(|v|) (I(c + v) - I(c - v))^2
+// by Gauss-Newton over a disc of radius `half_window_px`, on a presmoothed
+// patch. It beats cv::cornerSubPix (gradient orthogonality, biased by blur
+// and distortion) and a least-squares quadratic saddle (which models the
+// intensity only to second order): 0.017 px RMS against 0.066 (cornerSubPix,
+// 5x5) and 0.026 (quadratic) on the simulator's radtan5 views at blur 0.7 px,
+// noise 2; on OpenCV's 13 real sample views it lowers the calibration's
+// reprojection RMS from 0.196 to 0.160 px (tests/calib/
+// checkerboard_detect_test.cc). ~28 us per corner with a 16 px window.
+//
+// Coordinates are OpenCV's: pixel (0,0) is the centre of the top-left pixel.
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <optional>
 #include <vector>
 
 namespace iris::calib {
 
 struct SaddleRefineOptions {
-  double half_window_px = 5;     // fit over a (2h+1)^2 window
-  double presmooth_sigma = 1.2;  // Gaussian on the patch before fitting
-  int iterations = 4;
-  double max_shift_px = 2;  // a corner that moves further is left alone
+  double presmooth_sigma = 1.0;  // Gaussian on the patch before fitting, px
+  int max_iterations = 10;
+  double max_shift_px = 2;  // a corner that moves further from its start fails
+  // Normalised correlation of the window with its point reflection about the
+  // result: ~1 at an X-junction, -1/3 at an L-corner (one dark quadrant),
+  // -1 on a straight edge. Below this the corner fails.
+  double min_symmetry = 0.6;
+  // Standard deviation of the window's grey levels (a black/white junction of
+  // contrast C has C / 2); below this the corner fails.
+  double min_contrast = 5;
 };
 
-// Refines `corners` in place (OpenCV pixel convention). Returns, per
-// corner, whether the fit was accepted.
+struct SaddleFit {
+  cv::Point2d pixel;
+  double symmetry = 0;  // as SaddleRefineOptions::min_symmetry
+};
+
+// Refines one junction starting at `start`, fitting over a disc of
+// `half_window_px` (keep it inside the junction's pure region: no other edge
+// within it). nullopt when the window leaves the image, the fit diverges or
+// moves more than max_shift_px, or the window is not a symmetric junction.
+std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2d& start,
+                                           double half_window_px,
+                                           const SaddleRefineOptions& options = {});
+
+// Refines `corners` in place, corner k over a disc of half_windows_px[k]
+// (same size as corners). Returns, per corner, whether the fit was accepted;
+// a corner that failed keeps its value.
 std::vector<bool> RefineSaddlePoints(const cv::Mat& grey, std::vector<cv::Point2f>* corners,
+                                     const std::vector<double>& half_windows_px,
                                      const SaddleRefineOptions& options = {});
 
 }  // namespace iris::calib

@@ -3,4 +3,11 @@ iris_add_test(NAME zhang_test SRCS zhang_test.cc synthetic_views.cc DEPS iris::c
 iris_add_test(NAME projection_matrix_test SRCS projection_matrix_test.cc DEPS iris::calib)
 iris_add_test(NAME calibrate_test SRCS calibrate_test.cc synthetic_views.cc
   DEPS iris::calib iris::opencv)
+iris_add_test(NAME quality_test SRCS quality_test.cc synthetic_views.cc DEPS iris::calib)
+iris_add_test(NAME export_test SRCS export_test.cc
+  DEPS iris::calib iris::opencv yaml-cpp nlohmann_json::nlohmann_json)
 iris_add_test(NAME undistort_test SRCS undistort_test.cc DEPS iris::calib iris::opencv)
+iris_add_test(NAME checkerboard_detect_test SRCS checkerboard_detect_test.cc detect_test_support.cc
+  DEPS iris::calib iris::sim iris::opencv fmt::fmt)
+iris_add_test(NAME aprilgrid_detect_test SRCS aprilgrid_detect_test.cc detect_test_support.cc
+  DEPS iris::calib iris::sim iris::opencv PkgConfig::APRILTAG fmt::fmt)

@@ -1,0 +1,424 @@
+// AprilTag grids against the simulator's exact corners, and the AprilTag
+// library's own detection test through DetectAprilTags.
+#include <apriltag/apriltag.h>
+#include <apriltag/tag36h11.h>
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "detect_test_support.h"
+#include "iris/calib/detect.h"
+
+namespace iris::calib {
+namespace {
+
+using testing::Grey;
+using testing::RendererOrDie;
+using testing::RmsAccumulator;
+using testing::SceneOrDie;
+using testing::Stopwatch;
+using testing::ToMat;
+using testing::TruthById;
+
+// The built-in board: 6x6 tags of 0.04 m, spacing 0.3, 2-bit border, black
+// squares at the gap crossings: Kalibr's print.
+constexpr char kKalibrScene[] = "sim:aprilgrid?blur=0.7&noise=2&seed=3";
+constexpr int kFrames = 4;
+constexpr double kSameCornerPx = 0.5;
+// Tags this far inside the image must be found; nearer its edge the white
+// gap the library needs around a tag may be cut.
+constexpr double kInsideMarginPx = 20;
+
+const geometry::AprilGridSpec& Grid(const sim::SimScene& scene) {
+  return std::get<geometry::AprilGridSpec>(scene.target.board);
+}
+
+struct TagStats {
+  RmsAccumulator rms;
+  int tags_in_view = 0;  // wholly inside, by kInsideMarginPx
+  int tags_found = 0;    // of those
+};
+
+// Every corner of `detection` at its id's truth (errors into `stats`), and
+// every tag wholly in view found, of the first `num_tags` (all by default).
+void ExpectMatchesTruth(const sim::SimScene& scene, const sim::FrameTruth& truth,
+                        const TargetDetection& detection, TagStats* stats, int num_tags = -1) {
+  const auto truth_by_id = TruthById(truth);
+  std::set<int> detected_tags;
+  for (const CornerObservation& corner : detection.corners) {
+    detected_tags.insert(corner.corner_id / 4);
+    const auto it = truth_by_id.find(corner.corner_id);
+    ASSERT_NE(it, truth_by_id.end())
+        << "corner id " << corner.corner_id << " reported but not in view";
+    const double dx = corner.pixel.x() - it->second[0], dy = corner.pixel.y() - it->second[1];
+    EXPECT_LT(std::hypot(dx, dy), kSameCornerPx)
+        << "corner id " << corner.corner_id << " of frame " << truth.sequence;
+    stats->rms.Add(dx, dy);
+  }
+  const int w = scene.camera.width, h = scene.camera.height;
+  if (num_tags < 0) num_tags = Grid(scene).tag_cols * Grid(scene).tag_rows;
+  for (int tag = 0; tag < num_tags; ++tag) {
+    bool inside = true;
+    for (int k = 0; k < 4 && inside; ++k) {
+      const auto it = truth_by_id.find(4 * tag + k);
+      inside = it != truth_by_id.end() && it->second[0] > kInsideMarginPx &&
+               it->second[1] > kInsideMarginPx && it->second[0] < w - kInsideMarginPx &&
+               it->second[1] < h - kInsideMarginPx;
+    }
+    if (!inside) continue;
+    ++stats->tags_in_view;
+    const bool found = detected_tags.count(tag) > 0;
+    stats->tags_found += found;
+    EXPECT_TRUE(found) << "tag " << tag << " of frame " << truth.sequence << " missed";
+  }
+}
+
+// Fraction of the tags wholly in view that the library finds on its own.
+double LibraryFoundFraction(const sim::SimScene& scene, const std::vector<cv::Mat>& images,
+                            const AprilTagOptions& options) {
+  int in_view = 0, found = 0;
+  for (size_t sequence = 0; sequence < images.size(); ++sequence) {
+    const auto truth = TruthById(sim::TruthForFrame(scene, sequence));
+    const auto tags = DetectAprilTags(Grey(images[sequence]), options);
+    EXPECT_TRUE(tags.ok()) << tags.status();
+    if (!tags.ok()) return 0;
+    std::set<int> ids;
+    for (const AprilTagDetection& tag : *tags) ids.insert(tag.id);
+    for (int tag = 0; tag < Grid(scene).tag_cols * Grid(scene).tag_rows; ++tag) {
+      if (truth.count(4 * tag) + truth.count(4 * tag + 1) + truth.count(4 * tag + 2) +
+              truth.count(4 * tag + 3) <
+          4) {
+        continue;
+      }
+      ++in_view;
+      found += ids.count(tag) > 0;
+    }
+  }
+  return in_view == 0 ? 0 : double(found) / in_view;
+}
+
+void ExpectEveryTagFoundAccurately(const sim::SimScene& scene, const char* label) {
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  std::vector<cv::Mat> images;
+  for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
+    images.push_back(ToMat(renderer->Render(sequence, {})));
+  }
+  // The first call builds the library's decoding tables (~0.1 s): not timed.
+  ASSERT_TRUE(DetectTarget(scene.target, Grey(images[0])).ok());
+  TagStats stats;
+  Stopwatch time;
+  for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
+    time.Start();
+    const auto detection = DetectTarget(scene.target, Grey(images[sequence]));
+    time.Stop();
+    ASSERT_TRUE(detection.ok()) << "frame " << sequence << ": " << detection.status();
+    EXPECT_EQ(detection->method, "apriltag+saddle");
+    EXPECT_TRUE(detection->notes.empty()) << detection->notes.front();
+    ExpectMatchesTruth(scene, sim::TruthForFrame(scene, sequence), *detection, &stats);
+  }
+  std::cout << fmt::format(
+      "{}: {} of {} tags in view found, corner RMS vs truth {:.4f} px (max {:.3f}) over {} "
+      "corners, {:.1f} ms per 1280x960 frame\n",
+      label, stats.tags_found, stats.tags_in_view, stats.rms.Rms(), stats.rms.max, stats.rms.count,
+      time.MeanMs());
+  ::testing::Test::RecordProperty(fmt::format("corner_rms_px_{}bit", Grid(scene).border_bits),
+                                  fmt::format("{:.4f}", stats.rms.Rms()));
+  EXPECT_GT(stats.tags_in_view, 0);
+  EXPECT_EQ(stats.tags_found, stats.tags_in_view);
+  EXPECT_LE(stats.rms.Rms(), 0.05);
+
+  // What the pieces contribute: the stock family, the widened one, and the
+  // crossing squares parted from the tags.
+  AprilTagOptions stock, widened, parted;
+  for (AprilTagOptions* o : {&stock, &widened, &parted}) {
+    o->quad_decimate = 2;
+    o->nthreads = 2;
+  }
+  widened.border_bits = parted.border_bits = Grid(scene).border_bits;
+  parted.separate_touching_squares = true;
+  std::cout << fmt::format(
+      "{}: tags the library finds alone: stock tag36h11 {:.0f}%, {}-bit family {:.0f}%, "
+      "{}-bit family with squares parted {:.0f}%\n",
+      label, 100 * LibraryFoundFraction(scene, images, stock), Grid(scene).border_bits,
+      100 * LibraryFoundFraction(scene, images, widened), Grid(scene).border_bits,
+      100 * LibraryFoundFraction(scene, images, parted));
+}
+
+TEST(AprilGridDetect, FindsEveryTagOfKalibrBoardsWithTwoBitBorders) {
+  const sim::SimScene scene = SceneOrDie(kKalibrScene);
+  ASSERT_EQ(Grid(scene).border_bits, 2);
+  ExpectEveryTagFoundAccurately(scene, "aprilgrid, 2-bit border");
+}
+
+TEST(AprilGridDetect, FindsEveryTagOfOneBitBorderBoards) {
+  sim::SimScene scene = SceneOrDie(kKalibrScene);
+  std::get<geometry::AprilGridSpec>(scene.target.board).border_bits = 1;
+  ExpectEveryTagFoundAccurately(scene, "aprilgrid, 1-bit border");
+}
+
+// Without the crossing squares a tag corner is an L, not an X: the corner
+// stays the library's, moved back out by the dilation's shift (which would
+// leave ~0.7 px of error if it were not undone).
+TEST(AprilGridDetect, BoardsWithoutCrossingSquaresKeepTheLibraryCorners) {
+  const sim::SimScene scene = SceneOrDie("sim:aprilgrid?corner_squares=0&blur=0.7&noise=2&seed=3");
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  TagStats stats;
+  for (uint64_t sequence = 0; sequence < 2; ++sequence) {
+    const auto detection = DetectTarget(scene.target, Grey(ToMat(renderer->Render(sequence, {}))));
+    ASSERT_TRUE(detection.ok()) << detection.status();
+    ASSERT_EQ(detection->notes.size(), 1u);
+    EXPECT_NE(detection->notes[0].find("kept the AprilTag library's estimate"), std::string::npos)
+        << detection->notes[0];
+    ExpectMatchesTruth(scene, sim::TruthForFrame(scene, sequence), *detection, &stats);
+  }
+  std::cout << fmt::format("no crossing squares: {} of {} tags, library corner RMS {:.4f} px\n",
+                           stats.tags_found, stats.tags_in_view, stats.rms.Rms());
+  EXPECT_EQ(stats.tags_found, stats.tags_in_view);
+  EXPECT_LE(stats.rms.Rms(), 0.15);
+}
+
+TEST(AprilGridDetect, PartialViewsUseTheTagsInView) {
+  const sim::SimScene scene = SceneOrDie("sim:aprilgrid?full_board=0&blur=0.7&noise=2&seed=5");
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const int n = scene.target.NumCorners();
+  TagStats stats;
+  int partial_views = 0;
+  for (uint64_t sequence = 0; sequence < 200 && partial_views < 3; ++sequence) {
+    const sim::FrameTruth truth = sim::TruthForFrame(scene, sequence);
+    const int in_view = int(truth.corners.size());
+    if (in_view < n / 3 || in_view == n) continue;
+    ++partial_views;
+    const auto detection = DetectTarget(scene.target, Grey(ToMat(renderer->Render(sequence, {}))));
+    ASSERT_TRUE(detection.ok()) << "frame " << sequence << ": " << detection.status();
+    EXPECT_LT(int(detection->corners.size()), n);
+    ExpectMatchesTruth(scene, truth, *detection, &stats);
+  }
+  ASSERT_EQ(partial_views, 3) << "the scene gave too few partial views";
+  std::cout << fmt::format("partial views: {} of {} tags wholly in view found, RMS {:.4f} px\n",
+                           stats.tags_found, stats.tags_in_view, stats.rms.Rms());
+  EXPECT_EQ(stats.tags_found, stats.tags_in_view);
+  EXPECT_LE(stats.rms.Rms(), 0.05);
+}
+
+TEST(AprilGridDetect, IgnoresTagsBeyondTheGridsIds) {
+  // The printed board has 6x6 tags; told it has 6x4, tags 24..35 are not on it.
+  sim::SimScene scene = SceneOrDie(kKalibrScene);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Mat image = ToMat(renderer->Render(0, {}));
+  geometry::TargetSpec smaller = scene.target;
+  std::get<geometry::AprilGridSpec>(smaller.board).tag_rows = 4;
+  const auto detection = DetectTarget(smaller, Grey(image));
+  ASSERT_TRUE(detection.ok()) << detection.status();
+  EXPECT_EQ(int(detection->corners.size()), 4 * 24);
+  for (const CornerObservation& corner : detection->corners) EXPECT_LT(corner.corner_id, 4 * 24);
+  ASSERT_FALSE(detection->notes.empty());
+  EXPECT_NE(detection->notes[0].find("ignored tags not on the 6x4 grid (ids >= 24): 24, 25"),
+            std::string::npos)
+      << detection->notes[0];
+  TagStats stats;
+  ExpectMatchesTruth(scene, sim::TruthForFrame(scene, 0), *detection, &stats, 24);
+  EXPECT_EQ(stats.tags_found, stats.tags_in_view);
+}
+
+TEST(AprilGridDetect, DuplicateTagIdsRejectTheView) {
+  // Two boards side by side: every tag twice. Which copy belongs with which
+  // is unknowable, so the view is rejected.
+  const sim::SimScene scene = SceneOrDie(kKalibrScene);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  cv::Mat both;
+  cv::hconcat(ToMat(renderer->Render(0, {})), ToMat(renderer->Render(1, {})), both);
+  const auto detection = DetectTarget(scene.target, Grey(both));
+  ASSERT_FALSE(detection.ok());
+  EXPECT_EQ(detection.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(detection.status().message().find("seen more than once"), std::string::npos)
+      << detection.status();
+  std::cout << "two boards: " << detection.status().message() << "\n";
+}
+
+TEST(AprilGridDetect, TooFewTagsOrNoneIsNotFoundWithAReason) {
+  const sim::SimScene scene = SceneOrDie(kKalibrScene);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Mat image = ToMat(renderer->Render(0, {}));
+  // Only tag 0 and its surroundings left in the image.
+  const auto truth = TruthById(sim::TruthForFrame(scene, 0));
+  std::vector<cv::Point2f> corners;
+  for (int k = 0; k < 4; ++k) corners.emplace_back(truth.at(k)[0], truth.at(k)[1]);
+  const cv::Rect tag = cv::boundingRect(corners);
+  const int pad = tag.width / 4;
+  const cv::Rect keep = (tag + cv::Size(2 * pad, 2 * pad) - cv::Point(pad, pad)) &
+                        cv::Rect(0, 0, image.cols, image.rows);
+  cv::Mat one_tag(image.size(), CV_8U, cv::Scalar(200));
+  image(keep).copyTo(one_tag(keep));
+  const auto few = DetectTarget(scene.target, Grey(one_tag));
+  ASSERT_FALSE(few.ok());
+  EXPECT_EQ(few.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(few.status().message().find("too few tags of the 6x6 aprilgrid (2-bit border) "
+                                        "found: 1 (0), at least 4 needed"),
+            std::string::npos)
+      << few.status();
+
+  const cv::Mat blank(960, 1280, CV_8U, cv::Scalar(128));
+  const auto none = DetectTarget(scene.target, Grey(blank));
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(none.status().message().find("found: 0 (none)"), std::string::npos) << none.status();
+}
+
+// The AprilTag library's test (AprilRobotics/apriltag test/test_detection.c):
+// three photos of loose stock tags, the ids and corners it expects, found
+// with quad_decimate 1 and refine_edges off.
+struct ExpectedTag {
+  int id;
+  std::array<std::array<double, 2>, 4> corners;  // the library's convention
+};
+
+std::vector<ExpectedTag> ReadExpected(const std::string& path) {
+  std::ifstream in(path);
+  EXPECT_TRUE(in.good()) << "cannot read " << path;
+  std::vector<ExpectedTag> tags;
+  std::string line;
+  while (std::getline(in, line)) {
+    ExpectedTag tag{};
+    auto& p = tag.corners;
+    if (std::sscanf(line.c_str(), "%d, (%lf %lf), (%lf %lf), (%lf %lf), (%lf %lf)", &tag.id,
+                    &p[0][0], &p[0][1], &p[1][0], &p[1][1], &p[2][0], &p[2][1], &p[3][0],
+                    &p[3][1]) == 9) {
+      tags.push_back(tag);
+    }
+  }
+  return tags;
+}
+
+// The library called directly, as its test does: det->p, its convention.
+std::vector<ExpectedTag> LibraryDirect(const cv::Mat& image) {
+  apriltag_family_t* family = tag36h11_create();
+  apriltag_detector_t* detector = apriltag_detector_create();
+  apriltag_detector_add_family(detector, family);
+  detector->quad_decimate = 1;
+  detector->refine_edges = false;
+  image_u8_t im{.width = image.cols,
+                .height = image.rows,
+                .stride = int(image.step),
+                .buf = const_cast<uint8_t*>(image.ptr<uint8_t>())};
+  zarray_t* detections = apriltag_detector_detect(detector, &im);
+  std::vector<ExpectedTag> tags;
+  for (int i = 0; i < zarray_size(detections); ++i) {
+    apriltag_detection_t* det;
+    zarray_get(detections, i, &det);
+    ExpectedTag& tag = tags.emplace_back();
+    tag.id = det->id;
+    for (int k = 0; k < 4; ++k) tag.corners[size_t(k)] = {det->p[k][0], det->p[k][1]};
+  }
+  apriltag_detections_destroy(detections);
+  apriltag_detector_destroy(detector);
+  tag36h11_destroy(family);
+  return tags;
+}
+
+// Largest coordinate difference between two tags' corners, px.
+double MaxDifference(const ExpectedTag& a, const ExpectedTag& b) {
+  double worst = 0;
+  for (size_t k = 0; k < 4; ++k)
+    for (size_t c = 0; c < 2; ++c)
+      worst = std::max(worst, std::abs(a.corners[k][c] - b.corners[k][c]));
+  return worst;
+}
+
+// Pairs each expected tag with the closest unused found tag of its id (the
+// photos show tag 0 many times); returns the worst difference, or +inf when
+// an expected tag has no partner.
+double WorstPairing(const std::vector<ExpectedTag>& expected,
+                    const std::vector<ExpectedTag>& found) {
+  std::vector<bool> used(found.size(), false);
+  double worst = 0;
+  for (const ExpectedTag& e : expected) {
+    double best = INFINITY;
+    size_t best_index = 0;
+    for (size_t i = 0; i < found.size(); ++i) {
+      if (used[i] || found[i].id != e.id) continue;
+      const double d = MaxDifference(e, found[i]);
+      if (d < best) {
+        best = d;
+        best_index = i;
+      }
+    }
+    if (best == INFINITY) return INFINITY;
+    used[best_index] = true;
+    worst = std::max(worst, best);
+  }
+  return worst;
+}
+
+TEST(AprilTags, LibraryTestPhotosGiveUpstreamsIdsAndCorners) {
+  double worst_vs_upstream = 0;
+  for (const char* name :
+       {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+    SCOPED_TRACE(name);
+    const std::string base = fmt::format("../shared/data/apriltag-test/{}", name);
+    const cv::Mat image = cv::imread(base + ".jpg", cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(image.empty()) << "cannot read " << base << ".jpg";
+    const std::vector<ExpectedTag> expected = ReadExpected(base + ".txt");
+    ASSERT_FALSE(expected.empty());
+
+    // Upstream's settings; the rest are the library's defaults, as are ours.
+    AprilTagOptions options;
+    options.quad_decimate = 1;
+    options.refine_edges = false;
+    const auto tags = DetectAprilTags(Grey(image), options);
+    ASSERT_TRUE(tags.ok()) << tags.status();
+    // DetectAprilTags reports Iris's convention (pixel centres at integers);
+    // the library's (and so the expected file's) centres are at +0.5. Convert
+    // ours back to compare.
+    std::vector<ExpectedTag> ours;
+    for (const AprilTagDetection& tag : *tags) {
+      ExpectedTag& converted = ours.emplace_back();
+      converted.id = tag.id;
+      for (size_t k = 0; k < 4; ++k) {
+        converted.corners[k] = {tag.corners[k].x() + 0.5, tag.corners[k].y() + 0.5};
+      }
+    }
+    // Exactly the expected ids, as many times.
+    std::multiset<int> expected_ids, our_ids;
+    for (const ExpectedTag& e : expected) expected_ids.insert(e.id);
+    for (const ExpectedTag& o : ours) our_ids.insert(o.id);
+    EXPECT_EQ(our_ids, expected_ids);
+
+    // Our path adds nothing to the library: the same corners as calling it
+    // directly on the same pixels.
+    EXPECT_LT(WorstPairing(LibraryDirect(image), ours), 1e-9);
+
+    // Against upstream's expected corners. They were recorded with AprilTag
+    // >= 3.4 (updated with AprilRobotics/apriltag#346, 2024-09); the
+    // installed 3.3.0, called exactly as upstream's test calls it (and on
+    // upstream's own JPEG decoder's pixels), differs on 2 of the 47 tags by
+    // 0.106 and 0.140 px, so 0.1 px cannot hold for every corner here.
+    const double worst = WorstPairing(expected, ours);
+    std::cout << fmt::format(
+        "{}: {} tags (expected {}), worst corner difference from upstream "
+        "{:.4f} px\n",
+        name, ours.size(), expected.size(), worst);
+    worst_vs_upstream = std::max(worst_vs_upstream, worst);
+    EXPECT_LT(worst, 0.15);
+  }
+  RecordProperty("apriltag_test_max_px", fmt::format("{:.4f}", worst_vs_upstream));
+}
+
+}  // namespace
+}  // namespace iris::calib

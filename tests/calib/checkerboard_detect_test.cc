@@ -1,0 +1,244 @@
+// Checkerboard detection against the simulator's exact corners, and on
+// OpenCV's real sample views.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <opencv2/imgcodecs.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "detect_test_support.h"
+#include "iris/calib/detect.h"
+
+namespace iris::calib {
+namespace {
+
+using testing::Grey;
+using testing::RendererOrDie;
+using testing::RmsAccumulator;
+using testing::SceneOrDie;
+using testing::Stopwatch;
+using testing::ToMat;
+using testing::TruthById;
+
+// The lens: strong barrel distortion, blur 0.7 px, read noise 2.
+constexpr char kRadTan5Scene[] =
+    "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=11";
+constexpr int kFrames = 6;
+constexpr double kSameCornerPx = 0.5;  // a detected corner this near the truth has its id
+
+// Every corner of `detection` where the truth puts its id; errors into `rms`.
+void ExpectIdsMatchTruth(const TargetDetection& detection, const sim::FrameTruth& truth,
+                         int expected_corners, RmsAccumulator* rms) {
+  const auto truth_by_id = TruthById(truth);
+  ASSERT_EQ(int(detection.corners.size()), expected_corners);
+  std::set<int> ids;
+  for (const CornerObservation& corner : detection.corners) {
+    EXPECT_TRUE(ids.insert(corner.corner_id).second) << "id " << corner.corner_id << " twice";
+    const auto it = truth_by_id.find(corner.corner_id);
+    ASSERT_NE(it, truth_by_id.end()) << "id " << corner.corner_id << " not in view";
+    const double dx = corner.pixel.x() - it->second[0], dy = corner.pixel.y() - it->second[1];
+    EXPECT_LT(std::hypot(dx, dy), kSameCornerPx)
+        << "corner id " << corner.corner_id << " of frame " << truth.sequence << " is at ("
+        << corner.pixel.x() << ", " << corner.pixel.y() << "), its truth at (" << it->second[0]
+        << ", " << it->second[1] << "): a wrong id or a bad corner";
+    rms->Add(dx, dy);
+  }
+}
+
+TEST(CheckerboardDetect, FindsSimulatedCornersUnderTheirIdsAndSaddleBeatsCornerSubPix) {
+  const sim::SimScene scene = SceneOrDie(kRadTan5Scene);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const int n = scene.target.NumCorners();
+  DetectOptions subpix_only;
+  subpix_only.saddle_refinement = false;
+  RmsAccumulator saddle_rms, subpix_rms;
+  Stopwatch saddle_time, subpix_time;
+  for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
+    const cv::Mat image = ToMat(renderer->Render(sequence, {}));
+    const sim::FrameTruth truth = sim::TruthForFrame(scene, sequence);
+    ASSERT_EQ(int(truth.corners.size()), n) << "full_board views show every corner";
+
+    saddle_time.Start();
+    const auto saddle = DetectTarget(scene.target, Grey(image));
+    saddle_time.Stop();
+    subpix_time.Start();
+    const auto subpix = DetectTarget(scene.target, Grey(image), subpix_only);
+    subpix_time.Stop();
+    ASSERT_TRUE(saddle.ok()) << "frame " << sequence << ": " << saddle.status();
+    ASSERT_TRUE(subpix.ok()) << "frame " << sequence << ": " << subpix.status();
+    EXPECT_EQ(saddle->method, "classic+saddle");
+    EXPECT_EQ(subpix->method, "classic");
+    EXPECT_TRUE(saddle->notes.empty()) << saddle->notes.front();
+    EXPECT_GT(saddle->edge_blur_px, 0.5);
+    EXPECT_LT(saddle->edge_blur_px, 1.2) << "blur 0.7 px reads ~0.85 with the pixel footprint";
+    ExpectIdsMatchTruth(*saddle, truth, n, &saddle_rms);
+    ExpectIdsMatchTruth(*subpix, truth, n, &subpix_rms);
+    if (HasFatalFailure()) return;
+  }
+  std::cout << fmt::format(
+      "{} frames, {} corners, 1280x960 radtan5, blur 0.7 noise 2: corner RMS vs truth: classic + "
+      "cornerSubPix {:.4f} px (max {:.3f}) in {:.1f} ms/frame; + saddle fit {:.4f} px (max "
+      "{:.3f}) in {:.1f} ms/frame\n",
+      kFrames, saddle_rms.count, subpix_rms.Rms(), subpix_rms.max, subpix_time.MeanMs(),
+      saddle_rms.Rms(), saddle_rms.max, saddle_time.MeanMs());
+  RecordProperty("corner_rms_px_cornersubpix", fmt::format("{:.4f}", subpix_rms.Rms()));
+  RecordProperty("corner_rms_px_saddle", fmt::format("{:.4f}", saddle_rms.Rms()));
+  EXPECT_LE(saddle_rms.Rms(), 0.02);
+  EXPECT_LT(saddle_rms.Rms(), subpix_rms.Rms());
+}
+
+// cam_from_board for the 9x6 board (0.03 m squares) rolled by `roll_deg`
+// about the optical axis after tilting by `tilt_deg` about the board's x
+// axis, its centre 0.55 m in front of the camera.
+geometry::Rigid3 RolledPose(const geometry::TargetSpec& target, double roll_deg, double tilt_deg) {
+  constexpr double kDeg = std::numbers::pi / 180;
+  const geometry::Rigid3 rotation =
+      geometry::Rigid3::FromAngleAxis({0, 0, roll_deg * kDeg}, {0, 0, 0}) *
+      geometry::Rigid3::FromAngleAxis({tilt_deg * kDeg, 0, 0}, {0, 0, 0});
+  const auto extent = target.PatternExtent();
+  const auto centre = rotation.Apply({(extent[0] + extent[2]) / 2, (extent[1] + extent[3]) / 2, 0});
+  geometry::Rigid3 pose = rotation;
+  pose.translation = {-centre[0], -centre[1], 0.55 - centre[2]};
+  return pose;
+}
+
+TEST(CheckerboardDetect, IdsFollowTheBoardWhateverItsRollInTheImage) {
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  const std::vector<std::pair<double, double>> roll_tilt = {{0, 0},     {180, 0}, {165, 25},
+                                                            {200, -20}, {90, 15}, {-100, 0}};
+  for (const auto& [roll, tilt] : roll_tilt) {
+    scene.scripted_cam_from_board.push_back(RolledPose(scene.target, roll, tilt));
+  }
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  RmsAccumulator rms;
+  for (uint64_t sequence = 0; sequence < roll_tilt.size(); ++sequence) {
+    SCOPED_TRACE(fmt::format("roll {} deg, tilt {} deg", roll_tilt[sequence].first,
+                             roll_tilt[sequence].second));
+    const cv::Mat image = ToMat(renderer->Render(sequence, {}));
+    const auto found = DetectTarget(scene.target, Grey(image));
+    ASSERT_TRUE(found.ok()) << found.status();
+    ExpectIdsMatchTruth(*found, sim::TruthForFrame(scene, sequence), scene.target.NumCorners(),
+                        &rms);
+  }
+  std::cout << fmt::format("rolled boards: {} corners, RMS {:.4f} px\n", rms.count, rms.Rms());
+}
+
+// An 8x6 board (cols + rows even) looks the same after half a turn: its ids
+// follow the roll nearest upright, and near a quarter turn the view is
+// rejected rather than given ids that may flip from one view to the next.
+TEST(CheckerboardDetect, BoardThatLooksTheSameTurnedIsRejectedNearAQuarterTurn) {
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  scene.target = geometry::TargetSpec{geometry::CheckerboardSpec{8, 6, 0.03, 0.03}};
+  scene.scripted_cam_from_board = {RolledPose(scene.target, 20, 10),
+                                   RolledPose(scene.target, 88, 10),
+                                   RolledPose(scene.target, 180, 10)};
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const int n = scene.target.NumCorners();
+
+  const auto upright = DetectTarget(scene.target, Grey(ToMat(renderer->Render(0, {}))));
+  ASSERT_TRUE(upright.ok()) << upright.status();
+  RmsAccumulator rms;
+  ExpectIdsMatchTruth(*upright, sim::TruthForFrame(scene, 0), n, &rms);
+
+  const auto quarter = DetectTarget(scene.target, Grey(ToMat(renderer->Render(1, {}))));
+  ASSERT_FALSE(quarter.ok());
+  EXPECT_EQ(quarter.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(quarter.status().message().find("ambiguous"), std::string::npos) << quarter.status();
+  std::cout << "8x6 board rolled 88 deg: " << quarter.status().message() << "\n";
+
+  // Turned by half: indistinguishable from upright, so the ids are those of
+  // the board read upright: corner k sits where the truth has n - 1 - k.
+  const auto half = DetectTarget(scene.target, Grey(ToMat(renderer->Render(2, {}))));
+  ASSERT_TRUE(half.ok()) << half.status();
+  const auto truth = TruthById(sim::TruthForFrame(scene, 2));
+  ASSERT_EQ(int(half->corners.size()), n);
+  for (const CornerObservation& corner : half->corners) {
+    const auto& pixel = truth.at(n - 1 - corner.corner_id);
+    EXPECT_LT(std::hypot(corner.pixel.x() - pixel[0], corner.pixel.y() - pixel[1]), kSameCornerPx)
+        << "corner " << corner.corner_id;
+  }
+}
+
+TEST(CheckerboardDetect, FindsAllThirteenOpenCvSampleViews) {
+  // OpenCV's left01..left14 (no left10): 640x480, 9x6 inner corners.
+  const geometry::TargetSpec target{geometry::CheckerboardSpec{9, 6, 0.025, 0.025}};
+  int found = 0;
+  Stopwatch time;
+  for (const int index : {1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14}) {
+    const std::string path =
+        fmt::format("../shared/data/opencv-chessboard-left/left{:02d}.jpg", index);
+    const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(image.empty()) << "cannot read " << path;
+    time.Start();
+    const auto detection = DetectTarget(target, Grey(image));
+    time.Stop();
+    EXPECT_TRUE(detection.ok()) << path << ": " << detection.status();
+    if (!detection.ok()) continue;
+    ++found;
+    EXPECT_EQ(int(detection->corners.size()), target.NumCorners());
+    std::cout << fmt::format("left{:02d}: {}, edge blur {:.2f} px{}\n", index, detection->method,
+                             detection->edge_blur_px,
+                             detection->notes.empty() ? "" : "; " + detection->notes.front());
+  }
+  std::cout << fmt::format("{} of 13 OpenCV sample views found, {:.1f} ms per 640x480 view\n",
+                           found, time.MeanMs());
+  EXPECT_EQ(found, 13);
+}
+
+TEST(CheckerboardDetect, RejectsABlurredBoardAndSaysWhy) {
+  const sim::SimScene scene = SceneOrDie(
+      "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=4&noise=2&seed=11");
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  for (uint64_t sequence = 0; sequence < 2; ++sequence) {
+    const auto detection = DetectTarget(scene.target, Grey(ToMat(renderer->Render(sequence, {}))));
+    ASSERT_FALSE(detection.ok()) << "frame " << sequence << " blurred by 4 px was accepted";
+    EXPECT_EQ(detection.status().code(), absl::StatusCode::kNotFound);
+    EXPECT_NE(detection.status().message().find("blurred"), std::string::npos)
+        << detection.status();
+    std::cout << "blur 4 px, frame " << sequence << ": " << detection.status().message() << "\n";
+  }
+}
+
+TEST(CheckerboardDetect, ImageWithoutABoardIsNotFoundWithAReason) {
+  const geometry::TargetSpec target{geometry::CheckerboardSpec{9, 6, 0.03, 0.03}};
+  const cv::Mat blank(480, 640, CV_8U, cv::Scalar(128));
+  const auto detection = DetectTarget(target, Grey(blank));
+  ASSERT_FALSE(detection.ok());
+  EXPECT_EQ(detection.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(detection.status().message().find("no checkerboard of 9x6"), std::string::npos)
+      << detection.status();
+
+  const auto no_pixels = DetectTarget(target, GreyImage{640, 480, 640, nullptr});
+  EXPECT_EQ(no_pixels.status().code(), absl::StatusCode::kInvalidArgument) << no_pixels.status();
+}
+
+TEST(CheckerboardDetect, BoardPartlyOutOfViewIsNotFound) {
+  const sim::SimScene scene = SceneOrDie("sim:checkerboard?full_board=0&blur=0.7&noise=2&seed=9");
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const int n = scene.target.NumCorners();
+  int partial_views = 0;
+  for (uint64_t sequence = 0; sequence < 200 && partial_views < 3; ++sequence) {
+    const int in_view = int(sim::TruthForFrame(scene, sequence).corners.size());
+    if (in_view < n / 3 || in_view == n) continue;  // wanted: most, but not all, in view
+    ++partial_views;
+    const auto detection = DetectTarget(scene.target, Grey(ToMat(renderer->Render(sequence, {}))));
+    ASSERT_FALSE(detection.ok()) << "frame " << sequence << " shows " << in_view << " of " << n
+                                 << " corners but was accepted";
+    EXPECT_EQ(detection.status().code(), absl::StatusCode::kNotFound);
+    EXPECT_NE(detection.status().message().find("only part of it"), std::string::npos)
+        << detection.status();
+  }
+  EXPECT_EQ(partial_views, 3) << "the scene gave too few partial views";
+}
+
+}  // namespace
+}  // namespace iris::calib
