@@ -14,8 +14,10 @@ if(IRIS_WITH_ARAVIS)
   iris_add_test(NAME aravis_gv_test SRCS aravis_gv_test.cc DEPS iris::aravis TIMEOUT 120)
   iris_add_test(NAME aravis_gv_recovery_test SRCS aravis_gv_recovery_test.cc DEPS iris::aravis
     TIMEOUT 120)
+  iris_add_test(NAME aravis_gv_calibration_test SRCS aravis_gv_calibration_test.cc
+    DEPS iris::aravis iris::sim iris::calib iris::opencv TIMEOUT 120)
   set_tests_properties(aravis_fake_test aravis_gv_test aravis_gv_recovery_test
-    PROPERTIES RESOURCE_LOCK aravis_loopback)
+    aravis_gv_calibration_test PROPERTIES RESOURCE_LOCK aravis_loopback)
 endif()
 
 if(IRIS_WITH_V4L2)
