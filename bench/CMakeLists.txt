@@ -24,3 +24,15 @@ function(iris_add_bench)
 endfunction()
 
 iris_add_bench(NAME undistort_bench SRCS undistort_bench.cc DEPS iris::calib iris::opencv)
+
+# End-to-end streaming through irisd's CameraService over loopback: frames/s
+# and latency, raw and undistorted, 1 and 8 clients, and the server's memory
+# while a client stalls (--stall_s, default 60). Its smoke run is short.
+add_executable(streaming_bench streaming_bench.cc)
+target_link_libraries(streaming_bench PRIVATE iris::server iris::camera_backends iris::sim
+                                              benchmark::benchmark fmt::fmt)
+iris_apply_warnings(streaming_bench)
+if(IRIS_BUILD_TESTS)
+  add_test(NAME streaming_bench_smoke COMMAND streaming_bench --duration_s=0.25 --stall_s=1.5)
+  set_tests_properties(streaming_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 120)
+endif()

@@ -4,14 +4,20 @@ set(IRIS_PROTO_FILES
   ${CMAKE_CURRENT_SOURCE_DIR}/iris/v1/common.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/iris/v1/camera.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/iris/v1/calibration.proto)
+# gRPC's standard health protocol, for C++ clients of irisd's health service
+# (C++ only: a Python package named grpc would hide grpcio).
+set(IRIS_GRPC_PROTO_FILES
+  ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto)
 
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 set(generated_dir ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${generated_dir})
 set(generated_srcs)
-foreach(proto ${IRIS_PROTO_FILES})
+foreach(proto ${IRIS_PROTO_FILES} ${IRIS_GRPC_PROTO_FILES})
   get_filename_component(name ${proto} NAME_WE)
-  set(base ${generated_dir}/iris/v1/${name})
+  file(RELATIVE_PATH relative ${CMAKE_CURRENT_SOURCE_DIR} ${proto})
+  get_filename_component(relative_dir ${relative} DIRECTORY)
+  set(base ${generated_dir}/${relative_dir}/${name})
   list(APPEND generated_srcs ${base}.pb.cc ${base}.grpc.pb.cc)
   add_custom_command(
     OUTPUT ${base}.pb.cc ${base}.pb.h ${base}.grpc.pb.cc ${base}.grpc.pb.h

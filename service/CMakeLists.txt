@@ -1,6 +1,19 @@
 find_package(CLI11 REQUIRED)
 find_package(OpenSSL REQUIRED)
 
+# The calibration store (service/store/) and live calibration sessions
+# (service/session/): no gRPC in either, so they are tested without a server.
+iris_add_library(NAME iris_store ALIAS iris::store
+  SRCS store/calibration_store.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/store/include
+  PUBLIC_DEPS iris::calib Eigen3::Eigen absl::status absl::statusor
+  PRIVATE_DEPS fmt::fmt nlohmann_json::nlohmann_json)
+iris_add_library(NAME iris_session ALIAS iris::session
+  SRCS session/calibration_session.cc session/camera_feed.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/session/include
+  PUBLIC_DEPS iris::store iris::calib iris::drivers absl::time
+  PRIVATE_DEPS fmt::fmt iris::opencv)
+
 # The gRPC server, as a library so that tests and tools can start it in
 # process; irisd is its main.
 iris_add_library(NAME iris_server ALIAS iris::server
@@ -9,14 +22,31 @@ iris_add_library(NAME iris_server ALIAS iris::server
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server
   PUBLIC_DEPS iris::proto iris::drivers gRPC::grpc++ gRPC::grpc++_reflection
   PRIVATE_DEPS fmt::fmt OpenSSL::Crypto)
+# Frames (GrabFrame, StreamFrames): per-stream encoding, shared undistortion
+# feeds on the grabber side.
+target_sources(iris_server PRIVATE
+  server/frame_encoding.cc server/frame_streams.cc server/undistorted_feed.cc)
+target_link_libraries(iris_server PUBLIC iris::calib iris::geometry PRIVATE iris::opencv)
+# Calibration sessions and the intrinsics store (CalibrationService,
+# IntrinsicsService).
+target_sources(iris_server PRIVATE
+  server/calibration_service.cc server/intrinsics_service.cc server/calibration_convert.cc
+  server/current_calibration.cc)
+target_link_libraries(iris_server PUBLIC iris::store iris::session)
 
 iris_add_executable(NAME irisd
   SRCS server/irisd_main.cc
   DEPS iris::server iris::camera_backends CLI11::CLI11 yaml-cpp fmt::fmt)
 
 iris_add_executable(NAME iris
-  SRCS cli/iris_main.cc cli/grab_command.cc cli/list_command.cc
-  DEPS iris::camera_backends iris::sim iris::drivers iris::opencv CLI11::CLI11
+  SRCS cli/iris_main.cc cli/grab_command.cc cli/list_command.cc cli/calibrate_command.cc
+  DEPS iris::camera_backends iris::sim iris::calib iris::drivers iris::opencv CLI11::CLI11
        nlohmann_json::nlohmann_json fmt::fmt)
+
+# Subcommands that talk to irisd over gRPC; client.h is their shared channel.
+target_sources(iris PRIVATE cli/client.cc cli/cameras_command.cc cli/stream_command.cc)
+target_link_libraries(iris PRIVATE iris::proto gRPC::grpc++)
+# `iris calibrate --camera` (a live session) and `iris intrinsics`.
+target_sources(iris PRIVATE cli/live_calibrate.cc cli/intrinsics_command.cc)
 
 install(TARGETS irisd iris RUNTIME DESTINATION bin)

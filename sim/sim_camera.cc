@@ -180,12 +180,20 @@ class SimCamera : public drivers::FrameSource {
     const int64_t device_ns = due_ns - stream_start_ns_;
     lock.unlock();
 
-    drivers::Frame frame = renderer_->Render(sequence, exposure, pool_.get());
-    if (scene().format != drivers::PixelFormat::kMono8) {
-      auto encoded = drivers::EncodeAs(frame, scene().format);
-      if (!encoded.ok()) return encoded.status();
-      frame = *std::move(encoded);
+    drivers::Frame frame;
+    const geometry::Rigid3 cam_from_board = CamFromBoardForFrame(scene(), sequence);
+    if (CanReuseLastFrame(cam_from_board, exposure)) {
+      frame = last_frame_->frame;  // shares the pixels: frames are immutable
       frame.sequence = sequence;
+    } else {
+      frame = renderer_->Render(sequence, exposure, pool_.get());
+      if (scene().format != drivers::PixelFormat::kMono8) {
+        auto encoded = drivers::EncodeAs(frame, scene().format);
+        if (!encoded.ok()) return encoded.status();
+        frame = *std::move(encoded);
+        frame.sequence = sequence;
+      }
+      if (IsNoiseFree()) last_frame_ = LastFrame{frame, cam_from_board, exposure};
     }
     frame.device_timestamp_ns = device_ns;
     frame.host_timestamp_ns = drivers::MonotonicNowNs();
@@ -252,6 +260,17 @@ class SimCamera : public drivers::FrameSource {
  private:
   const SimScene& scene() const { return renderer_->scene(); }
 
+  // Without noise a frame depends only on the pose and the exposure, so a
+  // held view with unchanged controls is the last frame again: no render.
+  bool IsNoiseFree() const { return scene().read_noise == 0 && !scene().shot_noise; }
+  bool CanReuseLastFrame(const geometry::Rigid3& cam_from_board, const Exposure& exposure) const {
+    return last_frame_ && IsNoiseFree() &&
+           last_frame_->cam_from_board.rotation == cam_from_board.rotation &&
+           last_frame_->cam_from_board.translation == cam_from_board.translation &&
+           last_frame_->exposure.exposure_us == exposure.exposure_us &&
+           last_frame_->exposure.gain_db == exposure.gain_db;
+  }
+
   int64_t PeriodNs() const { return std::max<int64_t>(1, std::llround(1e9 / frame_rate_)); }
 
   static int64_t DeadlineNs(absl::Duration timeout) {
@@ -287,6 +306,14 @@ class SimCamera : public drivers::FrameSource {
   std::optional<int64_t> last_due_ns_;  // of the last frame delivered
   uint64_t next_sequence_ = 0;
   uint64_t delivered_ = 0;  // since Open, for disconnect_after
+
+  // The last noise-free frame, for reuse (Grab's thread only, no lock).
+  struct LastFrame {
+    drivers::Frame frame;
+    geometry::Rigid3 cam_from_board;
+    Exposure exposure;
+  };
+  std::optional<LastFrame> last_frame_;
 };
 
 absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenParsed(const drivers::CameraUri& uri) {

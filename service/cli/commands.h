@@ -11,5 +11,11 @@ namespace iris::cli {
 
 void AddListCommand(CLI::App& app, int* exit_code);
 void AddGrabCommand(CLI::App& app, int* exit_code);
+// Over gRPC, to an irisd (client.h): `iris cameras`, `iris stream`.
+void AddCamerasCommand(CLI::App& app, int* exit_code);
+void AddStreamCommand(CLI::App& app, int* exit_code);
+void AddCalibrateCommand(CLI::App& app, int* exit_code);
+// `iris intrinsics ID`: a camera's stored calibration, over gRPC.
+void AddIntrinsicsCommand(CLI::App& app, int* exit_code);
 
 }  // namespace iris::cli

@@ -8,6 +8,10 @@ int main(int argc, char** argv) {
   int exit_code = 0;
   iris::cli::AddListCommand(app, &exit_code);
   iris::cli::AddGrabCommand(app, &exit_code);
+  iris::cli::AddCamerasCommand(app, &exit_code);
+  iris::cli::AddStreamCommand(app, &exit_code);
+  iris::cli::AddCalibrateCommand(app, &exit_code);
+  iris::cli::AddIntrinsicsCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

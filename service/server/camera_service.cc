@@ -1,9 +1,62 @@
 #include "camera_service.h"
 
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
 #include "proto_convert.h"
 #include "status.h"
 
 namespace iris::service {
+namespace {
+
+// How often a waiting frame call looks whether its client went away.
+constexpr absl::Duration kPollInterval = absl::Milliseconds(100);
+constexpr double kDefaultGrabTimeoutS = 5;
+constexpr double kMaxGrabTimeoutS = 3600;
+constexpr double kMinMaxFps = 0.01;  // StreamFramesRequest.max_fps, when set
+
+// Lets through at most `max_fps` frames per second (0: all), judged by the
+// frames' own timestamps so that delivery jitter does not count. A frame up
+// to 1/8 period early passes; falling behind never causes a burst.
+class RateCap {
+ public:
+  explicit RateCap(double max_fps) : period_ns_(max_fps > 0 ? int64_t(1e9 / max_fps) : 0) {}
+
+  bool Admit(int64_t timestamp_ns) {
+    if (period_ns_ == 0) return true;
+    if (started_ && timestamp_ns < next_due_ns_ - period_ns_ / 8) return false;
+    next_due_ns_ = !started_ || next_due_ns_ + period_ns_ < timestamp_ns
+                       ? timestamp_ns + period_ns_
+                       : next_due_ns_ + period_ns_;
+    started_ = true;
+    return true;
+  }
+
+ private:
+  const int64_t period_ns_;
+  int64_t next_due_ns_ = 0;
+  bool started_ = false;
+};
+
+// A closed queue: the camera's stream ended (lost and not reopened, or irisd
+// stopping), or the undistortion cannot go on.
+grpc::Status StreamEnded(const ManagedCamera& camera, const absl::Status& reason) {
+  if (absl::IsFailedPrecondition(reason) || absl::IsInternal(reason)) return ToGrpcStatus(reason);
+  return grpc::Status(
+      grpc::StatusCode::UNAVAILABLE,
+      fmt::format("the frames of camera {} ended: {}", camera.id, std::string(reason.message())));
+}
+
+}  // namespace
+
+std::optional<geometry::Camera> CameraServiceImpl::CalibrationOf(
+    const ManagedCamera& camera) const {
+  if (!context_.current_calibration) return std::nullopt;
+  return context_.current_calibration(camera);
+}
 
 void CameraServiceImpl::Describe(const ManagedCamera& camera, v1::Camera* out) const {
   out->set_id(camera.id);
@@ -14,6 +67,7 @@ void CameraServiceImpl::Describe(const ManagedCamera& camera, v1::Camera* out) c
   for (const auto& format : camera.info.formats) *out->add_formats() = ToProto(format);
   const drivers::GrabberStats stats = camera.grabber->Stats();
   out->set_connected(stats.connected);
+  out->set_calibrated(CalibrationOf(camera).has_value());
 }
 
 grpc::Status CameraServiceImpl::ListCameras(grpc::ServerContext* context,
@@ -43,6 +97,7 @@ grpc::Status CameraServiceImpl::GetCamera(grpc::ServerContext* context,
   out->set_reconnects(stats.reconnects);
   out->set_fps(stats.fps);
   out->set_subscribers(int(grabber.SubscriberCount()));
+  out->set_streams(streams_.Streams(**camera));
   return grpc::Status::OK;
 }
 
@@ -60,6 +115,134 @@ grpc::Status CameraServiceImpl::SetControl(grpc::ServerContext* context,
     if (control.name != request->name()) continue;
     auto value = grabber.GetControl(control.name);
     *response = ToProto(control, value.ok() ? *value : request->value());
+  }
+  return grpc::Status::OK;
+}
+
+absl::StatusOr<FrameSubscription> CameraServiceImpl::Subscribe(const ManagedCamera& camera,
+                                                               const FrameSpec& spec) {
+  if (!spec.undistort) return streams_.SubscribeRaw(camera);
+  const std::optional<geometry::Camera> lens = CalibrationOf(camera);
+  if (!lens) {
+    return absl::FailedPreconditionError(
+        fmt::format("camera {} has no calibration; run a calibration session first", camera.id));
+  }
+  const std::array<int, 2> size = OutputSize(spec, lens->width, lens->height);
+  return streams_.SubscribeUndistorted(camera,
+                                       {*lens, size[0], size[1], spec.balance, spec.format});
+}
+
+absl::Status CameraServiceImpl::ToMessage(const drivers::Frame& frame, const FrameSpec& spec,
+                                          const FrameSubscription& subscription,
+                                          v1::Frame* out) const {
+  const calib::UndistortMap* map = subscription.map();
+  // Undistorted frames come converted and at their output size.
+  absl::StatusOr<drivers::Frame> prepared = map ? frame : PrepareFrame(frame, spec);
+  if (!prepared.ok()) return prepared.status();
+  if (absl::Status s = EncodeFrame(*prepared, spec, out); !s.ok()) return s;
+  if (map != nullptr) {
+    const auto params = map->output().Params();  // pinhole: fx fy cx cy
+    out->set_undistorted(true);
+    for (double value : {params[0], 0.0, params[2], 0.0, params[1], params[3], 0.0, 0.0, 1.0}) {
+      out->add_new_camera_matrix(value);
+    }
+  }
+  return absl::OkStatus();
+}
+
+grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
+                                          const v1::GrabFrameRequest* request,
+                                          v1::Frame* response) {
+  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  auto camera = context_.cameras->Find(request->camera_id());
+  if (!camera.ok()) return ToGrpcStatus(camera.status());
+  auto spec = ParseFrameOptions(request->options());
+  if (!spec.ok()) return ToGrpcStatus(spec.status());
+  const double timeout_s = request->timeout_s() == 0 ? kDefaultGrabTimeoutS : request->timeout_s();
+  if (!(timeout_s > 0 && timeout_s <= kMaxGrabTimeoutS)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        fmt::format("timeout_s = {}: expected 0 < timeout_s <= {} (0: {} s)",
+                                    request->timeout_s(), kMaxGrabTimeoutS, kDefaultGrabTimeoutS));
+  }
+  auto subscription = Subscribe(**camera, *spec);
+  if (!subscription.ok()) return ToGrpcStatus(subscription.status());
+
+  const absl::Time deadline = absl::Now() + absl::Seconds(timeout_s);
+  while (!context->IsCancelled()) {
+    const absl::Duration left = deadline - absl::Now();
+    if (left <= absl::ZeroDuration()) break;
+    absl::StatusOr<drivers::Frame> frame =
+        subscription->queue().Next(std::min(left, kPollInterval));
+    if (absl::IsDeadlineExceeded(frame.status())) continue;
+    if (!frame.ok()) return StreamEnded(**camera, frame.status());
+    if (auto s = ToMessage(*frame, *spec, *subscription, response); !s.ok()) {
+      return ToGrpcStatus(s);
+    }
+    response->set_sent_timestamp_ns(drivers::MonotonicNowNs());
+    return grpc::Status::OK;
+  }
+  if (context->IsCancelled()) return grpc::Status::CANCELLED;
+  const drivers::GrabberStats stats = (*camera)->grabber->Stats();
+  if (!stats.connected) {
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                        fmt::format("camera {} is lost; irisd keeps reopening it ({} so far)",
+                                    (*camera)->id, stats.reconnects));
+  }
+  return grpc::Status(
+      grpc::StatusCode::DEADLINE_EXCEEDED,
+      fmt::format("no frame from camera {} within {} s (it delivers {:.1f} fps; in trigger mode "
+                  "write 1 to trigger_software)",
+                  (*camera)->id, timeout_s, stats.fps));
+}
+
+grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
+                                             const v1::StreamFramesRequest* request,
+                                             grpc::ServerWriter<v1::Frame>* writer) {
+  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  auto camera = context_.cameras->Find(request->camera_id());
+  if (!camera.ok()) return ToGrpcStatus(camera.status());
+  auto spec = ParseFrameOptions(request->options());
+  if (!spec.ok()) return ToGrpcStatus(spec.status());
+  const double max_fps = request->max_fps();
+  if (!(max_fps == 0 || (max_fps >= kMinMaxFps && std::isfinite(max_fps)))) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        fmt::format("max_fps = {}: expected 0 (as the camera) or a rate of at "
+                                    "least {} frames per second",
+                                    max_fps, kMinMaxFps));
+  }
+
+  auto subscription = Subscribe(**camera, *spec);
+  if (!subscription.ok()) return ToGrpcStatus(subscription.status());
+
+  // The queue holds one frame: while Write blocks on a slow client, newer
+  // frames replace older ones there (counted), and nothing else piles up.
+  RateCap cap(max_fps);
+  uint64_t queue_dropped = 0;     // subscription->queue().dropped() last reported
+  uint64_t upstream_dropped = 0;  // likewise upstream_dropped()
+  uint64_t skipped = 0;           // by the cap or unreadable, since the last message
+  v1::Frame message;
+  while (!context->IsCancelled()) {
+    absl::StatusOr<drivers::Frame> frame = subscription->queue().Next(kPollInterval);
+    if (absl::IsDeadlineExceeded(frame.status())) continue;  // e.g. reconnecting
+    if (!frame.ok()) return StreamEnded(**camera, frame.status());
+    if (!cap.Admit(frame->host_timestamp_ns)) {
+      ++skipped;
+      continue;
+    }
+    message.Clear();
+    if (!ToMessage(*frame, *spec, *subscription, &message).ok()) {
+      ++skipped;  // a corrupt camera frame (MJPEG): skip it, as if the camera had
+      continue;
+    }
+    const uint64_t queue_now = subscription->queue().dropped();
+    const uint64_t upstream_now = subscription->upstream_dropped();
+    message.set_dropped_before(queue_now - queue_dropped + upstream_now - upstream_dropped +
+                               skipped);
+    queue_dropped = queue_now;
+    upstream_dropped = upstream_now;
+    skipped = 0;
+    message.set_sent_timestamp_ns(drivers::MonotonicNowNs());
+    if (!writer->Write(message)) break;  // the client went away
   }
   return grpc::Status::OK;
 }

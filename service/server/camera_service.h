@@ -1,14 +1,23 @@
 // iris.v1.CameraService: cameras, controls and frames.
 #pragma once
 
+#include "frame_encoding.h"
+#include "frame_streams.h"
 #include "iris/v1/camera.grpc.pb.h"
 #include "server.h"
 
 namespace iris::service {
 
+struct CameraServiceOptions {
+  // GrabFrame and StreamFrames calls open at once on one camera; more are
+  // RESOURCE_EXHAUSTED. Each costs a thread and at most a few frames.
+  int max_streams_per_camera = 32;
+};
+
 class CameraServiceImpl final : public v1::CameraService::Service {
  public:
-  explicit CameraServiceImpl(ServiceContext context) : context_(context) {}
+  explicit CameraServiceImpl(ServiceContext context, CameraServiceOptions options = {})
+      : context_(std::move(context)), streams_(options.max_streams_per_camera) {}
 
   grpc::Status ListCameras(grpc::ServerContext* context, const v1::ListCamerasRequest* request,
                            v1::ListCamerasResponse* response) override;
@@ -16,11 +25,23 @@ class CameraServiceImpl final : public v1::CameraService::Service {
                          v1::CameraDescription* response) override;
   grpc::Status SetControl(grpc::ServerContext* context, const v1::SetControlRequest* request,
                           v1::Control* response) override;
+  grpc::Status GrabFrame(grpc::ServerContext* context, const v1::GrabFrameRequest* request,
+                         v1::Frame* response) override;
+  grpc::Status StreamFrames(grpc::ServerContext* context, const v1::StreamFramesRequest* request,
+                            grpc::ServerWriter<v1::Frame>* writer) override;
 
  private:
   void Describe(const ManagedCamera& camera, v1::Camera* out) const;
+  std::optional<geometry::Camera> CalibrationOf(const ManagedCamera& camera) const;
+  // The camera's frames as `spec` asks: NotFound, FailedPrecondition (no
+  // calibration), ResourceExhausted (too many streams).
+  absl::StatusOr<FrameSubscription> Subscribe(const ManagedCamera& camera, const FrameSpec& spec);
+  // The message for one frame of `subscription`.
+  absl::Status ToMessage(const drivers::Frame& frame, const FrameSpec& spec,
+                         const FrameSubscription& subscription, v1::Frame* out) const;
 
   ServiceContext context_;
+  FrameStreams streams_;
 };
 
 }  // namespace iris::service

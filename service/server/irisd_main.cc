@@ -2,6 +2,7 @@
 //
 //   irisd --listen 127.0.0.1:50051 --camera 'sim:checkerboard' --store /var/lib/iris
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
+//         [--max-streams-per-camera N]
 //
 // Flags override the config file. SIGINT/SIGTERM shut down cleanly.
 #include <fmt/format.h>
@@ -14,8 +15,11 @@
 #include <sstream>
 #include <thread>
 
+#include "calibration_service.h"
 #include "camera_manager.h"
 #include "camera_service.h"
+#include "current_calibration.h"
+#include "intrinsics_service.h"
 #include "iris/drivers/backends.h"
 #include "server.h"
 
@@ -30,10 +34,11 @@ struct DaemonConfig {
   std::string tls_cert_file;
   std::string tls_key_file;
   std::string token_file;
+  int max_streams_per_camera = CameraServiceOptions{}.max_streams_per_camera;
 };
 
 // The config file has the flags' names: listen, cameras (list), discover,
-// store, tls_cert, tls_key, token_file.
+// store, tls_cert, tls_key, token_file, max_streams_per_camera.
 absl::Status LoadConfig(const std::string& path, DaemonConfig* config) {
   YAML::Node root;
   try {
@@ -49,6 +54,9 @@ absl::Status LoadConfig(const std::string& path, DaemonConfig* config) {
     if (root["tls_cert"]) config->tls_cert_file = root["tls_cert"].as<std::string>();
     if (root["tls_key"]) config->tls_key_file = root["tls_key"].as<std::string>();
     if (root["token_file"]) config->token_file = root["token_file"].as<std::string>();
+    if (root["max_streams_per_camera"]) {
+      config->max_streams_per_camera = root["max_streams_per_camera"].as<int>();
+    }
   } catch (const YAML::Exception& e) {
     return absl::InvalidArgumentError(fmt::format("config {}: {}", path, e.what()));
   }
@@ -79,6 +87,10 @@ int Run(int argc, char** argv) {
   auto* key = app.add_option("--tls-key", flags.tls_key_file, "PEM private key for --tls-cert");
   auto* token = app.add_option("--token-file", flags.token_file,
                                "File holding the bearer token clients must send");
+  auto* max_streams =
+      app.add_option("--max-streams-per-camera", flags.max_streams_per_camera,
+                     "Frame streams one camera serves at once; more are RESOURCE_EXHAUSTED")
+          ->check(CLI::PositiveNumber);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -99,6 +111,12 @@ int Run(int argc, char** argv) {
   if (cert->count()) config.tls_cert_file = flags.tls_cert_file;
   if (key->count()) config.tls_key_file = flags.tls_key_file;
   if (token->count()) config.token_file = flags.token_file;
+  if (max_streams->count()) config.max_streams_per_camera = flags.max_streams_per_camera;
+  if (config.max_streams_per_camera < 1) {
+    std::cerr << "irisd: max_streams_per_camera = " << config.max_streams_per_camera
+              << ": expected at least 1\n";
+    return 2;
+  }
 
   auto token_text = ReadToken(config.token_file);
   if (!token_text.ok()) {
@@ -124,9 +142,26 @@ int Run(int argc, char** argv) {
   }
   const TokenAuth auth(*token_text);
   ServiceContext context{manager->get(), &auth};
+  // The intrinsics store: a file it cannot read is skipped (and said), never fatal.
+  std::vector<std::string> store_problems;
+  auto calibrations = store::CalibrationStore::Open(config.store_dir, &store_problems);
+  for (const std::string& problem : store_problems) {
+    std::cerr << fmt::format("irisd: store {}: {}\n", config.store_dir, problem);
+  }
+  if (!calibrations.ok()) {
+    std::cerr << "irisd: " << calibrations.status().message() << "\n";
+    return 2;
+  }
+  context.store = calibrations->get();
+  context.current_calibration = [calibration_store = context.store](const ManagedCamera& camera) {
+    return CurrentCalibration(*calibration_store, camera);
+  };
 
   std::vector<std::unique_ptr<grpc::Service>> services;
-  services.push_back(std::make_unique<CameraServiceImpl>(context));
+  services.push_back(std::make_unique<CameraServiceImpl>(
+      context, CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera}));
+  services.push_back(std::make_unique<CalibrationServiceImpl>(context));
+  services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
 
   ServerOptions server_options;
   server_options.listen = config.listen;

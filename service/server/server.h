@@ -5,13 +5,17 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/impl/codegen/service_type.h>
 
+#include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "auth.h"
 #include "camera_manager.h"
+#include "iris/geometry/camera_models.h"
+#include "iris/store/calibration_store.h"
 
 namespace iris::service {
 
@@ -25,10 +29,21 @@ struct ServerOptions {
   int max_message_bytes = 64 << 20;
 };
 
+// The calibration a camera has now (from the intrinsics store, for the
+// resolution it streams), or nullopt when it has none. Called from any
+// handler thread at any time: must be thread-safe.
+using CalibrationLookup = std::function<std::optional<geometry::Camera>(const ManagedCamera&)>;
+
 // What every service handler shares. Borrowed; outlives the server.
 struct ServiceContext {
   CameraManager* cameras = nullptr;
   const TokenAuth* auth = nullptr;
+  // Filled by the owner of the intrinsics store; empty: no camera is
+  // calibrated (undistorted frames are FAILED_PRECONDITION).
+  CalibrationLookup current_calibration;
+  // The intrinsics store (sessions commit to it); null: nothing is stored
+  // and Commit is FAILED_PRECONDITION.
+  store::CalibrationStore* store = nullptr;
 };
 
 class IrisServer {

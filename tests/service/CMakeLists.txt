@@ -2,3 +2,48 @@ iris_add_test(NAME iris_cli_test SRCS iris_cli_test.cc
   DEPS iris::opencv nlohmann_json::nlohmann_json)
 target_compile_definitions(iris_cli_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_cli_test iris)
+iris_add_test(NAME iris_calibrate_test SRCS iris_calibrate_test.cc
+  DEPS iris::opencv nlohmann_json::nlohmann_json)
+target_compile_definitions(iris_calibrate_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(iris_calibrate_test iris)
+
+# irisd: CameraService in process, the binary (token, TLS, health), the gRPC
+# subcommands of the CLI, and a Python client.
+iris_add_test(NAME camera_service_test SRCS camera_service_test.cc
+  DEPS iris::server iris::camera_backends iris::sim iris::opencv fmt::fmt TIMEOUT 120)
+iris_add_test(NAME irisd_test SRCS irisd_test.cc ${PROJECT_SOURCE_DIR}/service/cli/client.cc
+  DEPS iris::proto gRPC::grpc++ CLI11::CLI11 iris::opencv fmt::fmt TIMEOUT 120)
+target_include_directories(irisd_test PRIVATE ${PROJECT_SOURCE_DIR}/service/cli)
+target_compile_definitions(irisd_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
+                                              IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(irisd_test irisd iris)
+
+# Debian's python3-grpcio is installed for the system interpreter, which
+# need not be the first python3 on PATH.
+set(IRIS_TEST_PYTHON /usr/bin/python3 CACHE FILEPATH "python3 with the grpc module, for tests")
+if(IRIS_PYTHON_STUBS_DIR AND EXISTS ${IRIS_TEST_PYTHON})
+  add_test(NAME irisd_python_stream_test
+    COMMAND ${IRIS_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/stream_test.py
+            $<TARGET_FILE:irisd>)
+  set_tests_properties(irisd_python_stream_test PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 60)
+endif()
+
+# The calibration store and sessions (no server), then CalibrationService and
+# IntrinsicsService end to end through the irisd binary, in C++ and Python.
+iris_add_test(NAME calibration_store_test SRCS calibration_store_test.cc
+  DEPS iris::store TIMEOUT 120)
+iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
+  DEPS iris::session iris::sim iris::opencv fmt::fmt TIMEOUT 120)
+iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc
+  DEPS iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
+target_compile_definitions(calibration_e2e_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
+                                                        IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(calibration_e2e_test irisd iris)
+if(IRIS_PYTHON_STUBS_DIR AND EXISTS ${IRIS_TEST_PYTHON})
+  add_test(NAME irisd_python_calibrate_test
+    COMMAND ${IRIS_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/calibrate_test.py
+            $<TARGET_FILE:irisd>)
+  set_tests_properties(irisd_python_calibrate_test PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 90)
+endif()

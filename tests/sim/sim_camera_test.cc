@@ -296,5 +296,33 @@ TEST(SimCamera, StartAcceptsOnlyWhatTheCameraOffers) {
             absl::StatusCode::kFailedPrecondition);
 }
 
+TEST(SimCamera, NoiseFreeHeldViewsReuseTheLastFrameUntilTheControlsChange) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=240&noise=0&shot_noise=0&hold=1000");
+  ASSERT_TRUE(camera->Start({}).ok());
+  auto first = camera->Grab(absl::Seconds(2));
+  auto second = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(first.ok() && second.ok());
+  EXPECT_GT(second->sequence, first->sequence);
+  EXPECT_GT(second->host_timestamp_ns, first->host_timestamp_ns);
+  EXPECT_EQ(second->data.get(), first->data.get()) << "the same pixels, not rendered again";
+  ASSERT_TRUE(camera->SetControl(controls::kExposureUs, 5000).ok());
+  auto dimmer = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(dimmer.ok());
+  EXPECT_NE(dimmer->data.get(), first->data.get());
+  EXPECT_NEAR(Mean(*dimmer) / Mean(*first), 0.5, 0.05);
+  auto again = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->data.get(), dimmer->data.get());
+}
+
+TEST(SimCamera, NoisyFramesAreRenderedEveryTime) {
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=100&hold=1000");
+  ASSERT_TRUE(camera->Start({}).ok());
+  auto first = camera->Grab(absl::Seconds(2));
+  auto second = camera->Grab(absl::Seconds(2));
+  ASSERT_TRUE(first.ok() && second.ok());
+  EXPECT_NE(second->data.get(), first->data.get());
+}
+
 }  // namespace
 }  // namespace iris::sim

@@ -30,7 +30,12 @@
 //   white [230], black [25]         grey levels of paper and ink at 10 ms, 0 dB
 //   background [0.45]               albedo around the target, 0..1
 //   seed [1]                        random views and noise (unsigned 64-bit)
-//   hold [1]                        frames each random view is held still
+//   hold [1]                        frames each random view is held still. With
+//                                   noise=0 and shot_noise=0 a held frame with
+//                                   unchanged exposure and gain is the previous
+//                                   one again: the camera reuses its pixels
+//                                   instead of rendering (~12 ms at 1280x960),
+//                                   so it can feed 240 fps (e.g. for benchmarks).
 //   supersample [4]                 samples per pixel edge where an edge crosses a pixel
 //   max_tilt [40], max_roll [20]    degrees; see ViewRange
 //   full_board [1]                  0 | 1: every corner of the target in view

@@ -14,7 +14,9 @@ namespace iris::sim {
 // the newest due frame, the sequence advanced by the frames it missed, as on
 // a real camera. A frame is rendered when it is grabbed (1280x960: about
 // 25 ms on one core, 13 ms on two), so a frame rate above the render rate
-// drops frames.
+// drops frames; but without noise (noise=0, shot_noise=0) a held view with
+// unchanged exposure and gain reuses the last frame's pixels (scene.h), up
+// to the 240 fps maximum.
 // Controls: exposure_us [10, 1e6], gain_db [0, 24], frame_rate [0.1, 240],
 // trigger_mode {0 free-running, 1 software}, trigger_software (write 1 in
 // trigger mode to release one frame; FailedPrecondition when free-running).

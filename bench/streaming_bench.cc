@@ -1,0 +1,290 @@
+// End-to-end frame streaming over loopback: irisd's CameraService (in this
+// process) serving a simulated 1280x960 Mono8 camera at 240 fps to gRPC
+// clients, raw and undistorted, 1 and 8 clients. Per run: frames per second
+// per client, latency from the frame's host_timestamp_ns (when it reached
+// irisd) to the client's receipt (same host, CLOCK_MONOTONIC), and frames
+// dropped. Targets: >= 200 fps raw to one client, median latency < 5 ms.
+//
+// BM_StalledClientMemory: a client in another process opens a stream and
+// never reads, while one here reads at full rate; irisd's RSS must not grow.
+//
+//   streaming_bench [--duration_s=3] [--stall_s=60] [benchmark flags]
+//
+// The baseline it beats: a client that cannot keep up must cost the server
+// nothing; a naive per-client queue would grow by 290 MB/s at 240 fps.
+#include <benchmark/benchmark.h>
+#include <fmt/format.h>
+#include <grpcpp/grpcpp.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "camera_manager.h"
+#include "camera_service.h"
+#include "iris/drivers/backends.h"
+#include "iris/drivers/camera_uri.h"
+#include "iris/drivers/frame.h"
+#include "iris/sim/scene.h"
+#include "iris/v1/camera.grpc.pb.h"
+#include "server.h"
+
+namespace iris::service {
+namespace {
+
+// Held still and noise-free, the sim reuses its frame: it feeds 240 fps.
+constexpr const char* kCameraUri =
+    "sim:checkerboard?width=1280&height=960&fps=240&noise=0&shot_noise=0&hold=1000000000";
+
+double g_duration_s = 3;  // per streaming run
+double g_stall_s = 60;    // BM_StalledClientMemory
+
+std::shared_ptr<grpc::Channel> NewChannel(const std::string& address) {
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(64 << 20);
+  // One TCP connection per client, as separate client processes would have.
+  arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
+}
+
+// The server, started once for every benchmark.
+struct Server {
+  std::unique_ptr<CameraManager> cameras;
+  TokenAuth auth{""};
+  std::unique_ptr<IrisServer> server;
+  std::string address;
+
+  static Server& Get() {
+    static Server* instance = [] {
+      auto* s = new Server;
+      CameraManagerOptions options;
+      options.uris = {kCameraUri};
+      auto cameras = CameraManager::Create(drivers::AllBackends(), options);
+      if (!cameras.ok()) {
+        fmt::print(stderr, "streaming_bench: {}\n", std::string(cameras.status().message()));
+        std::exit(1);
+      }
+      s->cameras = *std::move(cameras);
+      const geometry::Camera lens = sim::SceneFromUri(*drivers::ParseCameraUri(kCameraUri))->camera;
+      ServiceContext context{s->cameras.get(), &s->auth,
+                             [lens](const ManagedCamera&) { return std::optional(lens); }};
+      std::vector<std::unique_ptr<grpc::Service>> services;
+      services.push_back(std::make_unique<CameraServiceImpl>(context));
+      ServerOptions server_options;
+      server_options.listen = "127.0.0.1:0";
+      auto server = IrisServer::Start(server_options, std::move(services));
+      if (!server.ok()) {
+        fmt::print(stderr, "streaming_bench: {}\n", std::string(server.status().message()));
+        std::exit(1);
+      }
+      s->server = *std::move(server);
+      s->address = fmt::format("127.0.0.1:{}", s->server->port());
+      return s;
+    }();
+    return *instance;
+  }
+};
+
+struct ClientResult {
+  uint64_t frames = 0;
+  uint64_t dropped = 0;
+  std::vector<double> latency_ms;
+  double seconds = 0;
+};
+
+// Reads a stream for `duration_s` after its first frame.
+ClientResult RunClient(const std::string& address, bool undistort, double duration_s) {
+  auto stub = v1::CameraService::NewStub(NewChannel(address));
+  grpc::ClientContext context;
+  v1::StreamFramesRequest request;
+  request.set_camera_id("cam0");
+  request.mutable_options()->set_undistort(undistort);
+  auto reader = stub->StreamFrames(&context, request);
+  ClientResult result;
+  v1::Frame frame;
+  if (!reader->Read(&frame)) {
+    fmt::print(stderr, "stream failed: {}\n", reader->Finish().error_message());
+    return result;
+  }
+  result.latency_ms.reserve(size_t(300 * duration_s));
+  const auto start = std::chrono::steady_clock::now();
+  const auto end = start + std::chrono::duration<double>(duration_s);
+  while (std::chrono::steady_clock::now() < end && reader->Read(&frame)) {
+    const int64_t now = drivers::MonotonicNowNs();
+    ++result.frames;
+    result.dropped += frame.dropped_before();
+    result.latency_ms.push_back(double(now - frame.host_timestamp_ns()) / 1e6);
+  }
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  context.TryCancel();
+  reader->Finish();
+  return result;
+}
+
+double Percentile(std::vector<double> values, double p) {
+  if (values.empty()) return 0;
+  const size_t k = std::min(values.size() - 1, size_t(p * double(values.size() - 1)));
+  std::nth_element(values.begin(), values.begin() + std::ptrdiff_t(k), values.end());
+  return values[k];
+}
+
+// Args: {undistort (0/1), clients}.
+void BM_Stream(benchmark::State& state) {
+  const bool undistort = state.range(0) != 0;
+  const int clients = int(state.range(1));
+  Server& server = Server::Get();
+  for (auto _ : state) {
+    std::vector<ClientResult> results(static_cast<size_t>(clients));
+    std::vector<std::thread> threads;
+    for (int i = 0; i < clients; ++i) {
+      threads.emplace_back(
+          [&, i] { results[size_t(i)] = RunClient(server.address, undistort, g_duration_s); });
+    }
+    for (auto& thread : threads) thread.join();
+    uint64_t frames = 0, dropped = 0;
+    double seconds = 0;
+    std::vector<double> latencies;
+    for (const ClientResult& r : results) {
+      frames += r.frames;
+      dropped += r.dropped;
+      seconds = std::max(seconds, r.seconds);
+      latencies.insert(latencies.end(), r.latency_ms.begin(), r.latency_ms.end());
+    }
+    state.SetIterationTime(seconds);
+    const double fps = seconds > 0 ? double(frames) / seconds : 0;
+    state.counters["fps_per_client"] = fps / clients;
+    state.counters["fps_total"] = fps;
+    state.counters["MB_per_s"] = fps * 1280 * 960 / 1e6;
+    state.counters["latency_p50_ms"] = Percentile(latencies, 0.5);
+    state.counters["latency_p99_ms"] = Percentile(latencies, 0.99);
+    state.counters["dropped_frac"] =
+        frames + dropped > 0 ? double(dropped) / double(frames + dropped) : 0;
+  }
+  state.SetLabel(
+      fmt::format("{} 1280x960 mono8, {} client(s)", undistort ? "undistorted" : "raw", clients));
+}
+BENCHMARK(BM_Stream)
+    ->ArgNames({"undistort", "clients"})
+    ->Args({0, 1})
+    ->Args({0, 8})
+    ->Args({1, 1})
+    ->Args({1, 8})
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+
+// Resident memory of this process, MB (VmRSS).
+double RssMb() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024;
+  }
+  return 0;
+}
+
+void BM_StalledClientMemory(benchmark::State& state) {
+  Server& server = Server::Get();
+  for (auto _ : state) {
+    // Warm up: pools and gRPC buffers reach their steady size.
+    RunClient(server.address, false, 0.5);
+    // The stalled client is another process, as it would be: this process's
+    // RSS is then the server's alone (plus the reading client's few frames).
+    pid_t stalled = 0;
+    std::string self = "streaming_bench", flag = "--stalled_client", address = server.address;
+    char* child_argv[] = {self.data(), flag.data(), address.data(), nullptr};
+    if (posix_spawn(&stalled, "/proc/self/exe", nullptr, nullptr, child_argv, environ) != 0) {
+      state.SkipWithError("cannot start the stalled client");
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::seconds(1));  // it subscribed, its buffers filled
+    // RSS four times a second. The allocator settles over the first seconds
+    // (per-thread arenas keep freed frame buffers), so growth is judged
+    // after that: the slope of a line fitted to the rest.
+    std::vector<std::pair<double, double>> samples;  // seconds, MB
+    std::atomic<bool> done{false};
+    const auto start = std::chrono::steady_clock::now();
+    std::thread sampler([&] {
+      while (!done) {
+        samples.emplace_back(
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+            RssMb());
+        std::this_thread::sleep_for(std::chrono::milliseconds(250));
+      }
+    });
+    // Meanwhile another client streams at full rate.
+    const ClientResult fast = RunClient(server.address, false, g_stall_s);
+    done = true;
+    sampler.join();
+    kill(stalled, SIGKILL);
+    waitpid(stalled, nullptr, 0);
+    const double settle_s = std::min(10.0, g_stall_s / 6);
+    double max_mb = 0, settled_mb = 0, n = 0, st = 0, sm = 0, stt = 0, stm = 0;
+    for (const auto& [t, mb] : samples) {
+      max_mb = std::max(max_mb, mb);
+      if (t < settle_s) continue;
+      if (n == 0) settled_mb = mb;
+      n += 1, st += t, sm += mb, stt += t * t, stm += t * mb;
+    }
+    const double slope = n >= 2 ? (n * stm - st * sm) / (n * stt - st * st) : 0;
+    state.SetIterationTime(fast.seconds);
+    state.counters["rss_start_MB"] = samples.empty() ? 0 : samples.front().second;
+    state.counters["rss_settled_MB"] = settled_mb;
+    state.counters["rss_end_MB"] = samples.empty() ? 0 : samples.back().second;
+    state.counters["rss_max_MB"] = max_mb;
+    state.counters["rss_slope_MB_per_min"] = slope * 60;
+    state.counters["other_client_fps"] = fast.seconds > 0 ? double(fast.frames) / fast.seconds : 0;
+  }
+  state.SetLabel(fmt::format("a client stalled for {:g} s", g_stall_s));
+}
+BENCHMARK(BM_StalledClientMemory)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+// --stalled_client ADDR: open a stream, read one frame, then never again.
+int RunStalledClient(const std::string& address) {
+  auto stub = v1::CameraService::NewStub(NewChannel(address));
+  grpc::ClientContext context;
+  v1::StreamFramesRequest request;
+  request.set_camera_id("cam0");
+  auto reader = stub->StreamFrames(&context, request);
+  v1::Frame frame;
+  if (!reader->Read(&frame)) return 1;
+  while (true) pause();  // killed by the benchmark
+}
+
+}  // namespace
+}  // namespace iris::service
+
+int main(int argc, char** argv) {
+  if (argc == 3 && std::string(argv[1]) == "--stalled_client") {
+    return iris::service::RunStalledClient(argv[2]);
+  }
+  signal(SIGPIPE, SIG_IGN);
+  // Our flags, taken out before Google Benchmark sees the rest.
+  int kept = 1;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.rfind("--duration_s=", 0) == 0) {
+      iris::service::g_duration_s = std::stod(arg.substr(13));
+    } else if (arg.rfind("--stall_s=", 0) == 0) {
+      iris::service::g_stall_s = std::stod(arg.substr(10));
+    } else {
+      argv[kept++] = argv[i];
+    }
+  }
+  argc = kept;
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

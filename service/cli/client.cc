@@ -1,0 +1,140 @@
+#include "client.h"
+
+#include <fmt/format.h>
+#include <grpcpp/create_channel.h>
+#include <grpcpp/security/credentials.h>
+#include <grpcpp/support/channel_arguments.h>
+#include <grpcpp/support/client_interceptor.h>
+
+#include <CLI/CLI.hpp>
+#include <cctype>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <vector>
+
+namespace iris::cli {
+namespace {
+
+// Adds the bearer token to every call. An interceptor rather than call
+// credentials: gRPC sends call credentials over TLS only, and irisd also
+// accepts tokens in plaintext on a trusted network.
+class TokenInterceptor : public grpc::experimental::Interceptor {
+ public:
+  TokenInterceptor(grpc::experimental::ClientRpcInfo* /*info*/, const std::string* header)
+      : header_(header) {}
+
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(
+            grpc::experimental::InterceptionHookPoints::PRE_SEND_INITIAL_METADATA)) {
+      methods->GetSendInitialMetadata()->insert({"authorization", *header_});
+    }
+    methods->Proceed();
+  }
+
+ private:
+  const std::string* header_;
+};
+
+class TokenInterceptorFactory : public grpc::experimental::ClientInterceptorFactoryInterface {
+ public:
+  explicit TokenInterceptorFactory(std::string token) : header_("Bearer " + std::move(token)) {}
+
+  grpc::experimental::Interceptor* CreateClientInterceptor(
+      grpc::experimental::ClientRpcInfo* info) override {
+    return new TokenInterceptor(info, &header_);
+  }
+
+ private:
+  const std::string header_;  // the channel owns the factory, which outlives its calls
+};
+
+bool ReadFile(const std::string& path, std::string* text) {
+  std::ifstream in(path);
+  if (!in) return false;
+  std::stringstream content;
+  content << in.rdbuf();
+  *text = content.str();
+  return bool(in) || in.eof();
+}
+
+}  // namespace
+
+void AddClientOptions(CLI::App* command, ClientOptions* options) {
+  command->add_option("--server", options->server, "irisd address, host:port")
+      ->capture_default_str();
+  command->add_option("--token-file", options->token_file,
+                      "File holding the bearer token irisd requires");
+  command->add_option("--tls-ca", options->tls_ca_file,
+                      "PEM CA certificate of irisd's TLS certificate (enables TLS)");
+}
+
+std::shared_ptr<grpc::Channel> MakeChannel(const ClientOptions& options, std::string* error) {
+  auto fail = [error](std::string message) -> std::shared_ptr<grpc::Channel> {
+    if (error != nullptr) {
+      *error = std::move(message);
+    } else {
+      std::cerr << "iris: " << message << "\n";
+    }
+    return nullptr;
+  };
+
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  if (options.tls_ca_file.empty()) {
+    credentials = grpc::InsecureChannelCredentials();
+  } else {
+    grpc::SslCredentialsOptions ssl;
+    if (!ReadFile(options.tls_ca_file, &ssl.pem_root_certs) || ssl.pem_root_certs.empty()) {
+      return fail(fmt::format("cannot read the CA certificate {} (--tls-ca)", options.tls_ca_file));
+    }
+    credentials = grpc::SslCredentials(ssl);
+  }
+
+  std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
+  if (!options.token_file.empty()) {
+    std::string text;
+    if (!ReadFile(options.token_file, &text)) {
+      return fail(fmt::format("cannot read the token file {} (--token-file)", options.token_file));
+    }
+    std::string token = text.substr(0, text.find('\n'));
+    while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back()))) {
+      token.pop_back();
+    }
+    if (token.empty()) {
+      return fail(fmt::format("the token file {} is empty (--token-file)", options.token_file));
+    }
+    interceptors.push_back(std::make_unique<TokenInterceptorFactory>(std::move(token)));
+  }
+
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  arguments.SetMaxSendMessageSize(kMaxMessageBytes);
+  return grpc::experimental::CreateCustomChannelWithInterceptors(
+      options.server, credentials, arguments, std::move(interceptors));
+}
+
+std::string DescribeStatus(const grpc::Status& status) {
+  static constexpr const char* kNames[] = {"OK",
+                                           "CANCELLED",
+                                           "UNKNOWN",
+                                           "INVALID_ARGUMENT",
+                                           "DEADLINE_EXCEEDED",
+                                           "NOT_FOUND",
+                                           "ALREADY_EXISTS",
+                                           "PERMISSION_DENIED",
+                                           "RESOURCE_EXHAUSTED",
+                                           "FAILED_PRECONDITION",
+                                           "ABORTED",
+                                           "OUT_OF_RANGE",
+                                           "UNIMPLEMENTED",
+                                           "INTERNAL",
+                                           "UNAVAILABLE",
+                                           "DATA_LOSS",
+                                           "UNAUTHENTICATED"};
+  const int code = int(status.error_code());
+  const std::string name =
+      code >= 0 && code < int(std::size(kNames)) ? kNames[code] : fmt::format("code {}", code);
+  return fmt::format("{}: {}", name, status.error_message());
+}
+
+}  // namespace iris::cli

@@ -1,0 +1,51 @@
+// gRPC client helpers shared by the `iris` subcommands that talk to irisd:
+// the connection flags, and a channel that sends the bearer token, speaks TLS
+// when asked, and accepts frames larger than gRPC's 4 MiB default.
+//
+//   ClientOptions client;
+//   AddClientOptions(cmd, &client);          // --server, --token-file, --tls-ca
+//   ...
+//   auto channel = MakeChannel(client);      // after parsing
+//   if (!channel) return 2;                  // the reason is on stderr
+//   auto stub = iris::v1::CameraService::NewStub(channel);
+#pragma once
+
+#include <grpcpp/channel.h>
+#include <grpcpp/support/status.h>
+
+#include <memory>
+#include <string>
+
+namespace CLI {
+class App;
+}
+
+namespace iris::cli {
+
+struct ClientOptions {
+  std::string server = "127.0.0.1:50051";  // host:port of irisd
+  // A file whose first line is the token irisd was started with; every call
+  // then carries "authorization: Bearer <token>". Empty: no token.
+  std::string token_file;
+  // PEM CA certificate that signed irisd's certificate: the channel uses TLS
+  // and checks the server against it. Empty: plaintext.
+  std::string tls_ca_file;
+};
+
+// The receive limit of MakeChannel's channels: as irisd's send limit, so that
+// whole frames up to 64 MiB (a 4K BGR frame is 25 MB) get through.
+inline constexpr int kMaxMessageBytes = 64 << 20;
+
+// Adds --server, --token-file and --tls-ca to `command`, filling `*options`.
+void AddClientOptions(CLI::App* command, ClientOptions* options);
+
+// A channel to `options.server`; connecting is lazy (the first call fails
+// with UNAVAILABLE when nothing listens). nullptr when the token or CA file
+// cannot be read, with the reason in `*error` when given, else on stderr.
+std::shared_ptr<grpc::Channel> MakeChannel(const ClientOptions& options,
+                                           std::string* error = nullptr);
+
+// "UNAVAILABLE: failed to connect to all addresses ..." for messages to a person.
+std::string DescribeStatus(const grpc::Status& status);
+
+}  // namespace iris::cli

@@ -1,0 +1,67 @@
+// iris.v1.CalibrationService: live calibration sessions on the cameras of
+// this irisd, or on images clients upload. Each camera session has its own
+// thread pulling the camera's newest frames (session::CameraFeed).
+#pragma once
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "iris/session/calibration_session.h"
+#include "iris/session/camera_feed.h"
+#include "iris/v1/calibration.grpc.pb.h"
+#include "server.h"
+
+namespace iris::service {
+
+struct CalibrationServiceOptions {
+  int max_sessions = 8;                                   // RESOURCE_EXHAUSTED beyond
+  int64_t max_image_bytes = 32 << 20;                     // AddImage: RESOURCE_EXHAUSTED beyond
+  absl::Duration first_frame_timeout = absl::Seconds(5);  // CreateSession on a camera
+};
+
+class CalibrationServiceImpl final : public v1::CalibrationService::Service {
+ public:
+  explicit CalibrationServiceImpl(ServiceContext context, CalibrationServiceOptions options = {})
+      : context_(context), options_(options) {}
+  // Closes every session and stops their threads.
+  ~CalibrationServiceImpl() override;
+
+  grpc::Status CreateSession(grpc::ServerContext* context, const v1::CreateSessionRequest* request,
+                             v1::Session* response) override;
+  grpc::Status WatchSession(grpc::ServerContext* context, const v1::WatchSessionRequest* request,
+                            grpc::ServerWriter<v1::SessionProgress>* writer) override;
+  grpc::Status Capture(grpc::ServerContext* context, const v1::CaptureRequest* request,
+                       v1::ViewEvent* response) override;
+  grpc::Status AddImage(grpc::ServerContext* context, const v1::AddImageRequest* request,
+                        v1::ViewEvent* response) override;
+  grpc::Status Solve(grpc::ServerContext* context, const v1::SolveRequest* request,
+                     v1::CalibrationResult* response) override;
+  grpc::Status Commit(grpc::ServerContext* context, const v1::CommitRequest* request,
+                      v1::Calibration* response) override;
+  grpc::Status CloseSession(grpc::ServerContext* context, const v1::CloseSessionRequest* request,
+                            v1::CloseSessionResponse* response) override;
+
+ private:
+  struct Entry {
+    std::string id;
+    const ManagedCamera* camera = nullptr;  // null for an image session
+    std::shared_ptr<session::CalibrationSession> session;
+    std::unique_ptr<session::CameraFeed> feed;  // camera sessions
+  };
+
+  // NotFound naming the id.
+  absl::StatusOr<std::shared_ptr<Entry>> Find(const std::string& session_id) const;
+
+  const ServiceContext context_;
+  const CalibrationServiceOptions options_;
+  mutable std::mutex mutex_;
+  // Handlers hold an Entry while they use it, so closing never pulls a
+  // session from under a running call.
+  std::map<std::string, std::shared_ptr<Entry>> sessions_;
+  std::map<const ManagedCamera*, std::string> busy_cameras_;  // camera -> session id
+  int pending_ = 0;  // sessions being created (counted against max_sessions)
+};
+
+}  // namespace iris::service

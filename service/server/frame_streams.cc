@@ -1,0 +1,140 @@
+#include "frame_streams.h"
+
+#include <fmt/format.h>
+
+#include <string>
+#include <utility>
+
+namespace iris::service {
+namespace {
+
+// Undistortion maps kept for feeds to come (each 4 bytes per output pixel).
+constexpr size_t kMaxCachedMaps = 8;
+
+}  // namespace
+
+FrameSubscription::Slot::~Slot() {
+  if (streams != nullptr) streams->ReleaseSlot(camera);
+}
+
+uint64_t FrameSubscription::upstream_dropped() const {
+  return feed_ ? feed_->dropped() - upstream_dropped_at_start_ : 0;
+}
+
+FrameStreams::~FrameStreams() = default;
+
+FrameStreams::FeedKey FrameStreams::KeyOf(const UndistortRequest& request) {
+  return FeedKey{request.lens.model,  request.lens.width,
+                 request.lens.height, request.lens.params,
+                 request.width,       request.height,
+                 request.balance,     request.format ? int(*request.format) : -1};
+}
+
+absl::StatusOr<std::unique_ptr<FrameSubscription::Slot>> FrameStreams::TakeSlot(
+    const ManagedCamera& camera) {
+  std::lock_guard lock(mutex_);
+  CameraState& state = cameras_[&camera];
+  if (state.streams >= max_streams_) {
+    return absl::ResourceExhaustedError(
+        fmt::format("camera {} already has {} frame streams, the most this irisd allows "
+                    "(--max-streams-per-camera); close one, or share a stream",
+                    camera.id, state.streams));
+  }
+  ++state.streams;
+  return std::make_unique<FrameSubscription::Slot>(this, &camera);
+}
+
+void FrameStreams::ReleaseSlot(const ManagedCamera* camera) {
+  std::lock_guard lock(mutex_);
+  --cameras_[camera].streams;
+}
+
+absl::StatusOr<FrameSubscription> FrameStreams::SubscribeRaw(const ManagedCamera& camera) {
+  auto slot = TakeSlot(camera);
+  if (!slot.ok()) return slot.status();
+  FrameSubscription subscription;
+  subscription.slot_ = *std::move(slot);
+  subscription.queue_ = camera.grabber->Subscribe({drivers::QueuePolicy::kLatestFrame});
+  return subscription;
+}
+
+absl::StatusOr<std::shared_ptr<const calib::UndistortMap>> FrameStreams::MapFor(
+    const FeedKey& key, const UndistortRequest& request) {
+  FeedKey map_key = key;
+  map_key.format = -1;  // one map serves every format
+  {
+    std::lock_guard lock(mutex_);
+    for (auto it = maps_.begin(); it != maps_.end(); ++it) {
+      if (it->first != map_key) continue;
+      maps_.splice(maps_.begin(), maps_, it);
+      return maps_.front().second;
+    }
+  }
+  // Tens of milliseconds for a megapixel: not under the lock. Two callers
+  // may both make it; the second one's is dropped.
+  absl::StatusOr<calib::UndistortMap> made = calib::UndistortMap::Create(
+      request.lens,
+      calib::UndistortedCameraOptions{
+          .balance = request.balance, .width = request.width, .height = request.height});
+  if (!made.ok()) {
+    return absl::InvalidArgumentError(fmt::format("cannot undistort with this calibration: {}",
+                                                  std::string(made.status().message())));
+  }
+  auto map = std::make_shared<const calib::UndistortMap>(*std::move(made));
+  std::lock_guard lock(mutex_);
+  maps_.emplace_front(map_key, map);
+  if (maps_.size() > kMaxCachedMaps) maps_.pop_back();
+  return map;
+}
+
+absl::StatusOr<FrameSubscription> FrameStreams::SubscribeUndistorted(
+    const ManagedCamera& camera, const UndistortRequest& request) {
+  auto slot = TakeSlot(camera);
+  if (!slot.ok()) return slot.status();
+  const FeedKey key = KeyOf(request);
+  FrameSubscription subscription;
+  subscription.slot_ = *std::move(slot);
+  {
+    std::lock_guard lock(mutex_);
+    CameraState& state = cameras_[&camera];
+    std::erase_if(state.feeds, [](const auto& entry) { return entry.second.expired(); });
+    if (auto it = state.feeds.find(key); it != state.feeds.end()) {
+      subscription.feed_ = it->second.lock();
+    }
+  }
+  if (subscription.feed_ == nullptr) {
+    auto map = MapFor(key, request);
+    if (!map.ok()) return map.status();
+    auto feed = std::make_shared<UndistortedFeed>(camera.grabber.get(), *std::move(map),
+                                                  request.format, camera.id);
+    std::lock_guard lock(mutex_);
+    // Another first subscriber may have won the race while the map was made.
+    std::weak_ptr<UndistortedFeed>& entry = cameras_[&camera].feeds[key];
+    if (auto existing = entry.lock()) {
+      subscription.feed_ = std::move(existing);
+    } else {
+      entry = feed;
+      subscription.feed_ = std::move(feed);
+    }
+  }
+  subscription.upstream_dropped_at_start_ = subscription.feed_->dropped();
+  subscription.queue_ = subscription.feed_->Subscribe();
+  return subscription;
+}
+
+int FrameStreams::Streams(const ManagedCamera& camera) const {
+  std::lock_guard lock(mutex_);
+  auto it = cameras_.find(&camera);
+  return it == cameras_.end() ? 0 : it->second.streams;
+}
+
+int FrameStreams::Feeds(const ManagedCamera& camera) const {
+  std::lock_guard lock(mutex_);
+  auto it = cameras_.find(&camera);
+  if (it == cameras_.end()) return 0;
+  int running = 0;
+  for (const auto& [key, feed] : it->second.feeds) running += feed.expired() ? 0 : 1;
+  return running;
+}
+
+}  // namespace iris::service

@@ -1,0 +1,110 @@
+#include "undistorted_feed.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <string>
+#include <utility>
+
+#include "iris/drivers/convert.h"
+
+namespace iris::service {
+namespace {
+
+// How often the thread looks at stopping_ while the camera is silent.
+constexpr absl::Duration kPollInterval = absl::Milliseconds(100);
+
+// Threads sharing each frame's rows: the feed's own and one helper where
+// there are cores for it (a 1280x960 Mono8 frame takes about a millisecond).
+int ApplyThreads() { return std::clamp(int(std::thread::hardware_concurrency()) / 2, 1, 4); }
+
+bool IsGrey(drivers::PixelFormat format) {
+  return format == drivers::PixelFormat::kMono8 || format == drivers::PixelFormat::kMono16;
+}
+
+}  // namespace
+
+UndistortedFeed::UndistortedFeed(drivers::Grabber* grabber,
+                                 std::shared_ptr<const calib::UndistortMap> map,
+                                 std::optional<drivers::PixelFormat> format, std::string camera_id)
+    : map_(std::move(map)),
+      format_(format),
+      camera_id_(std::move(camera_id)),
+      pool_(drivers::BufferPool::Create(8)),
+      input_(grabber->Subscribe({drivers::QueuePolicy::kLatestFrame})) {
+  thread_ = std::thread([this] { Run(); });
+}
+
+UndistortedFeed::~UndistortedFeed() {
+  stopping_ = true;
+  input_->Close(absl::OkStatus());  // wakes the thread's Next at once
+  thread_.join();
+  CloseAll(absl::CancelledError(fmt::format("the undistortion of camera {} stopped", camera_id_)));
+}
+
+std::shared_ptr<drivers::FrameQueue> UndistortedFeed::Subscribe() {
+  auto queue = std::make_shared<drivers::FrameQueue>(
+      drivers::SubscriptionOptions{drivers::QueuePolicy::kLatestFrame});
+  std::lock_guard lock(mutex_);
+  if (ended_) {
+    queue->Close(end_status_);
+  } else {
+    subscribers_.push_back(queue);
+  }
+  return queue;
+}
+
+void UndistortedFeed::Run() {
+  const geometry::Camera& source = map_->source();
+  const calib::UndistortApplyOptions apply{.threads = ApplyThreads(), .pool = pool_.get()};
+  while (!stopping_) {
+    absl::StatusOr<drivers::Frame> frame = input_->Next(kPollInterval);
+    if (absl::IsDeadlineExceeded(frame.status())) continue;
+    if (!frame.ok()) {
+      if (!stopping_) CloseAll(frame.status());  // the camera's stream ended
+      return;
+    }
+    if (frame->width != source.width || frame->height != source.height) {
+      CloseAll(absl::FailedPreconditionError(fmt::format(
+          "camera {} streams {}x{} but its calibration is for {}x{}; calibrate it at this size",
+          camera_id_, frame->width, frame->height, source.width, source.height)));
+      return;
+    }
+    const drivers::PixelFormat format = format_.value_or(
+        IsGrey(frame->format) ? drivers::PixelFormat::kMono8 : drivers::PixelFormat::kBgr8);
+    absl::StatusOr<drivers::Frame> converted =
+        format == drivers::PixelFormat::kMono8 ? drivers::ToMono8(*frame) : drivers::ToBgr8(*frame);
+    if (!converted.ok()) continue;  // a corrupt frame (e.g. MJPEG): skip it, as the camera did
+    absl::StatusOr<drivers::Frame> undistorted = map_->Apply(*converted, apply);
+    if (!undistorted.ok()) {
+      CloseAll(absl::InternalError(fmt::format("undistorting camera {}: {}", camera_id_,
+                                               std::string(undistorted.status().message()))));
+      return;
+    }
+    Publish(*undistorted);
+  }
+}
+
+void UndistortedFeed::Publish(const drivers::Frame& frame) {
+  std::lock_guard lock(mutex_);
+  std::erase_if(subscribers_, [&frame](const std::weak_ptr<drivers::FrameQueue>& subscriber) {
+    std::shared_ptr<drivers::FrameQueue> queue = subscriber.lock();
+    if (queue == nullptr) return true;
+    queue->Push(frame);
+    return false;
+  });
+}
+
+void UndistortedFeed::CloseAll(const absl::Status& reason) {
+  std::lock_guard lock(mutex_);
+  if (!ended_) {
+    ended_ = true;
+    end_status_ = reason;
+  }
+  for (const auto& subscriber : subscribers_) {
+    if (auto queue = subscriber.lock()) queue->Close(end_status_);
+  }
+  subscribers_.clear();
+}
+
+}  // namespace iris::service

@@ -1,0 +1,598 @@
+#include "iris/session/calibration_session.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "iris/drivers/convert.h"
+
+namespace iris::session {
+namespace {
+
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+calib::GreyImage GreyOf(const drivers::Frame& mono) {
+  return {mono.width, mono.height, mono.stride, mono.data.get()};
+}
+
+// Width and height declared by a PNG or JPEG header, before anything is
+// decoded (a small file can declare a huge image). nullopt when the bytes
+// are neither format or the header is cut short.
+struct DeclaredSize {
+  int64_t width = 0;
+  int64_t height = 0;
+};
+
+std::optional<DeclaredSize> PngSize(std::span<const uint8_t> b) {
+  static constexpr uint8_t kSignature[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (b.size() < 24 || !std::equal(std::begin(kSignature), std::end(kSignature), b.begin()) ||
+      !std::equal(b.begin() + 12, b.begin() + 16, "IHDR")) {
+    return std::nullopt;
+  }
+  auto be32 = [&](size_t at) {
+    return int64_t(b[at]) << 24 | int64_t(b[at + 1]) << 16 | int64_t(b[at + 2]) << 8 |
+           int64_t(b[at + 3]);
+  };
+  return DeclaredSize{be32(16), be32(20)};
+}
+
+std::optional<DeclaredSize> JpegSize(std::span<const uint8_t> b) {
+  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return std::nullopt;
+  size_t at = 2;
+  while (at + 4 <= b.size()) {
+    if (b[at] != 0xFF) return std::nullopt;
+    const uint8_t marker = b[at + 1];
+    if (marker == 0xFF) {  // fill byte
+      ++at;
+      continue;
+    }
+    const size_t length = size_t(b[at + 2]) << 8 | b[at + 3];
+    const bool start_of_frame =
+        marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
+    if (start_of_frame) {
+      if (at + 9 > b.size()) return std::nullopt;
+      return DeclaredSize{int64_t(b[at + 7]) << 8 | b[at + 8], int64_t(b[at + 5]) << 8 | b[at + 6]};
+    }
+    if (length < 2) return std::nullopt;
+    at += 2 + length;
+  }
+  return std::nullopt;
+}
+
+ViewEvent Rejected(std::string name, std::string code, std::string message, int corners = 0) {
+  ViewEvent event;
+  event.name = std::move(name);
+  event.code = std::move(code);
+  event.message = std::move(message);
+  event.corners = corners;
+  return event;
+}
+
+}  // namespace
+
+std::string_view SessionStateName(SessionState state) {
+  switch (state) {
+    case SessionState::kCollecting:
+      return "collecting";
+    case SessionState::kSolving:
+      return "solving";
+    case SessionState::kSolved:
+      return "solved";
+    case SessionState::kCommitted:
+      return "committed";
+    case SessionState::kClosed:
+      return "closed";
+  }
+  return "unknown";
+}
+
+absl::StatusOr<std::unique_ptr<CalibrationSession>> CalibrationSession::Create(
+    SessionOptions options) {
+  const int corners = options.target.NumCorners();
+  if (const auto* board = std::get_if<geometry::CheckerboardSpec>(&options.target.board)) {
+    if (board->cols < 2 || board->rows < 2 || !(board->row_spacing_m > 0) ||
+        !(board->col_spacing_m > 0)) {
+      return absl::InvalidArgumentError(fmt::format(
+          "checkerboard {}x{} inner corners with spacing {} x {} m: expected at least 2x2 "
+          "corners and positive spacings",
+          board->cols, board->rows, board->col_spacing_m, board->row_spacing_m));
+    }
+  } else if (const auto* grid = std::get_if<geometry::AprilGridSpec>(&options.target.board)) {
+    if (grid->tag_cols < 1 || grid->tag_rows < 1 || !(grid->tag_size_m > 0) ||
+        !(grid->tag_spacing >= 0) || grid->border_bits < 1 || grid->border_bits > 4) {
+      return absl::InvalidArgumentError(fmt::format(
+          "aprilgrid {}x{} tags of {} m, spacing {}, border {} bits: expected at least one "
+          "tag, a positive size, a spacing >= 0 and a border of 1 to 4 bits",
+          grid->tag_cols, grid->tag_rows, grid->tag_size_m, grid->tag_spacing, grid->border_bits));
+    }
+  }
+  if (corners < 4) {
+    return absl::InvalidArgumentError(
+        fmt::format("the target has {} corners; calibration needs at least 4", corners));
+  }
+  if ((options.width != 0 || options.height != 0) && (options.width <= 0 || options.height <= 0)) {
+    return absl::InvalidArgumentError(
+        fmt::format("image size {}x{}: expected positive sizes, or 0x0 to take the first image's",
+                    options.width, options.height));
+  }
+  if (options.min_views < 1 || options.target_views < options.min_views ||
+      options.max_views < options.target_views) {
+    return absl::InvalidArgumentError(
+        fmt::format("views: min {}, target {}, max {}: expected 1 <= min <= target <= max",
+                    options.min_views, options.target_views, options.max_views));
+  }
+  const CaptureCriteria& c = options.criteria;
+  if (c.grid_cols < 1 || c.grid_rows < 1 || !(c.max_still_motion_px > 0) ||
+      !(c.max_edge_blur_px >= 0)) {
+    return absl::InvalidArgumentError(
+        "capture criteria: the grid needs at least one cell, the stillness bound must be "
+        "positive and the blur bound >= 0");
+  }
+  // The detector tells whether it knows this kind of target: ask it on a
+  // blank image, where the only acceptable answer is "not found".
+  std::vector<uint8_t> blank(64 * 64, 128);
+  absl::StatusOr<calib::TargetDetection> probe =
+      calib::DetectTarget(options.target, calib::GreyImage{64, 64, 64, blank.data()});
+  if (!probe.ok() && (probe.status().code() == absl::StatusCode::kUnimplemented ||
+                      probe.status().code() == absl::StatusCode::kInvalidArgument)) {
+    return probe.status();
+  }
+  return std::unique_ptr<CalibrationSession>(new CalibrationSession(std::move(options)));
+}
+
+CalibrationSession::CalibrationSession(SessionOptions options) : options_(std::move(options)) {
+  width_ = options_.width;
+  height_ = options_.height;
+  cell_counts_.assign(size_t(options_.criteria.grid_cols * options_.criteria.grid_rows), 0);
+  // Live frames: the fast detector only (a moving board fails it quickly),
+  // and blur judged here so the reason can say so.
+  live_detect_.sector_based_fallback = false;
+  live_detect_.max_edge_blur_px = 0;
+  still_detect_.max_edge_blur_px = 0;
+  // (CaptureFrame and AddImage apply the same blur bound.)
+}
+
+CalibrationSession::AcceptedView CalibrationSession::Describe(
+    std::vector<calib::CornerObservation> corners, int width, int height) const {
+  AcceptedView view;
+  std::vector<cv::Point2f> pixels;
+  std::vector<cv::Point3f> in_board;
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  for (const calib::CornerObservation& corner : corners) {
+    sum += corner.pixel;
+    pixels.emplace_back(float(corner.pixel.x()), float(corner.pixel.y()));
+    const auto p = options_.target.CornerInBoard(corner.corner_id);
+    in_board.emplace_back(float(p[0]), float(p[1]), float(p[2]));
+  }
+  view.centre = corners.empty() ? Eigen::Vector2d::Zero() : Eigen::Vector2d(sum / corners.size());
+  if (pixels.size() >= 3) {
+    std::vector<cv::Point2f> hull;
+    cv::convexHull(pixels, hull);
+    view.size_px = std::sqrt(cv::contourArea(hull));
+  }
+  view.normal = Eigen::Vector3d(0, 0, 1);
+  if (pixels.size() >= 4) {
+    double f = double(width), cx = (width - 1) / 2.0, cy = (height - 1) / 2.0;
+    double fy = f;
+    if (options_.calibration.initial_camera) {
+      const auto params = options_.calibration.initial_camera->Params();
+      f = params[0], fy = params[1], cx = params[2], cy = params[3];
+    }
+    const cv::Matx33d k(f, 0, cx, 0, fy, cy, 0, 0, 1);
+    cv::Vec3d rvec, tvec;
+    if (cv::solvePnP(in_board, pixels, k, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) {
+      cv::Matx33d rotation;
+      cv::Rodrigues(rvec, rotation);
+      view.normal = Eigen::Vector3d(rotation(0, 2), rotation(1, 2), rotation(2, 2));
+    }
+  }
+  view.tilt_deg = std::acos(std::clamp(std::abs(view.normal.z()), 0.0, 1.0)) * kRadToDeg;
+  view.observations.corners = std::move(corners);
+  return view;
+}
+
+std::optional<CalibrationSession::Detected> CalibrationSession::Detect(
+    const calib::GreyImage& image, bool fallback, ViewEvent* event) const {
+  absl::StatusOr<calib::TargetDetection> found =
+      calib::DetectTarget(options_.target, image, fallback ? still_detect_ : live_detect_);
+  if (!found.ok()) {
+    *event = Rejected(event->name, "not_found",
+                      fmt::format("target not found: {}", std::string(found.status().message())));
+    return std::nullopt;
+  }
+  Detected detected;
+  detected.view = Describe(found->corners, image.width, image.height);
+  detected.detection = *std::move(found);
+  event->corners = int(detected.detection.corners.size());
+  event->edge_blur_px = detected.detection.edge_blur_px;
+  return detected;
+}
+
+absl::Status CalibrationSession::CheckSize(int width, int height, ViewEvent* event) {
+  if (width_ == 0 && height_ == 0) {
+    width_ = width;
+    height_ = height;
+    return absl::OkStatus();
+  }
+  if (width == width_ && height == height_) return absl::OkStatus();
+  *event = Rejected(event->name, "wrong_size",
+                    fmt::format("the image is {}x{}; this session calibrates {}x{} images", width,
+                                height, width_, height_));
+  return absl::InvalidArgumentError(event->message);
+}
+
+int CalibrationSession::NewCells(const AcceptedView& view) const {
+  const CaptureCriteria& c = options_.criteria;
+  std::vector<bool> hit(cell_counts_.size(), false);
+  int fresh = 0;
+  for (const calib::CornerObservation& corner : view.observations.corners) {
+    const int col =
+        std::clamp(int((corner.pixel.x() + 0.5) * c.grid_cols / width_), 0, c.grid_cols - 1);
+    const int row =
+        std::clamp(int((corner.pixel.y() + 0.5) * c.grid_rows / height_), 0, c.grid_rows - 1);
+    const size_t cell = size_t(row * c.grid_cols + col);
+    if (cell_counts_[cell] == 0 && !hit[cell]) ++fresh;
+    hit[cell] = true;
+  }
+  return fresh;
+}
+
+std::string CalibrationSession::WhyDuplicate(const AcceptedView& view, int* new_cells) const {
+  const CaptureCriteria& c = options_.criteria;
+  *new_cells = NewCells(view);
+  if (*new_cells >= c.min_new_cells) return "";
+  const double side = double(std::max(width_, height_));
+  for (size_t i = 0; i < accepted_.size(); ++i) {
+    const AcceptedView& other = accepted_[i];
+    const double moved = (view.centre - other.centre).norm() / side;
+    const double turned =
+        std::acos(std::clamp(view.normal.dot(other.normal), -1.0, 1.0)) * kRadToDeg;
+    const double scale = other.size_px > 0 ? std::abs(view.size_px / other.size_px - 1) : 1.0;
+    if (moved <= c.min_centre_move && turned <= c.min_tilt_change_deg &&
+        scale <= c.min_scale_change) {
+      return fmt::format(
+          "too like {}: centre moved {:.0f}% of the image (needs {:.0f}%), tilt changed "
+          "{:.1f} deg (needs {:.0f}), size changed {:.0f}% (needs {:.0f}%); move, tilt or bring "
+          "the board nearer or farther",
+          other.observations.name, 100 * moved, 100 * c.min_centre_move, turned,
+          c.min_tilt_change_deg, 100 * scale, 100 * c.min_scale_change);
+    }
+  }
+  return "";
+}
+
+void CalibrationSession::Accept(AcceptedView view, ViewEvent* event) {
+  const int new_cells = NewCells(view);
+  const CaptureCriteria& c = options_.criteria;
+  for (const calib::CornerObservation& corner : view.observations.corners) {
+    const int col =
+        std::clamp(int((corner.pixel.x() + 0.5) * c.grid_cols / width_), 0, c.grid_cols - 1);
+    const int row =
+        std::clamp(int((corner.pixel.y() + 0.5) * c.grid_rows / height_), 0, c.grid_rows - 1);
+    ++cell_counts_[size_t(row * c.grid_cols + col)];
+  }
+  if (view.observations.name.empty()) {
+    view.observations.name = fmt::format("view {}", accepted_.size() + 1);
+  }
+  event->accepted = true;
+  event->code = "accepted";
+  event->name = view.observations.name;
+  event->message = fmt::format("{} corners, tilt {:.0f} deg, {} new coverage cell(s)",
+                               view.observations.corners.size(), view.tilt_deg, new_cells);
+  accepted_.push_back(std::move(view));
+  // New data: the last solution no longer describes the session.
+  solved_.reset();
+  if (state_ == SessionState::kSolved || state_ == SessionState::kCommitted) {
+    state_ = SessionState::kCollecting;
+  }
+}
+
+void CalibrationSession::Record(const ViewEvent& event) {
+  if (!event.accepted) {
+    ++rejected_;
+    ++rejections_[event.code];
+  }
+  last_event_ = event;
+  ++revision_;
+  changed_.notify_all();
+}
+
+std::optional<ViewEvent> CalibrationSession::OfferFrame(const drivers::Frame& frame) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!options_.auto_capture || state_ != SessionState::kCollecting ||
+        int(accepted_.size()) >= options_.target_views) {
+      return std::nullopt;
+    }
+  }
+  ViewEvent event;
+  event.name = fmt::format("frame {}", frame.sequence);
+  absl::StatusOr<drivers::Frame> mono = drivers::ToMono8(frame);
+  std::optional<Detected> detected;
+  if (mono.ok()) detected = Detect(GreyOf(*mono), /*fallback=*/false, &event);
+
+  std::lock_guard lock(mutex_);
+  // A Capture or upload may have filled the session meanwhile.
+  if (state_ != SessionState::kCollecting || int(accepted_.size()) >= options_.target_views) {
+    return std::nullopt;
+  }
+  ++frames_offered_;
+  if (!mono.ok()) {
+    event = Rejected(event.name, "not_found",
+                     fmt::format("undecodable frame: {}", std::string(mono.status().message())));
+  } else if (!CheckSize(mono->width, mono->height, &event).ok()) {
+    detected.reset();
+  }
+  std::map<int, Eigen::Vector2d> corners;
+  if (detected) {
+    for (const auto& corner : detected->detection.corners) corners[corner.corner_id] = corner.pixel;
+  }
+  if (!detected) {
+    previous_corners_.clear();
+    Record(event);
+    return event;
+  }
+  // Still: compared with the previous frame, over the corners both saw.
+  double motion = std::numeric_limits<double>::infinity();
+  size_t common = 0;
+  if (!previous_corners_.empty()) {
+    motion = 0;
+    for (const auto& [id, pixel] : corners) {
+      const auto it = previous_corners_.find(id);
+      if (it == previous_corners_.end()) continue;
+      ++common;
+      motion = std::max(motion, (pixel - it->second).norm());
+    }
+    if (2 * common < corners.size()) motion = std::numeric_limits<double>::infinity();
+  }
+  previous_corners_ = std::move(corners);
+  const CaptureCriteria& c = options_.criteria;
+  int new_cells = 0;
+  std::string duplicate;
+  if (!(motion < c.max_still_motion_px)) {
+    event = Rejected(event.name, "moving",
+                     std::isfinite(motion)
+                         ? fmt::format("corners moved {:.2f} px since the last frame (at most "
+                                       "{:.2f}); hold the board still",
+                                       motion, c.max_still_motion_px)
+                         : "the board was not seen in the last frame; hold it still",
+                     event.corners);
+  } else if (c.max_edge_blur_px > 0 && detected->detection.edge_blur_px > c.max_edge_blur_px) {
+    event = Rejected(event.name, "blurred",
+                     fmt::format("edges blurred by {:.2f} px (at most {:.2f}); focus, or give "
+                                 "more light for a shorter exposure",
+                                 detected->detection.edge_blur_px, c.max_edge_blur_px),
+                     event.corners);
+  } else if (int(accepted_.size()) >= options_.max_views) {
+    event = Rejected(event.name, "too_many_views",
+                     fmt::format("the session holds {} views, its maximum", accepted_.size()),
+                     event.corners);
+  } else if (duplicate = WhyDuplicate(detected->view, &new_cells); !duplicate.empty()) {
+    event = Rejected(event.name, "duplicate", duplicate, event.corners);
+  } else {
+    Accept(std::move(detected->view), &event);
+  }
+  Record(event);
+  return event;
+}
+
+absl::StatusOr<ViewEvent> CalibrationSession::CaptureFrame(const drivers::Frame& frame) {
+  absl::StatusOr<drivers::Frame> mono = drivers::ToMono8(frame);
+  if (!mono.ok()) return mono.status();
+  return AddImage(GreyOf(*mono), "");
+}
+
+absl::StatusOr<ViewEvent> CalibrationSession::AddEncodedImage(std::span<const uint8_t> bytes,
+                                                              std::string name) {
+  std::optional<DeclaredSize> size = PngSize(bytes);
+  const char* format = "PNG";
+  if (!size) {
+    size = JpegSize(bytes);
+    format = "JPEG";
+  }
+  if (!size) {
+    return absl::InvalidArgumentError(
+        fmt::format("image '{}' ({} bytes) is not a PNG or JPEG, or its header is corrupt", name,
+                    bytes.size()));
+  }
+  if (size->width <= 0 || size->height <= 0) {
+    return absl::InvalidArgumentError(fmt::format("{} '{}' declares {}x{} pixels: corrupt", format,
+                                                  name, size->width, size->height));
+  }
+  if (size->width * size->height > kMaxImagePixels) {
+    return absl::ResourceExhaustedError(
+        fmt::format("{} '{}' declares {}x{} pixels; at most {} pixels are accepted", format, name,
+                    size->width, size->height, kMaxImagePixels));
+  }
+  const cv::Mat encoded(1, int(bytes.size()), CV_8UC1, const_cast<uint8_t*>(bytes.data()));
+  cv::Mat grey;
+  try {
+    grey = cv::imdecode(encoded, cv::IMREAD_GRAYSCALE);
+  } catch (const cv::Exception&) {
+    grey.release();
+  }
+  if (grey.empty()) {
+    return absl::InvalidArgumentError(fmt::format(
+        "{} '{}' ({} bytes) is corrupt: it could not be decoded", format, name, bytes.size()));
+  }
+  return AddImage(calib::GreyImage{grey.cols, grey.rows, int(grey.step[0]), grey.data},
+                  std::move(name));
+}
+
+absl::StatusOr<ViewEvent> CalibrationSession::AddImage(const calib::GreyImage& image,
+                                                       std::string name) {
+  {
+    std::lock_guard lock(mutex_);
+    if (state_ == SessionState::kClosed) {
+      return absl::FailedPreconditionError("the session is closed");
+    }
+  }
+  ViewEvent event;
+  event.name = name.empty() ? "capture" : name;  // an accepted capture becomes "view N"
+  std::optional<Detected> detected = Detect(image, /*fallback=*/true, &event);
+  std::lock_guard lock(mutex_);
+  if (state_ == SessionState::kClosed)
+    return absl::FailedPreconditionError("the session is closed");
+  const double max_blur = options_.criteria.max_edge_blur_px;
+  if (!CheckSize(image.width, image.height, &event).ok()) {
+    detected.reset();
+  } else if (detected && max_blur > 0 && detected->detection.edge_blur_px > max_blur) {
+    event = Rejected(event.name, "blurred",
+                     fmt::format("edges blurred by {:.2f} px (at most {:.2f}); focus, or give "
+                                 "more light for a shorter exposure",
+                                 detected->detection.edge_blur_px, max_blur),
+                     event.corners);
+    detected.reset();
+  } else if (detected && int(accepted_.size()) >= options_.max_views) {
+    event = Rejected(event.name, "too_many_views",
+                     fmt::format("the session holds {} views, its maximum", accepted_.size()),
+                     event.corners);
+    detected.reset();
+  }
+  if (detected) {
+    detected->view.observations.name = std::move(name);
+    Accept(std::move(detected->view), &event);
+  }
+  Record(event);
+  return event;
+}
+
+SessionProgress CalibrationSession::ProgressLocked() const {
+  SessionProgress progress;
+  progress.state = state_;
+  progress.revision = revision_;
+  progress.width = width_;
+  progress.height = height_;
+  progress.views_accepted = int(accepted_.size());
+  progress.views_rejected = rejected_;
+  progress.rejections = rejections_;
+  progress.target_views = options_.target_views;
+  progress.min_views = options_.min_views;
+  progress.enough_views = progress.views_accepted >= options_.target_views;
+  progress.frames_offered = frames_offered_;
+  progress.coverage.cols = options_.criteria.grid_cols;
+  progress.coverage.rows = options_.criteria.grid_rows;
+  progress.coverage.counts = cell_counts_;
+  const auto covered =
+      std::count_if(cell_counts_.begin(), cell_counts_.end(), [](int count) { return count > 0; });
+  progress.coverage.covered_fraction = double(covered) / double(cell_counts_.size());
+  for (const AcceptedView& view : accepted_) progress.tilt_deg.push_back(view.tilt_deg);
+  progress.last_event = last_event_;
+  return progress;
+}
+
+SessionProgress CalibrationSession::Progress() const {
+  std::lock_guard lock(mutex_);
+  return ProgressLocked();
+}
+
+SessionProgress CalibrationSession::WaitForChange(uint64_t seen_revision,
+                                                  absl::Duration timeout) const {
+  std::unique_lock lock(mutex_);
+  changed_.wait_for(lock, absl::ToChronoNanoseconds(timeout),
+                    [&] { return revision_ > seen_revision || state_ == SessionState::kClosed; });
+  return ProgressLocked();
+}
+
+absl::StatusOr<SolveOutput> CalibrationSession::Solve() {
+  SolveOutput output;
+  int width = 0, height = 0;
+  SessionState previous_state;
+  {
+    std::lock_guard lock(mutex_);
+    if (state_ == SessionState::kClosed)
+      return absl::FailedPreconditionError("the session is closed");
+    if (state_ == SessionState::kSolving) {
+      return absl::FailedPreconditionError("the session is already solving");
+    }
+    if (int(accepted_.size()) < options_.min_views) {
+      return absl::FailedPreconditionError(fmt::format(
+          "solving needs at least {} accepted views; this session has {} accepted and {} "
+          "rejected (target {})",
+          options_.min_views, accepted_.size(), rejected_, options_.target_views));
+    }
+    for (const AcceptedView& view : accepted_) output.views.push_back(view.observations);
+    width = width_;
+    height = height_;
+    previous_state = state_;
+    state_ = SessionState::kSolving;
+    ++revision_;
+    changed_.notify_all();
+  }
+  absl::StatusOr<calib::CalibrationResult> result =
+      calib::Calibrate(options_.target, output.views, width, height, options_.calibration);
+  absl::StatusOr<calib::QualityReport> quality =
+      result.ok() ? calib::AssessCalibration(options_.target, output.views, *result)
+                  : absl::StatusOr<calib::QualityReport>(result.status());
+
+  std::lock_guard lock(mutex_);
+  ++revision_;
+  changed_.notify_all();
+  if (state_ == SessionState::kClosed)
+    return absl::FailedPreconditionError("the session is closed");
+  if (!quality.ok()) {
+    state_ = solved_ ? previous_state : SessionState::kCollecting;
+    return quality.status();
+  }
+  output.result = *std::move(result);
+  output.quality = *std::move(quality);
+  output.record = calib::MakeCalibrationRecord(output.result, &output.quality);
+  output.record.camera_name = options_.serial.empty() ? "camera" : options_.serial;
+  if (output.views.size() == accepted_.size()) {
+    solved_ = output;
+    committed_version_ = 0;
+    state_ = SessionState::kSolved;
+  } else {
+    state_ = SessionState::kCollecting;  // views came in meanwhile
+  }
+  return output;
+}
+
+std::optional<SolveOutput> CalibrationSession::Solved() const {
+  std::lock_guard lock(mutex_);
+  return solved_;
+}
+
+absl::StatusOr<store::StoredCalibration> CalibrationSession::Commit(
+    store::CalibrationStore* store) {
+  std::lock_guard lock(mutex_);
+  if (state_ == SessionState::kClosed)
+    return absl::FailedPreconditionError("the session is closed");
+  if (committed_version_ > 0 && solved_) {
+    return absl::FailedPreconditionError(
+        fmt::format("this result is already committed as version {}", committed_version_));
+  }
+  if (!solved_ || state_ != SessionState::kSolved) {
+    return absl::FailedPreconditionError(fmt::format(
+        "nothing to commit: call Solve first (the session is {} with {} accepted views)",
+        SessionStateName(state_), accepted_.size()));
+  }
+  if (options_.serial.empty()) {
+    return absl::FailedPreconditionError(
+        "this session has no camera serial to file the calibration under: give one when "
+        "creating an image session");
+  }
+  if (store == nullptr) return absl::FailedPreconditionError("this server has no store");
+  absl::StatusOr<store::StoredCalibration> stored =
+      store->Add({options_.serial, width_, height_}, solved_->record, options_.camera_id);
+  if (!stored.ok()) return stored.status();
+  committed_version_ = stored->version;
+  state_ = SessionState::kCommitted;
+  ++revision_;
+  changed_.notify_all();
+  return stored;
+}
+
+void CalibrationSession::Close() {
+  std::lock_guard lock(mutex_);
+  if (state_ == SessionState::kClosed) return;
+  state_ = SessionState::kClosed;
+  ++revision_;
+  changed_.notify_all();
+}
+
+}  // namespace iris::session

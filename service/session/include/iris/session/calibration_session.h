@@ -1,0 +1,218 @@
+// A calibration session: views of a target collected from a camera's frames
+// or from uploaded images, solved into a calibration with its quality
+// report, and committed to the store. No gRPC here: the service wraps it, and
+// tests drive it with frames directly.
+//
+// Camera frames (OfferFrame) are captured automatically when a view is
+//   - found: the detector accepts the target (calib::DetectTarget);
+//   - sharp: the detector's edge blur (a Gaussian sigma, px) is at most
+//     CaptureCriteria::max_edge_blur_px;
+//   - still: every corner moved less than max_still_motion_px since the
+//     previous frame offered (so the first frame of a pose is never taken);
+//   - new: for every accepted view, the board centre moved more than
+//     min_centre_move of the image's larger side, or its normal turned more
+//     than min_tilt_change_deg, or its apparent size changed by more than
+//     min_scale_change; or the view puts corners in at least min_new_cells
+//     coverage cells that hold none yet.
+// Otherwise the frame is rejected with a stable code ("not_found",
+// "blurred", "moving", "duplicate", "wrong_size", "too_many_views") and a
+// message saying what to do. Auto capture stops once target_views are in,
+// and pauses from Solve on (a new view from CaptureFrame or AddImage makes
+// the session collect again). CaptureFrame (on request) and AddImage take
+// any view whose target is found and sharp, without the still/new tests.
+//
+// Poses for the "new" test come from a guessed pinhole camera (the initial
+// camera when given, else f = image width, centred), good enough to compare
+// views with each other.
+//
+// Thread-safe: one thread may offer frames while others read progress,
+// solve or close. Detection runs outside the session's lock.
+//
+// Example:
+//   SessionOptions options;
+//   options.target = *geometry::LoadTargetYaml("target.yaml");
+//   auto session = CalibrationSession::Create(options);
+//   for (const drivers::Frame& frame : frames) (*session)->OfferFrame(frame);
+//   absl::StatusOr<SolveOutput> solved = (*session)->Solve();
+//   absl::StatusOr<store::StoredCalibration> stored = (*session)->Commit(store.get());
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "iris/calib/calibrate.h"
+#include "iris/calib/detect.h"
+#include "iris/calib/export.h"
+#include "iris/calib/quality.h"
+#include "iris/drivers/frame.h"
+#include "iris/geometry/target.h"
+#include "iris/store/calibration_store.h"
+
+namespace iris::session {
+
+struct CaptureCriteria {
+  double max_edge_blur_px = 1.5;     // sharp: detector's edge blur sigma, px
+  double max_still_motion_px = 0.5;  // still: largest corner motion since the last frame
+  double min_centre_move = 0.10;     // new: fraction of max(width, height)
+  double min_tilt_change_deg = 10;   // new: angle between board normals
+  double min_scale_change = 0.25;    // new: |size ratio - 1| of the board's outline
+  int min_new_cells = 2;             // new: previously empty coverage cells it fills
+  int grid_cols = 8;                 // the coverage grid (as calib::QualityOptions)
+  int grid_rows = 6;
+};
+
+struct SessionOptions {
+  geometry::TargetSpec target;
+  calib::CalibrationOptions calibration;
+  // Image size; 0 x 0: taken from the first frame or image.
+  int width = 0;
+  int height = 0;
+  bool auto_capture = true;  // OfferFrame captures; else only CaptureFrame and AddImage
+  int target_views = 15;     // auto capture stops here; enough_views from here
+  int min_views = 3;         // Solve needs this many accepted views
+  int max_views = 200;       // no view is accepted beyond this
+  CaptureCriteria criteria;
+  // Where Commit files the result: the camera's serial (required to commit)
+  // and irisd's id for it (informational).
+  std::string serial;
+  std::string camera_id;
+};
+
+enum class SessionState { kCollecting, kSolving, kSolved, kCommitted, kClosed };
+std::string_view SessionStateName(SessionState state);
+
+struct ViewEvent {
+  bool accepted = false;
+  std::string name;     // "view 3" for frames; the image's name for uploads
+  std::string code;     // "accepted", or why not (see the top of this file)
+  std::string message;  // for a person: what it adds, or what to do
+  int corners = 0;      // corners detected (0 when not found)
+  double edge_blur_px = 0;
+};
+
+struct SessionProgress {
+  SessionState state = SessionState::kCollecting;
+  uint64_t revision = 0;  // grows with every change
+  int width = 0;          // 0 until the first frame or image
+  int height = 0;
+  int views_accepted = 0;
+  int views_rejected = 0;
+  std::map<std::string, int> rejections;  // by code
+  int target_views = 0;
+  int min_views = 0;
+  bool enough_views = false;  // views_accepted >= target_views
+  uint64_t frames_offered = 0;
+  // Accepted corners per cell of the criteria's grid, and the board tilt of
+  // each accepted view (degrees, from the guessed camera).
+  calib::CoverageGrid coverage;
+  std::vector<double> tilt_deg;
+  std::optional<ViewEvent> last_event;
+};
+
+struct SolveOutput {
+  std::vector<calib::ViewObservations> views;  // what was solved
+  calib::CalibrationResult result;
+  calib::QualityReport quality;
+  calib::CalibrationRecord record;  // for the store and the exports
+};
+
+class CalibrationSession {
+ public:
+  // InvalidArgument for options out of range or a malformed target;
+  // Unimplemented when the detector cannot find this kind of target.
+  static absl::StatusOr<std::unique_ptr<CalibrationSession>> Create(SessionOptions options);
+
+  // A camera frame, any pixel format. nullopt when it was not considered
+  // (auto capture off or done, or not collecting); otherwise what became of it.
+  std::optional<ViewEvent> OfferFrame(const drivers::Frame& frame);
+  // Takes `frame` as a view if its target is found and sharp (no still/new
+  // checks).
+  // InvalidArgument for an undecodable frame; FailedPrecondition when closed.
+  absl::StatusOr<ViewEvent> CaptureFrame(const drivers::Frame& frame);
+  // An uploaded PNG or JPEG. InvalidArgument when it is not one or is
+  // corrupt, ResourceExhausted when its declared size exceeds
+  // kMaxImagePixels; FailedPrecondition when closed. A found target is
+  // accepted; a wrong-sized image or no target is a rejected event.
+  absl::StatusOr<ViewEvent> AddEncodedImage(std::span<const uint8_t> bytes, std::string name);
+  absl::StatusOr<ViewEvent> AddImage(const calib::GreyImage& image, std::string name);
+
+  SessionProgress Progress() const;
+  // Blocks until the revision exceeds `seen_revision`, the session closes,
+  // or `timeout` passes; returns the progress then.
+  SessionProgress WaitForChange(uint64_t seen_revision, absl::Duration timeout) const;
+
+  // Calibrates from the accepted views and assesses the result.
+  // FailedPrecondition (with the counts) before min_views accepted views,
+  // while another Solve runs, or when closed; calib::Calibrate's errors.
+  absl::StatusOr<SolveOutput> Solve();
+  // The last Solve's output, if no view was added since.
+  std::optional<SolveOutput> Solved() const;
+  // Stores the solved result under (serial, width, height).
+  // FailedPrecondition before Solve (or after new views), when already
+  // committed, without a serial, or without a store; the store's errors.
+  absl::StatusOr<store::StoredCalibration> Commit(store::CalibrationStore* store);
+
+  // Ends the session: later calls fail, waiters wake. Idempotent.
+  void Close();
+
+  const SessionOptions& options() const { return options_; }
+
+  static constexpr int64_t kMaxImagePixels = 100'000'000;
+
+ private:
+  struct AcceptedView {
+    calib::ViewObservations observations;
+    Eigen::Vector2d centre;  // mean corner, px
+    Eigen::Vector3d normal;  // board z axis in the guessed camera frame
+    double size_px = 0;      // sqrt of the outline's area
+    double tilt_deg = 0;
+  };
+  struct Detected {
+    calib::TargetDetection detection;
+    AcceptedView view;
+  };
+
+  explicit CalibrationSession(SessionOptions options);
+  // Detects (outside the lock). nullopt with *event filled when not found.
+  std::optional<Detected> Detect(const calib::GreyImage& image, bool fallback,
+                                 ViewEvent* event) const;
+  AcceptedView Describe(std::vector<calib::CornerObservation> corners, int width, int height) const;
+  // Under the lock.
+  absl::Status CheckSize(int width, int height, ViewEvent* event);
+  std::string WhyDuplicate(const AcceptedView& view, int* new_cells) const;
+  int NewCells(const AcceptedView& view) const;
+  void Accept(AcceptedView view, ViewEvent* event);
+  void Record(const ViewEvent& event);  // counts, revision, notify
+  SessionProgress ProgressLocked() const;
+
+  const SessionOptions options_;
+  calib::DetectOptions live_detect_;
+  calib::DetectOptions still_detect_;
+
+  mutable std::mutex mutex_;
+  mutable std::condition_variable changed_;
+  SessionState state_ = SessionState::kCollecting;
+  uint64_t revision_ = 1;
+  int width_ = 0;
+  int height_ = 0;
+  std::vector<AcceptedView> accepted_;
+  int rejected_ = 0;
+  std::map<std::string, int> rejections_;
+  uint64_t frames_offered_ = 0;
+  std::vector<int> cell_counts_;
+  std::optional<ViewEvent> last_event_;
+  // The previous offered frame's corners (by id), for the stillness test.
+  std::map<int, Eigen::Vector2d> previous_corners_;
+  std::optional<SolveOutput> solved_;
+  int committed_version_ = 0;
+};
+
+}  // namespace iris::session

@@ -1,0 +1,558 @@
+// CalibrationService and IntrinsicsService end to end: the irisd binary on
+// 127.0.0.1 with a simulated camera and a temporary store, driven by a gRPC
+// client as a user's program would. The camera is calibrated live, checked
+// against the simulator's truth (the URI's parameters), committed, and read
+// back after a restart; then every kind of bad input gets its status code
+// while the server keeps serving.
+#include <google/protobuf/util/message_differencer.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "fmt/format.h"
+#include "iris/v1/calibration.grpc.pb.h"
+#include "iris/v1/camera.grpc.pb.h"
+
+namespace iris {
+namespace {
+
+namespace fs = std::filesystem;
+
+// The simulator's truth, written into its URI.
+constexpr double kFx = 520, kFy = 516, kCx = 322.5, kCy = 236.0;
+constexpr double kK1 = -0.12, kK2 = 0.03;
+const std::string kCamera = fmt::format(
+    "sim:checkerboard?width=640&height=480&fx={}&fy={}&cx={}&cy={}&dist={},{},0,0,0&fps=30&"
+    "hold=3&blur=0.5&noise=1&seed=5",
+    kFx, kFy, kCx, kCy, kK1, kK2);
+
+class TempDir {
+ public:
+  TempDir() {
+    char pattern[] = "/tmp/iris_calibration_e2e_XXXXXX";
+    path_ = mkdtemp(pattern);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+// irisd with --listen 127.0.0.1:0; the port is on its first stdout line,
+// "irisd listening on ... (port N)". SIGTERM on destruction.
+class Irisd {
+ public:
+  static std::unique_ptr<Irisd> Start(const std::string& store) {
+    std::vector<std::string> args = {IRISD_PATH, "--listen", "127.0.0.1:0", "--camera",
+                                     kCamera,    "--store",  store};
+    int out[2];
+    if (pipe(out) != 0) return nullptr;
+    const pid_t pid = fork();
+    if (pid == 0) {
+      dup2(out[1], STDOUT_FILENO);
+      close(out[0]);
+      close(out[1]);
+      std::vector<char*> argv;
+      for (auto& arg : args) argv.push_back(arg.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    close(out[1]);
+    auto irisd = std::unique_ptr<Irisd>(new Irisd(pid, out[0]));
+    const std::string line = irisd->ReadLine(std::chrono::seconds(20));
+    std::smatch match;
+    if (!std::regex_search(line, match, std::regex(R"(\(port (\d+)\))"))) {
+      ADD_FAILURE() << "irisd said: '" << line << "'";
+      return nullptr;
+    }
+    // A subchannel pool of its own, so that dropping the channel closes the
+    // connection (irisd's shutdown otherwise waits out its grace for it).
+    grpc::ChannelArguments channel_args;
+    channel_args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    irisd->address_ = fmt::format("127.0.0.1:{}", std::stoi(match[1]));
+    irisd->channel_ = grpc::CreateCustomChannel(irisd->address_, grpc::InsecureChannelCredentials(),
+                                                channel_args);
+    return irisd;
+  }
+
+  std::string address() const { return address_; }
+
+  ~Irisd() {
+    // Without open connections irisd stops at once instead of after its grace.
+    channel_.reset();
+    kill(pid_, SIGTERM);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    close(stdout_);
+  }
+
+  std::unique_ptr<v1::CalibrationService::Stub> Calibration() const {
+    return v1::CalibrationService::NewStub(channel_);
+  }
+  std::unique_ptr<v1::IntrinsicsService::Stub> Intrinsics() const {
+    return v1::IntrinsicsService::NewStub(channel_);
+  }
+  // Whether it still answers.
+  bool Serving() const {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ListCamerasResponse response;
+    return v1::CameraService::NewStub(channel_)->ListCameras(&context, {}, &response).ok() &&
+           response.cameras_size() == 1;
+  }
+
+ private:
+  Irisd(pid_t pid, int stdout_fd) : pid_(pid), stdout_(stdout_fd) {}
+
+  std::string ReadLine(std::chrono::milliseconds timeout) {
+    std::string line;
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+      pollfd fd{stdout_, POLLIN, 0};
+      if (poll(&fd, 1, 100) <= 0) continue;
+      char c;
+      if (read(stdout_, &c, 1) != 1 || c == '\n') break;
+      line.push_back(c);
+    }
+    return line;
+  }
+
+  pid_t pid_;
+  int stdout_;
+  std::string address_;
+  std::shared_ptr<grpc::Channel> channel_;
+};
+
+struct Context : grpc::ClientContext {
+  explicit Context(int seconds = 30) {
+    set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(seconds));
+  }
+};
+
+v1::TargetSpec Checkerboard() {
+  v1::TargetSpec target;
+  auto* board = target.mutable_checkerboard();
+  board->set_cols(9);
+  board->set_rows(6);
+  board->set_row_spacing_m(0.03);
+  board->set_col_spacing_m(0.03);
+  return target;
+}
+
+TEST(CalibrationService, CalibratesTheSimulatedCameraAndKeepsTheResultAcrossRestarts) {
+  TempDir store;
+  v1::Calibration committed;
+  {
+    auto irisd = Irisd::Start(store.path());
+    ASSERT_NE(irisd, nullptr);
+    auto calibration = irisd->Calibration();
+    v1::CreateSessionRequest create;
+    create.set_camera_id("cam0");
+    *create.mutable_target() = Checkerboard();
+    create.mutable_options()->set_model("radtan5");
+    create.set_target_views(15);
+    v1::Session session;
+    {
+      Context context;
+      ASSERT_TRUE(calibration->CreateSession(&context, create, &session).ok());
+    }
+    EXPECT_EQ(session.width(), 640);
+    EXPECT_EQ(session.height(), 480);
+    EXPECT_EQ(session.camera_id(), "cam0");
+
+    const auto start = std::chrono::steady_clock::now();
+    v1::SessionProgress progress;
+    {
+      Context context(90);
+      v1::WatchSessionRequest watch;
+      watch.set_session_id(session.session_id());
+      auto reader = calibration->WatchSession(&context, watch);
+      while (reader->Read(&progress) && !progress.enough_views()) {
+      }
+      context.TryCancel();
+      reader->Finish();
+    }
+    const double collect_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    ASSERT_TRUE(progress.enough_views()) << progress.DebugString();
+    EXPECT_EQ(progress.views_accepted(), 15);
+    EXPECT_EQ(progress.coverage().tilt_deg_size(), 15);
+
+    v1::SolveRequest solve;
+    solve.set_session_id(session.session_id());
+    v1::CalibrationResult result;
+    {
+      Context context;
+      const grpc::Status status = calibration->Solve(&context, solve, &result);
+      ASSERT_TRUE(status.ok()) << status.error_message();
+    }
+    const v1::Calibration& solved = result.calibration();
+    ASSERT_EQ(solved.k_size(), 9);
+    EXPECT_NEAR(solved.k(0), kFx, 0.005 * kFx);
+    EXPECT_NEAR(solved.k(4), kFy, 0.005 * kFy);
+    EXPECT_NEAR(solved.k(2), kCx, 3.0);
+    EXPECT_NEAR(solved.k(5), kCy, 3.0);
+    ASSERT_EQ(solved.d_size(), 5);
+    EXPECT_NEAR(solved.d(0), kK1, 0.02);
+    EXPECT_EQ(solved.distortion_model(), "plumb_bob");
+    EXPECT_EQ(solved.std_size(), 9);
+    EXPECT_GT(solved.std(0), 0);
+    EXPECT_LT(solved.rms_px(), 0.3);
+    EXPECT_GE(solved.supported_region_size(), 6);
+    EXPECT_EQ(result.views_size(), 15);
+    EXPECT_EQ(result.parameters(0).name(), "fx");
+    std::cout << fmt::format(
+        "live: 15 views in {:.1f} s ({} frames examined, {} rejected); fx {:.2f} +- {:.2f} "
+        "(truth {}), fy {:.2f} (truth {}), cx {:.2f} (truth {}), cy {:.2f} (truth {}), "
+        "k1 {:.4f} (truth {}), rms {:.3f} px, solved in {:.2f} s\n",
+        collect_s, progress.frames_offered(), progress.views_rejected(), solved.k(0), solved.std(0),
+        kFx, solved.k(4), kFy, solved.k(2), kCx, solved.k(5), kCy, solved.d(0), kK1,
+        solved.rms_px(), result.solve_seconds());
+
+    v1::CommitRequest commit;
+    commit.set_session_id(session.session_id());
+    {
+      Context context;
+      const grpc::Status status = calibration->Commit(&context, commit, &committed);
+      ASSERT_TRUE(status.ok()) << status.error_message();
+    }
+    EXPECT_EQ(committed.version(), 1);
+    EXPECT_EQ(committed.camera_id(), "cam0");
+    EXPECT_FALSE(committed.serial().empty());
+    EXPECT_DOUBLE_EQ(committed.k(0), solved.k(0));
+    v1::CloseSessionRequest close;
+    close.set_session_id(session.session_id());
+    v1::CloseSessionResponse closed;
+    Context context;
+    EXPECT_TRUE(calibration->CloseSession(&context, close, &closed).ok());
+  }
+
+  // A new irisd on the same store serves the same calibration.
+  auto irisd = Irisd::Start(store.path());
+  ASSERT_NE(irisd, nullptr);
+  auto intrinsics = irisd->Intrinsics();
+  v1::GetCalibrationRequest get;
+  get.set_camera_id("cam0");
+  v1::Calibration loaded;
+  {
+    Context context;
+    const grpc::Status status = intrinsics->GetCalibration(&context, get, &loaded);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+  }
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(loaded, committed))
+      << "loaded:\n"
+      << loaded.DebugString() << "committed:\n"
+      << committed.DebugString();
+  v1::GetCalibrationRequest by_serial;
+  by_serial.set_serial(committed.serial());
+  by_serial.set_width(640);
+  by_serial.set_height(480);
+  {
+    v1::Calibration same;
+    Context context;
+    ASSERT_TRUE(intrinsics->GetCalibration(&context, by_serial, &same).ok());
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(same, committed));
+  }
+  {
+    v1::ListHistoryRequest history_request;
+    history_request.set_camera_id("cam0");
+    v1::ListHistoryResponse history;
+    Context context;
+    ASSERT_TRUE(intrinsics->ListHistory(&context, history_request, &history).ok());
+    EXPECT_EQ(history.calibrations_size(), 1);
+  }
+
+  // OpenCV reads the YAML export.
+  v1::ExportCalibrationRequest export_request;
+  *export_request.mutable_which() = get;
+  export_request.set_format(v1::EXPORT_FORMAT_OPENCV_YAML);
+  v1::ExportCalibrationResponse exported;
+  {
+    Context context;
+    ASSERT_TRUE(intrinsics->ExportCalibration(&context, export_request, &exported).ok());
+  }
+  EXPECT_EQ(exported.file_name(), "calib.yaml");
+  cv::FileStorage yaml(exported.text(), cv::FileStorage::READ | cv::FileStorage::MEMORY);
+  ASSERT_TRUE(yaml.isOpened()) << exported.text();
+  cv::Mat camera_matrix, distortion;
+  yaml["camera_matrix"] >> camera_matrix;
+  yaml["distortion_coefficients"] >> distortion;
+  int width = 0;
+  yaml["image_width"] >> width;
+  EXPECT_EQ(width, 640);
+  ASSERT_EQ(camera_matrix.rows, 3);
+  EXPECT_NEAR(camera_matrix.at<double>(0, 0), committed.k(0), 1e-6);
+  EXPECT_NEAR(camera_matrix.at<double>(1, 2), committed.k(5), 1e-6);
+  EXPECT_EQ(distortion.total(), 5u);
+
+  export_request.set_format(v1::EXPORT_FORMAT_ROS_YAML);
+  {
+    Context context;
+    ASSERT_TRUE(intrinsics->ExportCalibration(&context, export_request, &exported).ok());
+  }
+  EXPECT_NE(exported.text().find("distortion_model: plumb_bob"), std::string::npos)
+      << exported.text();
+  export_request.set_format(v1::EXPORT_FORMAT_JSON);
+  {
+    Context context;
+    ASSERT_TRUE(intrinsics->ExportCalibration(&context, export_request, &exported).ok());
+  }
+  EXPECT_NE(exported.text().find("\"version\": 1"), std::string::npos) << exported.text();
+}
+
+grpc::StatusCode CodeOf(const grpc::Status& status) { return status.error_code(); }
+
+TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
+  TempDir store;
+  // A corrupt file in the store is reported and skipped, not fatal.
+  fs::create_directories(store.path() + "/SN-X/640x480");
+  std::ofstream(store.path() + "/SN-X/640x480/v000001.json") << "{\"model\": ";
+  auto irisd = Irisd::Start(store.path());
+  ASSERT_NE(irisd, nullptr);
+  ASSERT_TRUE(irisd->Serving());
+  auto calibration = irisd->Calibration();
+  auto intrinsics = irisd->Intrinsics();
+  v1::Session session;
+
+  {  // Unknown camera.
+    v1::CreateSessionRequest create;
+    create.set_camera_id("cam7");
+    *create.mutable_target() = Checkerboard();
+    Context context;
+    const grpc::Status status = calibration->CreateSession(&context, create, &session);
+    EXPECT_EQ(CodeOf(status), grpc::StatusCode::NOT_FOUND) << status.error_message();
+    EXPECT_NE(status.error_message().find("cam0"), std::string::npos) << status.error_message();
+  }
+  for (const std::string& bad : {std::string("cols"), std::string("yaml"), std::string("none")}) {
+    v1::CreateSessionRequest create;
+    create.set_camera_id("cam0");
+    if (bad == "cols") {
+      *create.mutable_target() = Checkerboard();
+      create.mutable_target()->mutable_checkerboard()->set_cols(1);
+    } else if (bad == "yaml") {
+      create.mutable_target()->set_target_yaml("target_type: [checkerboard");
+    }
+    Context context;
+    const grpc::Status status = calibration->CreateSession(&context, create, &session);
+    EXPECT_EQ(CodeOf(status), grpc::StatusCode::INVALID_ARGUMENT)
+        << bad << ": " << status.error_message();
+  }
+  {  // Unknown session.
+    v1::SolveRequest solve;
+    solve.set_session_id("no-such-session");
+    v1::CalibrationResult result;
+    Context context;
+    EXPECT_EQ(CodeOf(calibration->Solve(&context, solve, &result)), grpc::StatusCode::NOT_FOUND);
+  }
+
+  // A manual session on cam0: nothing is captured, so solve and commit are early.
+  v1::CreateSessionRequest create;
+  create.set_camera_id("cam0");
+  *create.mutable_target() = Checkerboard();
+  create.set_auto_capture(false);
+  {
+    Context context;
+    ASSERT_TRUE(calibration->CreateSession(&context, create, &session).ok());
+  }
+  {
+    v1::Session second;
+    Context context;
+    const grpc::Status status = calibration->CreateSession(&context, create, &second);
+    EXPECT_EQ(CodeOf(status), grpc::StatusCode::FAILED_PRECONDITION) << status.error_message();
+    EXPECT_NE(status.error_message().find(session.session_id()), std::string::npos);
+  }
+  {
+    v1::CaptureRequest capture;
+    capture.set_session_id(session.session_id());
+    v1::ViewEvent event;
+    Context context;
+    const grpc::Status status = calibration->Capture(&context, capture, &event);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    EXPECT_TRUE(event.accepted()) << event.reason();
+  }
+  {
+    v1::SolveRequest solve;
+    solve.set_session_id(session.session_id());
+    v1::CalibrationResult result;
+    Context context;
+    const grpc::Status status = calibration->Solve(&context, solve, &result);
+    EXPECT_EQ(CodeOf(status), grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(status.error_message().find("1 accepted"), std::string::npos)
+        << status.error_message();
+  }
+  {
+    v1::CommitRequest commit;
+    commit.set_session_id(session.session_id());
+    v1::Calibration out;
+    Context context;
+    EXPECT_EQ(CodeOf(calibration->Commit(&context, commit, &out)),
+              grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  {  // The client cancels its watch: the call ends, nothing else does.
+    v1::WatchSessionRequest watch;
+    watch.set_session_id(session.session_id());
+    Context context;
+    auto reader = calibration->WatchSession(&context, watch);
+    v1::SessionProgress progress;
+    ASSERT_TRUE(reader->Read(&progress));
+    EXPECT_EQ(progress.views_accepted(), 1);
+    context.TryCancel();
+    while (reader->Read(&progress)) {
+    }
+    EXPECT_EQ(CodeOf(reader->Finish()), grpc::StatusCode::CANCELLED);
+  }
+  EXPECT_TRUE(irisd->Serving());
+
+  // An image session: uploads that are corrupt or too large.
+  v1::CreateSessionRequest images;
+  *images.mutable_target() = Checkerboard();
+  images.set_serial("SN-UPLOAD");
+  v1::Session image_session;
+  {
+    Context context;
+    ASSERT_TRUE(calibration->CreateSession(&context, images, &image_session).ok());
+  }
+  {
+    v1::AddImageRequest add;
+    add.set_session_id(image_session.session_id());
+    add.set_name("corrupt.png");
+    add.set_image(std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR\0\0\x02\x80\0\0\x01\xe0garbage", 32));
+    v1::ViewEvent event;
+    Context context;
+    const grpc::Status status = calibration->AddImage(&context, add, &event);
+    EXPECT_EQ(CodeOf(status), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+  }
+  {
+    v1::AddImageRequest add;
+    add.set_session_id(image_session.session_id());
+    add.set_name("huge.png");
+    add.set_image(std::string((32 << 20) + 1, '\0'));
+    v1::ViewEvent event;
+    Context context;
+    const grpc::Status status = calibration->AddImage(&context, add, &event);
+    EXPECT_EQ(CodeOf(status), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
+  }
+  {  // Capture needs a camera.
+    v1::CaptureRequest capture;
+    capture.set_session_id(image_session.session_id());
+    v1::ViewEvent event;
+    Context context;
+    EXPECT_EQ(CodeOf(calibration->Capture(&context, capture, &event)),
+              grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  EXPECT_TRUE(irisd->Serving());
+
+  // At most 8 sessions: two are open.
+  std::vector<v1::Session> more(6);
+  for (auto& extra : more) {
+    Context context;
+    ASSERT_TRUE(calibration->CreateSession(&context, images, &extra).ok());
+  }
+  {
+    v1::Session one_too_many;
+    Context context;
+    EXPECT_EQ(CodeOf(calibration->CreateSession(&context, images, &one_too_many)),
+              grpc::StatusCode::RESOURCE_EXHAUSTED);
+  }
+  for (const auto& extra : more) {
+    v1::CloseSessionRequest close;
+    close.set_session_id(extra.session_id());
+    v1::CloseSessionResponse closed;
+    Context context;
+    EXPECT_TRUE(calibration->CloseSession(&context, close, &closed).ok());
+  }
+  {  // Closed twice: gone.
+    v1::CloseSessionRequest close;
+    close.set_session_id(more[0].session_id());
+    v1::CloseSessionResponse closed;
+    Context context;
+    EXPECT_EQ(CodeOf(calibration->CloseSession(&context, close, &closed)),
+              grpc::StatusCode::NOT_FOUND);
+  }
+
+  {  // Nothing stored for cam0; a request naming nothing.
+    v1::GetCalibrationRequest get;
+    get.set_camera_id("cam0");
+    v1::Calibration out;
+    Context context;
+    EXPECT_EQ(CodeOf(intrinsics->GetCalibration(&context, get, &out)), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    v1::ExportCalibrationRequest request;
+    v1::ExportCalibrationResponse out;
+    Context context;
+    EXPECT_EQ(CodeOf(intrinsics->ExportCalibration(&context, request, &out)),
+              grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  EXPECT_TRUE(irisd->Serving());
+}
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string output;  // stdout, then stderr
+};
+
+CommandResult RunIris(const std::string& args) {
+  const std::string command = fmt::format("{} {} 2>&1", IRIS_CLI_PATH, args);
+  CommandResult result;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return result;
+  char chunk[4096];
+  size_t n;
+  while ((n = fread(chunk, 1, sizeof chunk, pipe)) > 0) result.output.append(chunk, n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+TEST(IrisCli, CalibratesLiveOverGrpcAndPrintsTheStoredIntrinsics) {
+  TempDir store;
+  TempDir files;
+  auto irisd = Irisd::Start(store.path());
+  ASSERT_NE(irisd, nullptr);
+  const std::string target = files.path() + "/target.yaml";
+  std::ofstream(target) << "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
+                           "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n";
+  const std::string json = files.path() + "/result.json";
+  const std::string server = fmt::format("--server {}", irisd->address());
+  const CommandResult calibrated = RunIris(fmt::format(
+      "calibrate --camera cam0 --target {} --views 8 --json {} {}", target, json, server));
+  EXPECT_EQ(calibrated.exit_code, 0) << calibrated.output;
+  EXPECT_NE(calibrated.output.find("views    8 accepted"), std::string::npos) << calibrated.output;
+  EXPECT_NE(calibrated.output.find("fx       "), std::string::npos) << calibrated.output;
+  EXPECT_NE(calibrated.output.find("committed SIM-"), std::string::npos) << calibrated.output;
+  EXPECT_NE(calibrated.output.find("as version 1"), std::string::npos) << calibrated.output;
+  EXPECT_TRUE(fs::exists(json));
+
+  const CommandResult printed = RunIris(fmt::format("intrinsics cam0 --format opencv {}", server));
+  ASSERT_EQ(printed.exit_code, 0) << printed.output;
+  cv::FileStorage yaml(printed.output, cv::FileStorage::READ | cv::FileStorage::MEMORY);
+  ASSERT_TRUE(yaml.isOpened()) << printed.output;
+  cv::Mat camera_matrix;
+  yaml["camera_matrix"] >> camera_matrix;
+  ASSERT_EQ(camera_matrix.rows, 3);
+  EXPECT_NEAR(camera_matrix.at<double>(0, 0), kFx, 0.01 * kFx);
+
+  const CommandResult unknown = RunIris(fmt::format("intrinsics cam4 {}", server));
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
+  EXPECT_NE(unknown.output.find("NOT_FOUND"), std::string::npos) << unknown.output;
+  EXPECT_TRUE(irisd->Serving());
+}
+
+}  // namespace
+}  // namespace iris

@@ -1,0 +1,293 @@
+// Calibration sessions on the simulator's frames, without a server: what
+// auto capture takes and rejects (and why), solving against the truth,
+// uploads, and the commit to the store.
+#include "iris/session/calibration_session.h"
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <thread>
+
+#include "iris/drivers/camera_uri.h"
+#include "iris/sim/renderer.h"
+#include "iris/sim/scene.h"
+
+namespace iris::session {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Sim {
+  sim::SimScene scene;
+  std::unique_ptr<sim::Renderer> renderer;
+
+  drivers::Frame Render(uint64_t sequence) const {
+    return renderer->Render(sequence, sim::Exposure{});
+  }
+};
+
+Sim MakeSim(const std::string& uri) {
+  auto parsed = drivers::ParseCameraUri(uri);
+  EXPECT_TRUE(parsed.ok()) << parsed.status();
+  auto scene = sim::SceneFromUri(*parsed);
+  EXPECT_TRUE(scene.ok()) << scene.status();
+  auto renderer = sim::Renderer::Create(*scene);
+  EXPECT_TRUE(renderer.ok()) << renderer.status();
+  return {*scene, std::move(*renderer)};
+}
+
+SessionOptions OptionsFor(const Sim& sim, int target_views = 15) {
+  SessionOptions options;
+  options.target = sim.scene.target;
+  options.target_views = target_views;
+  options.serial = "SIM-TEST";
+  options.camera_id = "cam0";
+  return options;
+}
+
+constexpr char kHeld[] =
+    "sim:checkerboard?width=640&height=480&fx=500&fy=500&hold=3&blur=0.5&noise=1&seed=11";
+
+TEST(CalibrationSession, AutoCaptureTakesStillNewViewsAndSaysWhyItRejectsOthers) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok()) << session.status();
+
+  // hold=3: frames 0, 1, 2 show one pose, 3, 4, 5 the next.
+  auto first = (*session)->OfferFrame(sim.Render(0));
+  ASSERT_TRUE(first.has_value());
+  EXPECT_FALSE(first->accepted);
+  EXPECT_EQ(first->code, "moving") << first->message;  // nothing to compare with yet
+  EXPECT_EQ(first->corners, 54);
+
+  auto still = (*session)->OfferFrame(sim.Render(1));
+  ASSERT_TRUE(still.has_value());
+  EXPECT_TRUE(still->accepted) << still->code << ": " << still->message;
+  EXPECT_EQ(still->name, "view 1");
+
+  auto again = (*session)->OfferFrame(sim.Render(2));
+  ASSERT_TRUE(again.has_value());
+  EXPECT_FALSE(again->accepted);
+  EXPECT_EQ(again->code, "duplicate") << again->message;
+  EXPECT_NE(again->message.find("view 1"), std::string::npos) << again->message;
+
+  auto moved = (*session)->OfferFrame(sim.Render(3));
+  ASSERT_TRUE(moved.has_value());
+  EXPECT_FALSE(moved->accepted);
+  EXPECT_EQ(moved->code, "moving") << moved->message;
+  EXPECT_NE(moved->message.find("px since the last frame"), std::string::npos) << moved->message;
+
+  auto next = (*session)->OfferFrame(sim.Render(4));
+  ASSERT_TRUE(next.has_value());
+  EXPECT_TRUE(next->accepted) << next->code << ": " << next->message;
+
+  const SessionProgress progress = (*session)->Progress();
+  EXPECT_EQ(progress.views_accepted, 2);
+  EXPECT_EQ(progress.views_rejected, 3);
+  EXPECT_EQ(progress.rejections.at("moving"), 2);
+  EXPECT_EQ(progress.rejections.at("duplicate"), 1);
+  EXPECT_EQ(progress.width, 640);
+  EXPECT_EQ(progress.height, 480);
+  EXPECT_FALSE(progress.enough_views);
+  EXPECT_EQ(progress.tilt_deg.size(), 2u);
+  EXPECT_GT(progress.coverage.covered_fraction, 0.1);
+  int corners = 0;
+  for (int count : progress.coverage.counts) corners += count;
+  EXPECT_EQ(corners, 2 * 54);
+}
+
+TEST(CalibrationSession, RejectsFramesWithoutTheTargetOrOfAnotherSize) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  std::vector<uint8_t> grey(640 * 480, 100);
+  auto blank = drivers::Frame::FromBytes(640, 480, drivers::PixelFormat::kMono8, grey);
+  ASSERT_TRUE(blank.ok());
+  auto event = (*session)->OfferFrame(*blank);
+  ASSERT_TRUE(event.has_value());
+  EXPECT_EQ(event->code, "not_found");
+
+  const Sim large = MakeSim("sim:checkerboard?width=800&height=600&fx=600&fy=600&seed=2");
+  auto wrong = (*session)->OfferFrame(large.Render(0));
+  ASSERT_TRUE(wrong.has_value());
+  EXPECT_EQ(wrong->code, "wrong_size") << wrong->message;
+  EXPECT_NE(wrong->message.find("800x600"), std::string::npos);
+}
+
+TEST(CalibrationSession, RejectsBlurredViews) {
+  const Sim sim = MakeSim(
+      "sim:checkerboard?width=640&height=480&fx=500&fy=500&hold=3&blur=2.5&noise=1&seed=11");
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  std::map<std::string, int> codes;
+  for (uint64_t sequence = 0; sequence < 12; ++sequence) {
+    auto event = (*session)->OfferFrame(sim.Render(sequence));
+    ASSERT_TRUE(event.has_value());
+    ++codes[event->code];
+  }
+  EXPECT_EQ(codes["accepted"], 0);
+  EXPECT_GT(codes["blurred"], 0);
+}
+
+TEST(CalibrationSession, SolveRecoversTheSimulatorsLensFromFifteenViews) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim, 15));
+  ASSERT_TRUE(session.ok());
+  const auto start = std::chrono::steady_clock::now();
+  uint64_t sequence = 0;
+  for (; sequence < 300 && !(*session)->Progress().enough_views; ++sequence) {
+    (*session)->OfferFrame(sim.Render(sequence));
+  }
+  const double collect_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const SessionProgress progress = (*session)->Progress();
+  ASSERT_TRUE(progress.enough_views) << progress.views_accepted << " views in " << sequence;
+  // Once target_views are in, auto capture stops.
+  EXPECT_FALSE((*session)->OfferFrame(sim.Render(sequence)).has_value());
+
+  auto solved = (*session)->Solve();
+  ASSERT_TRUE(solved.ok()) << solved.status();
+  const auto truth = sim.scene.camera.Params();
+  const auto params = solved->result.camera.Params();
+  EXPECT_NEAR(params[0], truth[0], 0.005 * truth[0]);
+  EXPECT_NEAR(params[1], truth[1], 0.005 * truth[1]);
+  EXPECT_NEAR(params[2], truth[2], 2.0);
+  EXPECT_NEAR(params[3], truth[3], 2.0);
+  EXPECT_LT(solved->result.rms_px, 0.3);
+  EXPECT_EQ(solved->result.views.size(), 15u);
+  ASSERT_EQ(solved->result.param_std.size(), params.size());
+  EXPECT_LT(solved->result.param_std[0], 0.005 * truth[0]);
+  EXPECT_EQ((*session)->Progress().state, SessionState::kSolved);
+  std::cout << fmt::format(
+      "15 views from {} frames in {:.2f} s; fx {:.2f} (truth {:.2f}, {:+.3f}%), fy {:.2f} "
+      "(truth {:.2f}), cx {:.2f} (truth {:.2f}), cy {:.2f} (truth {:.2f}), rms {:.3f} px, "
+      "solved in {:.2f} s\n",
+      sequence, collect_s, params[0], truth[0], 100 * (params[0] / truth[0] - 1), params[1],
+      truth[1], params[2], truth[2], params[3], truth[3], solved->result.rms_px,
+      solved->result.solve_seconds);
+}
+
+TEST(CalibrationSession, SolveAndCommitNeedTheirPreconditions) {
+  const Sim sim = MakeSim(kHeld);
+  SessionOptions options = OptionsFor(sim, 3);
+  auto session = CalibrationSession::Create(options);
+  ASSERT_TRUE(session.ok());
+  char pattern[] = "/tmp/iris_session_test_XXXXXX";
+  const std::string dir = mkdtemp(pattern);
+  auto store = store::CalibrationStore::Open(dir);
+  ASSERT_TRUE(store.ok());
+
+  auto early = (*session)->Solve();
+  EXPECT_EQ(early.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(std::string(early.status().message()).find("at least 3"), std::string::npos)
+      << early.status();
+  EXPECT_NE(std::string(early.status().message()).find("0 accepted"), std::string::npos)
+      << early.status();
+  EXPECT_EQ((*session)->Commit(store->get()).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+
+  for (uint64_t sequence = 0; sequence < 100 && !(*session)->Progress().enough_views; ++sequence) {
+    (*session)->OfferFrame(sim.Render(sequence));
+  }
+  ASSERT_TRUE((*session)->Solve().ok());
+  auto stored = (*session)->Commit(store->get());
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  EXPECT_EQ(stored->version, 1);
+  EXPECT_EQ(stored->key, (store::CalibrationKey{"SIM-TEST", 640, 480}));
+  EXPECT_EQ(stored->camera_id, "cam0");
+  EXPECT_EQ((*session)->Progress().state, SessionState::kCommitted);
+  // The same result twice would be a second version of nothing new.
+  EXPECT_EQ((*session)->Commit(store->get()).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  (*session)->Close();
+  EXPECT_EQ((*session)->Solve().status().code(), absl::StatusCode::kFailedPrecondition);
+  fs::remove_all(dir);
+}
+
+TEST(CalibrationSession, ManualSessionsCaptureOnlyOnRequest) {
+  const Sim sim = MakeSim(kHeld);
+  SessionOptions options = OptionsFor(sim);
+  options.auto_capture = false;
+  auto session = CalibrationSession::Create(options);
+  ASSERT_TRUE(session.ok());
+  EXPECT_FALSE((*session)->OfferFrame(sim.Render(0)).has_value());
+  auto event = (*session)->CaptureFrame(sim.Render(0));
+  ASSERT_TRUE(event.ok()) << event.status();
+  EXPECT_TRUE(event->accepted) << event->message;
+  EXPECT_EQ((*session)->Progress().views_accepted, 1);
+}
+
+TEST(CalibrationSession, UploadedImagesAreDecodedAndChecked) {
+  const Sim sim = MakeSim(kHeld);
+  SessionOptions options = OptionsFor(sim);
+  options.width = 0;  // from the first image
+  auto session = CalibrationSession::Create(options);
+  ASSERT_TRUE(session.ok());
+
+  const drivers::Frame frame = sim.Render(0);
+  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
+                    size_t(frame.stride));
+  std::vector<uint8_t> png;
+  ASSERT_TRUE(cv::imencode(".png", mat, png));
+  auto added = (*session)->AddEncodedImage(png, "board.png");
+  ASSERT_TRUE(added.ok()) << added.status();
+  EXPECT_TRUE(added->accepted) << added->message;
+  EXPECT_EQ(added->name, "board.png");
+
+  std::vector<uint8_t> corrupt(png.begin(), png.begin() + 200);
+  EXPECT_EQ((*session)->AddEncodedImage(corrupt, "cut.png").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  const std::vector<uint8_t> text = {'h', 'e', 'l', 'l', 'o'};
+  EXPECT_EQ((*session)->AddEncodedImage(text, "hello.txt").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  // A small file that declares 60000 x 60000 pixels is refused before decoding.
+  std::vector<uint8_t> bomb(png.begin(), png.begin() + 33);
+  for (int at : {16, 20}) {
+    bomb[at] = 0, bomb[at + 1] = 0, bomb[at + 2] = 0xEA, bomb[at + 3] = 0x60;
+  }
+  EXPECT_EQ((*session)->AddEncodedImage(bomb, "bomb.png").status().code(),
+            absl::StatusCode::kResourceExhausted);
+
+  cv::Mat small;
+  cv::resize(mat, small, cv::Size(320, 240));
+  std::vector<uint8_t> small_png;
+  ASSERT_TRUE(cv::imencode(".png", small, small_png));
+  auto wrong = (*session)->AddEncodedImage(small_png, "small.png");
+  ASSERT_TRUE(wrong.ok());
+  EXPECT_EQ(wrong->code, "wrong_size");
+}
+
+TEST(CalibrationSession, RefusesMalformedTargets) {
+  SessionOptions options;
+  options.target = geometry::TargetSpec{geometry::CheckerboardSpec{1, 6, 0.03, 0.03}};
+  EXPECT_EQ(CalibrationSession::Create(options).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  options.target = geometry::TargetSpec{geometry::CheckerboardSpec{9, 6, 0.03, -1}};
+  EXPECT_EQ(CalibrationSession::Create(options).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(CalibrationSession, WatchersWakeOnChangesAndOnClose) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  const uint64_t start = (*session)->Progress().revision;
+  std::thread closer([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    (*session)->Close();
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  const SessionProgress progress = (*session)->WaitForChange(start, absl::Seconds(10));
+  closer.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
+  EXPECT_EQ(progress.state, SessionState::kClosed);
+  EXPECT_GT(progress.revision, start);
+  EXPECT_FALSE((*session)->OfferFrame(sim.Render(0)).has_value());
+}
+
+}  // namespace
+}  // namespace iris::session

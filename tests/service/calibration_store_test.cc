@@ -1,0 +1,235 @@
+// The calibration store: keys, history, the file layout, and that no kill
+// at any moment loses or corrupts a committed version.
+#include "iris/store/calibration_store.h"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <set>
+#include <thread>
+
+namespace iris::store {
+namespace {
+
+namespace fs = std::filesystem;
+
+class TempDir {
+ public:
+  TempDir() {
+    char pattern[] = "/tmp/iris_store_test_XXXXXX";
+    path_ = mkdtemp(pattern);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+calib::CalibrationRecord Record(double fx, int width = 640, int height = 480) {
+  calib::CalibrationRecord record;
+  const std::vector<double> distortion = {-0.1, 0.02, 0.001, -0.0005, 0.0};
+  record.camera = *geometry::Camera::Create(geometry::ModelId::kRadTan5, width, height, fx,
+                                            fx * 1.001, width / 2.0, height / 2.0, distortion);
+  record.param_std = {0.5, 0.5, 0.3, 0.3, 0.001, 0.002, 0.0001, 0.0001, 0.0};
+  record.rms_px = 0.12;
+  record.camera_name = "test";
+  record.views.push_back({"view 1", 0.1, 54, 0, false, ""});
+  record.warnings.push_back({"few_views", "only 1 view"});
+  return record;
+}
+
+TEST(CalibrationStore, KeepsHistoryPerSerialAndResolution) {
+  TempDir dir;
+  auto store = CalibrationStore::Open(dir.path());
+  ASSERT_TRUE(store.ok()) << store.status();
+  const CalibrationKey a{"SN-A", 640, 480};
+  const CalibrationKey a_large{"SN-A", 1280, 960};
+  const CalibrationKey b{"SN-B", 640, 480};
+  EXPECT_FALSE((*store)->Latest(a).has_value());
+
+  auto v1 = (*store)->Add(a, Record(500), "cam0");
+  ASSERT_TRUE(v1.ok()) << v1.status();
+  auto v2 = (*store)->Add(a, Record(501), "cam0");
+  ASSERT_TRUE(v2.ok()) << v2.status();
+  ASSERT_TRUE((*store)->Add(a_large, Record(1000, 1280, 960), "cam0").ok());
+  ASSERT_TRUE((*store)->Add(b, Record(700), "cam1").ok());
+
+  EXPECT_EQ(v1->version, 1);
+  EXPECT_EQ(v2->version, 2);
+  EXPECT_EQ(v2->file, "SN-A/640x480/v000002.json");
+  ASSERT_TRUE((*store)->Latest(a).has_value());
+  EXPECT_DOUBLE_EQ((*store)->Latest(a)->record.camera.params[0], 501);
+  EXPECT_EQ((*store)->History(a).size(), 2u);
+  EXPECT_EQ((*store)->History(a_large).size(), 1u);
+  EXPECT_EQ((*store)->Latest(a_large)->version, 1);
+  EXPECT_EQ((*store)->Keys(), (std::vector<CalibrationKey>{a, a_large, b}));  // serial, then size
+
+  // Reopened: the same, with every field that was written.
+  auto reopened = CalibrationStore::Open(dir.path());
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  const std::vector<StoredCalibration> history = (*reopened)->History(a);
+  ASSERT_EQ(history.size(), 2u);
+  EXPECT_EQ(history[0].version, 1);
+  EXPECT_EQ(history[1].version, 2);
+  EXPECT_DOUBLE_EQ(history[0].record.camera.params[0], 500);
+  EXPECT_DOUBLE_EQ(history[1].record.camera.params[1], 501 * 1.001);
+  EXPECT_EQ(history[1].camera_id, "cam0");
+  EXPECT_EQ(history[1].created_unix_ns, v2->created_unix_ns);
+  EXPECT_EQ(history[1].record.param_std, Record(501).param_std);
+  ASSERT_EQ(history[1].record.warnings.size(), 1u);
+  EXPECT_EQ(history[1].record.warnings[0].code, "few_views");
+  // A new version after reopening continues the numbering.
+  auto v3 = (*reopened)->Add(a, Record(502), "cam0");
+  ASSERT_TRUE(v3.ok()) << v3.status();
+  EXPECT_EQ(v3->version, 3);
+}
+
+TEST(CalibrationStore, FilesAreTheExportJsonWithStoreFields) {
+  TempDir dir;
+  auto store = CalibrationStore::Open(dir.path());
+  ASSERT_TRUE(store.ok());
+  auto stored = (*store)->Add({"SN 1/2", 640, 480}, Record(500), "cam0", 1700000000000000000);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  // The serial is escaped for the file system; the file holds the real one.
+  const fs::path file = fs::path(dir.path()) / "SN%201%2F2" / "640x480" / "v000001.json";
+  ASSERT_TRUE(fs::exists(file)) << stored->file;
+  std::ifstream in(file);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("\"serial\": \"SN 1/2\""), std::string::npos) << text;
+  EXPECT_NE(text.find("\"created\": \"2023-11-14T22:13:20Z\""), std::string::npos) << text;
+  EXPECT_NE(text.find("\"model\": \"radtan5\""), std::string::npos) << text;
+  // The calib export reads it as its own JSON.
+  auto record = calib::ParseJson(text);
+  ASSERT_TRUE(record.ok()) << record.status();
+  EXPECT_DOUBLE_EQ(record->camera.params[0], 500);
+  EXPECT_EQ(stored->json_text, text);
+}
+
+TEST(CalibrationStore, RejectsWhatCannotBeStored) {
+  TempDir dir;
+  auto store = CalibrationStore::Open(dir.path());
+  ASSERT_TRUE(store.ok());
+  EXPECT_EQ((*store)->Add({"", 640, 480}, Record(500), "").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ((*store)->Add({"SN", 1280, 960}, Record(500), "").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE((*store)->Keys().empty());
+}
+
+TEST(CalibrationStore, SkipsCorruptFilesAndNeverReusesTheirVersion) {
+  TempDir dir;
+  {
+    auto store = CalibrationStore::Open(dir.path());
+    ASSERT_TRUE(store.ok());
+    ASSERT_TRUE((*store)->Add({"SN", 640, 480}, Record(500), "").ok());
+    ASSERT_TRUE((*store)->Add({"SN", 640, 480}, Record(501), "").ok());
+  }
+  const fs::path folder = fs::path(dir.path()) / "SN" / "640x480";
+  std::ofstream(folder / "v000002.json") << "{\"model\": \"radtan5\", \"width\": 6";  // cut short
+  std::ofstream(folder / "v000007.json") << "not json";
+  std::ofstream(folder / ".v000008.json.tmp.abc123") << "{";  // an interrupted write
+  std::ofstream(folder / "notes.txt") << "ignored";
+
+  std::vector<std::string> problems;
+  auto store = CalibrationStore::Open(dir.path(), &problems);
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ(problems.size(), 2u);
+  for (const auto& problem : problems) EXPECT_NE(problem.find("skipped"), std::string::npos);
+  EXPECT_FALSE(fs::exists(folder / ".v000008.json.tmp.abc123"));
+  EXPECT_TRUE(fs::exists(folder / "notes.txt"));
+  const auto history = (*store)->History({"SN", 640, 480});
+  ASSERT_EQ(history.size(), 1u);
+  EXPECT_EQ(history[0].version, 1);
+  auto next = (*store)->Add({"SN", 640, 480}, Record(502), "");
+  ASSERT_TRUE(next.ok()) << next.status();
+  EXPECT_EQ(next->version, 8);
+}
+
+TEST(CalibrationStore, CreatesAMissingFolder) {
+  TempDir dir;
+  const std::string nested = dir.path() + "/a/b/store";
+  auto store = CalibrationStore::Open(nested);
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_TRUE(fs::is_directory(nested));
+}
+
+// A child commits calibrations as fast as it can, reporting each committed
+// version on a pipe, until it is SIGKILLed at a random moment. Every version
+// it reported (and any it committed without reporting) must load intact; no
+// partial file may count as a calibration; leftovers are cleaned.
+TEST(CalibrationStore, SurvivesKillAtAnyMoment) {
+  TempDir dir;
+  const CalibrationKey key{"SN-KILL", 640, 480};
+  std::mt19937 random(12345);
+  std::uniform_int_distribution<int> delay_us(1000, 120000);
+  int reported_max = 0;
+  int rounds_with_leftovers = 0;
+  constexpr int kRounds = 20;
+  for (int round = 0; round < kRounds; ++round) {
+    int pipe_fds[2];
+    ASSERT_EQ(pipe(pipe_fds), 0);
+    const pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      close(pipe_fds[0]);
+      auto store = CalibrationStore::Open(dir.path());
+      if (!store.ok()) _exit(3);
+      for (;;) {
+        const int next = (*store)->Latest(key) ? (*store)->Latest(key)->version + 1 : 1;
+        // Each version's content is a function of its number, so it can be checked.
+        auto stored = (*store)->Add(key, Record(400.0 + next), "cam0");
+        if (!stored.ok() || stored->version != next) _exit(4);
+        const int version = stored->version;
+        if (write(pipe_fds[1], &version, sizeof version) != sizeof version) _exit(5);
+      }
+    }
+    close(pipe_fds[1]);
+    std::this_thread::sleep_for(std::chrono::microseconds(delay_us(random)));
+    kill(child, SIGKILL);
+    int status = 0;
+    ASSERT_EQ(waitpid(child, &status, 0), child);
+    ASSERT_TRUE(WIFSIGNALED(status)) << "the writer failed with exit code " << WEXITSTATUS(status);
+    int version = 0;
+    while (read(pipe_fds[0], &version, sizeof version) == sizeof version) {
+      reported_max = std::max(reported_max, version);
+    }
+    close(pipe_fds[0]);
+
+    for (const auto& entry : fs::recursive_directory_iterator(dir.path())) {
+      if (entry.path().filename().string().starts_with(".v")) {
+        ++rounds_with_leftovers;
+        break;
+      }
+    }
+    std::vector<std::string> problems;
+    auto store = CalibrationStore::Open(dir.path(), &problems);
+    ASSERT_TRUE(store.ok()) << store.status();
+    EXPECT_TRUE(problems.empty()) << problems.front();
+    const std::vector<StoredCalibration> history = (*store)->History(key);
+    ASSERT_GE(int(history.size()), reported_max) << "round " << round;
+    for (size_t i = 0; i < history.size(); ++i) {
+      ASSERT_EQ(history[i].version, int(i) + 1) << "a gap in the history, round " << round;
+      ASSERT_DOUBLE_EQ(history[i].record.camera.params[0], 400.0 + history[i].version);
+    }
+    for (const auto& entry : fs::recursive_directory_iterator(dir.path())) {
+      EXPECT_FALSE(entry.path().filename().string().starts_with(".v"))
+          << "leftover " << entry.path();
+    }
+  }
+  RecordProperty("versions_committed", reported_max);
+  RecordProperty("rounds_with_leftover_temp_files", rounds_with_leftovers);
+  std::cout << "kill test: " << kRounds << " kills, " << reported_max
+            << " versions reported committed, all intact; " << rounds_with_leftovers
+            << " round(s) left a temporary file, removed on load\n";
+  EXPECT_GT(reported_max, 0);
+}
+
+}  // namespace
+}  // namespace iris::store
