@@ -1,3 +1,4 @@
+add_subdirectory(support)
 add_subdirectory(geometry)
 add_subdirectory(drivers)
 add_subdirectory(sim)

@@ -5,7 +5,7 @@ iris_add_test(NAME calibrate_test SRCS calibrate_test.cc synthetic_views.cc
   DEPS iris::calib iris::opencv)
 iris_add_test(NAME quality_test SRCS quality_test.cc synthetic_views.cc DEPS iris::calib)
 iris_add_test(NAME export_test SRCS export_test.cc
-  DEPS iris::calib iris::opencv yaml-cpp nlohmann_json::nlohmann_json)
+  DEPS iris::test_support iris::calib iris::opencv yaml-cpp nlohmann_json::nlohmann_json)
 iris_add_test(NAME undistort_test SRCS undistort_test.cc DEPS iris::calib iris::opencv)
 iris_add_test(NAME checkerboard_detect_test SRCS checkerboard_detect_test.cc detect_test_support.cc
   DEPS iris::calib iris::sim iris::opencv fmt::fmt)

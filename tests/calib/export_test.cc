@@ -12,25 +12,15 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "test_support.h"
+
 namespace iris::calib {
 namespace {
 
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
-class TempDir {
- public:
-  TempDir() {
-    char pattern[] = "/tmp/iris_export_test_XXXXXX";
-    path_ = mkdtemp(pattern);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using test_support::TempDir;
 
 CalibrationRecord Record(geometry::ModelId model, std::vector<double> distortion) {
   CalibrationRecord record;

@@ -1,5 +1,5 @@
 iris_add_test(NAME iris_cli_test SRCS iris_cli_test.cc
-  DEPS iris::opencv nlohmann_json::nlohmann_json)
+  DEPS iris::test_support iris::opencv nlohmann_json::nlohmann_json)
 target_compile_definitions(iris_cli_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_cli_test iris)
 iris_add_test(NAME iris_calibrate_test SRCS iris_calibrate_test.cc
@@ -12,7 +12,8 @@ add_dependencies(iris_calibrate_test iris)
 iris_add_test(NAME camera_service_test SRCS camera_service_test.cc
   DEPS iris::server iris::camera_backends iris::sim iris::opencv fmt::fmt TIMEOUT 120)
 iris_add_test(NAME irisd_test SRCS irisd_test.cc ${PROJECT_SOURCE_DIR}/service/cli/client.cc
-  DEPS iris::proto gRPC::grpc++ CLI11::CLI11 iris::opencv fmt::fmt TIMEOUT 120)
+  DEPS iris::test_support iris::proto gRPC::grpc++ CLI11::CLI11 iris::opencv fmt::fmt
+  TIMEOUT 120)
 target_include_directories(irisd_test PRIVATE ${PROJECT_SOURCE_DIR}/service/cli)
 target_compile_definitions(irisd_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
                                               IRIS_CLI_PATH="$<TARGET_FILE:iris>")
@@ -32,11 +33,11 @@ endif()
 # The calibration store and sessions (no server), then CalibrationService and
 # IntrinsicsService end to end through the irisd binary, in C++ and Python.
 iris_add_test(NAME calibration_store_test SRCS calibration_store_test.cc
-  DEPS iris::store TIMEOUT 120)
+  DEPS iris::test_support iris::store TIMEOUT 120)
 iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
   DEPS iris::session iris::sim iris::opencv fmt::fmt TIMEOUT 120)
 iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc
-  DEPS iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
+  DEPS iris::test_support iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
 target_compile_definitions(calibration_e2e_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
                                                         IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(calibration_e2e_test irisd iris)

@@ -7,17 +7,12 @@
 #include <google/protobuf/util/message_differencer.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
-#include <poll.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -25,6 +20,7 @@
 #include "fmt/format.h"
 #include "iris/v1/calibration.grpc.pb.h"
 #include "iris/v1/camera.grpc.pb.h"
+#include "test_support.h"
 
 namespace iris {
 namespace {
@@ -39,66 +35,31 @@ const std::string kCamera = fmt::format(
     "hold=3&blur=0.5&noise=1&seed=5",
     kFx, kFy, kCx, kCy, kK1, kK2);
 
-class TempDir {
- public:
-  TempDir() {
-    char pattern[] = "/tmp/iris_calibration_e2e_XXXXXX";
-    path_ = mkdtemp(pattern);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const std::string& path() const { return path_; }
+using test_support::TempDir;
 
- private:
-  std::string path_;
-};
-
-// irisd with --listen 127.0.0.1:0; the port is on its first stdout line,
-// "irisd listening on ... (port N)". SIGTERM on destruction.
+// irisd on a free loopback port with the simulated camera and `store`, and
+// a channel to it.
 class Irisd {
  public:
   static std::unique_ptr<Irisd> Start(const std::string& store) {
-    std::vector<std::string> args = {IRISD_PATH, "--listen", "127.0.0.1:0", "--camera",
-                                     kCamera,    "--store",  store};
-    int out[2];
-    if (pipe(out) != 0) return nullptr;
-    const pid_t pid = fork();
-    if (pid == 0) {
-      dup2(out[1], STDOUT_FILENO);
-      close(out[0]);
-      close(out[1]);
-      std::vector<char*> argv;
-      for (auto& arg : args) argv.push_back(arg.data());
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    close(out[1]);
-    auto irisd = std::unique_ptr<Irisd>(new Irisd(pid, out[0]));
-    const std::string line = irisd->ReadLine(std::chrono::seconds(20));
-    std::smatch match;
-    if (!std::regex_search(line, match, std::regex(R"(\(port (\d+)\))"))) {
-      ADD_FAILURE() << "irisd said: '" << line << "'";
-      return nullptr;
-    }
+    auto process =
+        test_support::IrisdProcess::Start(IRISD_PATH, {"--camera", kCamera, "--store", store});
+    if (process == nullptr) return nullptr;
     // A subchannel pool of its own, so that dropping the channel closes the
     // connection (irisd's shutdown otherwise waits out its grace for it).
     grpc::ChannelArguments channel_args;
     channel_args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-    irisd->address_ = fmt::format("127.0.0.1:{}", std::stoi(match[1]));
-    irisd->channel_ = grpc::CreateCustomChannel(irisd->address_, grpc::InsecureChannelCredentials(),
-                                                channel_args);
-    return irisd;
+    auto channel = grpc::CreateCustomChannel(process->address(), grpc::InsecureChannelCredentials(),
+                                             channel_args);
+    return std::unique_ptr<Irisd>(new Irisd(std::move(process), std::move(channel)));
   }
 
-  std::string address() const { return address_; }
+  std::string address() const { return process_->address(); }
 
   ~Irisd() {
     // Without open connections irisd stops at once instead of after its grace.
     channel_.reset();
-    kill(pid_, SIGTERM);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    close(stdout_);
+    process_.reset();
   }
 
   std::unique_ptr<v1::CalibrationService::Stub> Calibration() const {
@@ -117,24 +78,10 @@ class Irisd {
   }
 
  private:
-  Irisd(pid_t pid, int stdout_fd) : pid_(pid), stdout_(stdout_fd) {}
+  Irisd(std::unique_ptr<test_support::IrisdProcess> process, std::shared_ptr<grpc::Channel> channel)
+      : process_(std::move(process)), channel_(std::move(channel)) {}
 
-  std::string ReadLine(std::chrono::milliseconds timeout) {
-    std::string line;
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < deadline) {
-      pollfd fd{stdout_, POLLIN, 0};
-      if (poll(&fd, 1, 100) <= 0) continue;
-      char c;
-      if (read(stdout_, &c, 1) != 1 || c == '\n') break;
-      line.push_back(c);
-    }
-    return line;
-  }
-
-  pid_t pid_;
-  int stdout_;
-  std::string address_;
+  std::unique_ptr<test_support::IrisdProcess> process_;
   std::shared_ptr<grpc::Channel> channel_;
 };
 
@@ -502,22 +449,10 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
   EXPECT_TRUE(irisd->Serving());
 }
 
-struct CommandResult {
-  int exit_code = -1;
-  std::string output;  // stdout, then stderr
-};
+using test_support::CommandResult;
 
 CommandResult RunIris(const std::string& args) {
-  const std::string command = fmt::format("{} {} 2>&1", IRIS_CLI_PATH, args);
-  CommandResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  char chunk[4096];
-  size_t n;
-  while ((n = fread(chunk, 1, sizeof chunk, pipe)) > 0) result.output.append(chunk, n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
+  return test_support::RunCommand(fmt::format("{} {}", IRIS_CLI_PATH, args));
 }
 
 TEST(IrisCli, CalibratesLiveOverGrpcAndPrintsTheStoredIntrinsics) {

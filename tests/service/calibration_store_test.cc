@@ -14,23 +14,14 @@
 #include <set>
 #include <thread>
 
+#include "test_support.h"
+
 namespace iris::store {
 namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    char pattern[] = "/tmp/iris_store_test_XXXXXX";
-    path_ = mkdtemp(pattern);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using test_support::TempDir;
 
 calib::CalibrationRecord Record(double fx, int width = 640, int height = 480) {
   calib::CalibrationRecord record;

@@ -1,60 +1,34 @@
 // Runs the `iris` binary as a user would and checks what it prints and writes.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 
+#include "test_support.h"
+
 namespace {
 
 namespace fs = std::filesystem;
+using iris::test_support::CommandResult;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-Result RunIris(const std::string& args) {
-  const std::string command = std::string(IRIS_CLI_PATH) + " " + args + " 2>&1";
-  Result result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> chunk;
-  size_t n;
-  while ((n = fread(chunk.data(), 1, chunk.size(), pipe)) > 0)
-    result.output.append(chunk.data(), n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
+CommandResult RunIris(const std::string& args) {
+  return iris::test_support::RunCommand(std::string(IRIS_CLI_PATH) + " " + args);
 }
 
-class TempDir {
- public:
-  TempDir() {
-    char pattern[] = "/tmp/iris_cli_test_XXXXXX";
-    path_ = mkdtemp(pattern);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using iris::test_support::TempDir;
 
 TEST(IrisList, ShowsTheSimulatedCameras) {
-  const Result result = RunIris("list");
+  const CommandResult result = RunIris("list");
   EXPECT_EQ(result.exit_code, 0) << result.output;
   EXPECT_NE(result.output.find("sim:checkerboard"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("backend sim"), std::string::npos) << result.output;
 }
 
 TEST(IrisList, JsonIsParseableAndNamesBackends) {
-  const Result result = RunIris("list --json 2>/dev/null");
+  const CommandResult result = RunIris("list --json 2>/dev/null");
   ASSERT_EQ(result.exit_code, 0) << result.output;
   const auto json = nlohmann::json::parse(result.output);
   ASSERT_TRUE(json.is_array());
@@ -65,7 +39,7 @@ TEST(IrisList, JsonIsParseableAndNamesBackends) {
 
 TEST(IrisGrab, SavesFramesAndGroundTruthFromTheSimulator) {
   TempDir dir;
-  const Result result = RunIris(
+  const CommandResult result = RunIris(
       "grab 'sim:checkerboard?width=640&height=480&fx=500&fy=500&fps=60&seed=3' --count 3 --out " +
       dir.path());
   ASSERT_EQ(result.exit_code, 0) << result.output;
@@ -96,7 +70,7 @@ TEST(IrisGrab, SavesFramesAndGroundTruthFromTheSimulator) {
 
 TEST(IrisGrab, UnknownSchemeSaysWhatIsExpected) {
   TempDir dir;
-  const Result result = RunIris("grab 'usb:/dev/video0' --count 1 --out " + dir.path());
+  const CommandResult result = RunIris("grab 'usb:/dev/video0' --count 1 --out " + dir.path());
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("unknown scheme 'usb'"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("sim"), std::string::npos) << result.output;
@@ -104,20 +78,21 @@ TEST(IrisGrab, UnknownSchemeSaysWhatIsExpected) {
 
 TEST(IrisGrab, MalformedUriIsRejected) {
   TempDir dir;
-  const Result result = RunIris("grab 'checkerboard' --count 1 --out " + dir.path());
+  const CommandResult result = RunIris("grab 'checkerboard' --count 1 --out " + dir.path());
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("has no scheme"), std::string::npos) << result.output;
 }
 
 TEST(IrisGrab, BadSimulatorParameterNamesTheKey) {
   TempDir dir;
-  const Result result = RunIris("grab 'sim:checkerboard?fx=abc' --count 1 --out " + dir.path());
+  const CommandResult result =
+      RunIris("grab 'sim:checkerboard?fx=abc' --count 1 --out " + dir.path());
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("fx"), std::string::npos) << result.output;
 }
 
 TEST(IrisGrab, MissingArgumentsAreAUsageError) {
-  const Result result = RunIris("grab");
+  const CommandResult result = RunIris("grab");
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("required"), std::string::npos) << result.output;
 }
