@@ -44,6 +44,8 @@ std::string Matrix(std::string_view key, int rows, int cols, const std::vector<d
   return fmt::format("{}:\n  rows: {}\n  cols: {}\n  data: [{}]\n", key, rows, cols, list);
 }
 
+}  // namespace
+
 std::string_view RosDistortionModel(geometry::ModelId model) {
   switch (model) {
     case geometry::ModelId::kRadTan8:
@@ -56,8 +58,6 @@ std::string_view RosDistortionModel(geometry::ModelId model) {
   }
   return "plumb_bob";
 }
-
-}  // namespace
 
 std::string ToRosYaml(const CalibrationRecord& record) {
   const geometry::Camera& camera = record.camera;

@@ -9,19 +9,6 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / M_PI;
 
-std::string_view RosDistortionModel(geometry::ModelId model) {
-  switch (model) {
-    case geometry::ModelId::kRadTan8:
-      return "rational_polynomial";
-    case geometry::ModelId::kKannalaBrandt4:
-      return "equidistant";
-    case geometry::ModelId::kPinhole:
-    case geometry::ModelId::kRadTan5:
-      break;
-  }
-  return "plumb_bob";
-}
-
 v1::Coverage CoverageToProto(const calib::CoverageGrid& grid, const std::vector<double>& tilts) {
   v1::Coverage out;
   out.set_grid_cols(grid.cols);
@@ -148,7 +135,7 @@ v1::Calibration CalibrationToProto(const calib::CalibrationRecord& record,
   v1::Calibration out;
   out.set_width(camera.width);
   out.set_height(camera.height);
-  out.set_distortion_model(std::string(RosDistortionModel(camera.model)));
+  out.set_distortion_model(std::string(calib::RosDistortionModel(camera.model)));
   out.set_model(std::string(geometry::ModelName(camera.model)));
   std::vector<double> d(params.begin() + 4, params.end());
   std::vector<double> std_dev = record.param_std;

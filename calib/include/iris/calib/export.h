@@ -78,6 +78,11 @@ std::vector<std::string> ParameterNames(geometry::ModelId model);
 CalibrationRecord MakeCalibrationRecord(const CalibrationResult& result,
                                         const QualityReport* quality = nullptr);
 
+// ROS's name of the model's distortion in camera_info (and Foxglove's):
+// plumb_bob (pinhole, radtan5), rational_polynomial (radtan8), equidistant
+// (kb4).
+std::string_view RosDistortionModel(geometry::ModelId model);
+
 // The text of each format.
 std::string ToOpenCvYaml(const CalibrationRecord& record);
 std::string ToRosYaml(const CalibrationRecord& record);
