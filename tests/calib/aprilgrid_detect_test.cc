@@ -27,7 +27,6 @@ using testing::Grey;
 using testing::RendererOrDie;
 using testing::RmsAccumulator;
 using testing::SceneOrDie;
-using testing::Stopwatch;
 using testing::ToMat;
 using testing::TruthById;
 
@@ -115,14 +114,9 @@ void ExpectEveryTagFoundAccurately(const sim::SimScene& scene, const char* label
   for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
     images.push_back(ToMat(renderer->Render(sequence, {})));
   }
-  // The first call builds the library's decoding tables (~0.1 s): not timed.
-  ASSERT_TRUE(DetectTarget(scene.target, Grey(images[0])).ok());
   TagStats stats;
-  Stopwatch time;
   for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
-    time.Start();
     const auto detection = DetectTarget(scene.target, Grey(images[sequence]));
-    time.Stop();
     ASSERT_TRUE(detection.ok()) << "frame " << sequence << ": " << detection.status();
     EXPECT_EQ(detection->method, "apriltag+saddle");
     EXPECT_TRUE(detection->notes.empty()) << detection->notes.front();
@@ -130,9 +124,8 @@ void ExpectEveryTagFoundAccurately(const sim::SimScene& scene, const char* label
   }
   std::cout << fmt::format(
       "{}: {} of {} tags in view found, corner RMS vs truth {:.4f} px (max {:.3f}) over {} "
-      "corners, {:.1f} ms per 1280x960 frame\n",
-      label, stats.tags_found, stats.tags_in_view, stats.rms.Rms(), stats.rms.max, stats.rms.count,
-      time.MeanMs());
+      "corners\n",
+      label, stats.tags_found, stats.tags_in_view, stats.rms.Rms(), stats.rms.max, stats.rms.count);
   ::testing::Test::RecordProperty(fmt::format("corner_rms_px_{}bit", Grid(scene).border_bits),
                                   fmt::format("{:.4f}", stats.rms.Rms()));
   EXPECT_GT(stats.tags_in_view, 0);

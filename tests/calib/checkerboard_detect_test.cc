@@ -3,9 +3,12 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <Eigen/QR>
 #include <cmath>
 #include <numbers>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <set>
 #include <string>
 #include <vector>
@@ -20,7 +23,6 @@ using testing::Grey;
 using testing::RendererOrDie;
 using testing::RmsAccumulator;
 using testing::SceneOrDie;
-using testing::Stopwatch;
 using testing::ToMat;
 using testing::TruthById;
 
@@ -57,18 +59,13 @@ TEST(CheckerboardDetect, FindsSimulatedCornersUnderTheirIdsAndSaddleBeatsCornerS
   DetectOptions subpix_only;
   subpix_only.saddle_refinement = false;
   RmsAccumulator saddle_rms, subpix_rms;
-  Stopwatch saddle_time, subpix_time;
   for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
     const cv::Mat image = ToMat(renderer->Render(sequence, {}));
     const sim::FrameTruth truth = sim::TruthForFrame(scene, sequence);
     ASSERT_EQ(int(truth.corners.size()), n) << "full_board views show every corner";
 
-    saddle_time.Start();
     const auto saddle = DetectTarget(scene.target, Grey(image));
-    saddle_time.Stop();
-    subpix_time.Start();
     const auto subpix = DetectTarget(scene.target, Grey(image), subpix_only);
-    subpix_time.Stop();
     ASSERT_TRUE(saddle.ok()) << "frame " << sequence << ": " << saddle.status();
     ASSERT_TRUE(subpix.ok()) << "frame " << sequence << ": " << subpix.status();
     EXPECT_EQ(saddle->method, "classic+saddle");
@@ -82,10 +79,10 @@ TEST(CheckerboardDetect, FindsSimulatedCornersUnderTheirIdsAndSaddleBeatsCornerS
   }
   std::cout << fmt::format(
       "{} frames, {} corners, 1280x960 radtan5, blur 0.7 noise 2: corner RMS vs truth: classic + "
-      "cornerSubPix {:.4f} px (max {:.3f}) in {:.1f} ms/frame; + saddle fit {:.4f} px (max "
-      "{:.3f}) in {:.1f} ms/frame\n",
-      kFrames, saddle_rms.count, subpix_rms.Rms(), subpix_rms.max, subpix_time.MeanMs(),
-      saddle_rms.Rms(), saddle_rms.max, saddle_time.MeanMs());
+      "cornerSubPix {:.4f} px (max {:.3f}); + saddle fit {:.4f} px (max {:.3f}); times are in "
+      "bench/detect_bench\n",
+      kFrames, saddle_rms.count, subpix_rms.Rms(), subpix_rms.max, saddle_rms.Rms(),
+      saddle_rms.max);
   RecordProperty("corner_rms_px_cornersubpix", fmt::format("{:.4f}", subpix_rms.Rms()));
   RecordProperty("corner_rms_px_saddle", fmt::format("{:.4f}", saddle_rms.Rms()));
   EXPECT_LE(saddle_rms.Rms(), 0.02);
@@ -170,15 +167,12 @@ TEST(CheckerboardDetect, FindsAllThirteenOpenCvSampleViews) {
   // OpenCV's left01..left14 (no left10): 640x480, 9x6 inner corners.
   const geometry::TargetSpec target{geometry::CheckerboardSpec{9, 6, 0.025, 0.025}};
   int found = 0;
-  Stopwatch time;
   for (const int index : {1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14}) {
     const std::string path =
         fmt::format("../shared/data/opencv-chessboard-left/left{:02d}.jpg", index);
     const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
     ASSERT_FALSE(image.empty()) << "cannot read " << path;
-    time.Start();
     const auto detection = DetectTarget(target, Grey(image));
-    time.Stop();
     EXPECT_TRUE(detection.ok()) << path << ": " << detection.status();
     if (!detection.ok()) continue;
     ++found;
@@ -187,9 +181,110 @@ TEST(CheckerboardDetect, FindsAllThirteenOpenCvSampleViews) {
                              detection->edge_blur_px,
                              detection->notes.empty() ? "" : "; " + detection->notes.front());
   }
-  std::cout << fmt::format("{} of 13 OpenCV sample views found, {:.1f} ms per 640x480 view\n",
-                           found, time.MeanMs());
+  std::cout << fmt::format("{} of 13 OpenCV sample views found\n", found);
   EXPECT_EQ(found, 13);
+}
+
+// RMS distance of each row's and column's corners from a quadratic curve
+// through them: lens distortion bends the lines of a board smoothly, so
+// corner noise is what remains. `grid` is row-major, cols x rows.
+double RmsOffSmoothLines(const std::vector<Eigen::Vector2d>& grid, int cols, int rows) {
+  double sum_sq = 0;
+  int count = 0;
+  const auto fit = [&](const std::vector<Eigen::Vector2d>& line) {
+    // In the frame of the chord from first to last point: offsets across it
+    // as a quadratic of the position along it.
+    const Eigen::Vector2d origin = line.front();
+    const Eigen::Vector2d along = (line.back() - origin).normalized();
+    const Eigen::Vector2d across(-along.y(), along.x());
+    Eigen::MatrixXd a(line.size(), 3);
+    Eigen::VectorXd b(line.size());
+    for (size_t i = 0; i < line.size(); ++i) {
+      const double t = (line[i] - origin).dot(along);
+      a.row(Eigen::Index(i)) << 1, t, t * t;
+      b(Eigen::Index(i)) = (line[i] - origin).dot(across);
+    }
+    const Eigen::VectorXd residual = a * a.colPivHouseholderQr().solve(b) - b;
+    sum_sq += residual.squaredNorm();
+    count += int(line.size()) - 3;  // degrees of freedom left
+  };
+  for (int r = 0; r < rows; ++r) {
+    std::vector<Eigen::Vector2d> line;
+    for (int c = 0; c < cols; ++c) line.push_back(grid[size_t(r * cols + c)]);
+    fit(line);
+  }
+  for (int c = 0; c < cols; ++c) {
+    std::vector<Eigen::Vector2d> line;
+    for (int r = 0; r < rows; ++r) line.push_back(grid[size_t(r * cols + c)]);
+    fit(line);
+  }
+  return std::sqrt(sum_sq / count);
+}
+
+// Kalibr's own detector test image (1280x960, 8x9 inner corners): a real
+// photo with lens distortion whose printed squares do not quite touch (a
+// gap of ~4 px at each crossing, so a corner is the centre of the gap). The
+// ids must follow the board, and the corners must lie on smooth lines at
+// least as well as OpenCV's classic detector + cornerSubPix (11x11) puts
+// them on the same image.
+TEST(CheckerboardDetect, FindsKalibrsTestBoardInOrderAndOnSmootherLinesThanCornerSubPix) {
+  const std::string path = "../shared/data/kalibr-test-images/testImageCheckerboard.jpg";
+  const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(image.empty()) << "cannot read " << path;
+  constexpr int kCols = 8, kRows = 9;
+  const geometry::TargetSpec target{geometry::CheckerboardSpec{kCols, kRows, 0.05, 0.05}};
+  const auto found = DetectTarget(target, Grey(image));
+  ASSERT_TRUE(found.ok()) << found.status();
+  ASSERT_EQ(int(found->corners.size()), kCols * kRows);
+  std::vector<Eigen::Vector2d> ours(size_t(kCols * kRows), Eigen::Vector2d::Constant(NAN));
+  for (const CornerObservation& corner : found->corners) {
+    ASSERT_GE(corner.corner_id, 0);
+    ASSERT_LT(corner.corner_id, kCols * kRows);
+    ours[size_t(corner.corner_id)] = corner.pixel;
+  }
+
+  // Ids in the board's row-major order: one homography maps the board onto
+  // them to within a fraction of a square (~50 px here; a wrong id is off
+  // by a square or more, lens distortion by a few pixels).
+  std::vector<cv::Point2f> board, pixels;
+  for (int id = 0; id < kCols * kRows; ++id) {
+    board.emplace_back(float(id % kCols), float(id / kCols));
+    pixels.emplace_back(float(ours[size_t(id)].x()), float(ours[size_t(id)].y()));
+  }
+  const cv::Mat homography = cv::findHomography(board, pixels);
+  ASSERT_FALSE(homography.empty());
+  std::vector<cv::Point2f> mapped;
+  cv::perspectiveTransform(board, mapped, homography);
+  double worst = 0;
+  for (size_t i = 0; i < mapped.size(); ++i)
+    worst = std::max(worst, cv::norm(mapped[i] - pixels[i]));
+  EXPECT_LT(worst, 12.0) << "corner ids do not follow the board";
+
+  std::vector<cv::Point2f> opencv;
+  ASSERT_TRUE(cv::findChessboardCorners(
+      image, {kCols, kRows}, opencv, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE));
+  cv::cornerSubPix(image, opencv, {5, 5}, {-1, -1},
+                   {cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.001});
+  // OpenCV's order may start at another corner of the board; its lines are
+  // the same either way.
+  std::vector<Eigen::Vector2d> theirs;
+  for (const cv::Point2f& p : opencv) theirs.emplace_back(p.x, p.y);
+  RmsAccumulator difference;
+  for (const Eigen::Vector2d& p : theirs) {
+    const auto nearest =
+        std::min_element(ours.begin(), ours.end(), [&](const auto& a, const auto& b) {
+          return (a - p).squaredNorm() < (b - p).squaredNorm();
+        });
+    difference.Add(nearest->x() - p.x(), nearest->y() - p.y());
+  }
+  const double ours_off = RmsOffSmoothLines(ours, kCols, kRows);
+  const double theirs_off = RmsOffSmoothLines(theirs, kCols, kRows);
+  std::cout << fmt::format(
+      "Kalibr test board: {}, edge blur {:.2f} px; RMS off smooth lines: Iris {:.3f} px, "
+      "OpenCV classic + cornerSubPix {:.3f} px; the two differ by {:.3f} px RMS (max {:.3f})\n",
+      found->method, found->edge_blur_px, ours_off, theirs_off, difference.Rms(), difference.max);
+  EXPECT_LT(difference.max, 2.5) << "both find the centre of each crossing's gap";
+  EXPECT_LE(ours_off, theirs_off);
 }
 
 TEST(CheckerboardDetect, RejectsABlurredBoardAndSaysWhy) {

@@ -3,7 +3,6 @@
 #pragma once
 
 #include <array>
-#include <chrono>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -39,24 +38,6 @@ struct RmsAccumulator {
     ++count;
   }
   double Rms() const { return count == 0 ? 0 : std::sqrt(sum_sq / count); }
-};
-
-// Wall time of what it brackets, summed over calls.
-class Stopwatch {
- public:
-  void Start() { start_ = std::chrono::steady_clock::now(); }
-  void Stop() {
-    total_ms_ +=
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start_)
-            .count();
-    ++laps_;
-  }
-  double MeanMs() const { return laps_ == 0 ? 0 : total_ms_ / laps_; }
-
- private:
-  std::chrono::steady_clock::time_point start_;
-  double total_ms_ = 0;
-  int laps_ = 0;
 };
 
 }  // namespace iris::calib::testing
