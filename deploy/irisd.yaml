@@ -7,6 +7,10 @@ cameras:
 discover: false
 # Calibrations, one JSON file per version, keyed by serial and resolution.
 store: /var/lib/iris/store
+# Streams per camera, and frames each stream holds while its client is busy
+# (1: the newest only, least latency).
+max_streams_per_camera: 32
+stream_queue_frames: 1
 # TLS and bearer-token authentication (both optional).
 # tls_cert: /etc/iris/tls/server.crt
 # tls_key: /etc/iris/tls/server.key

@@ -214,8 +214,9 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
   auto subscription = Subscribe(**camera, *spec);
   if (!subscription.ok()) return ToGrpcStatus(subscription.status());
 
-  // The queue holds one frame: while Write blocks on a slow client, newer
-  // frames replace older ones there (counted), and nothing else piles up.
+  // The queue holds the newest frame (or --stream-queue-frames): while Write
+  // blocks on a slow client, newer frames displace older ones there
+  // (counted), and nothing else piles up.
   RateCap cap(max_fps);
   uint64_t queue_dropped = 0;     // subscription->queue().dropped() last reported
   uint64_t upstream_dropped = 0;  // likewise upstream_dropped()

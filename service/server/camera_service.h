@@ -12,12 +12,16 @@ struct CameraServiceOptions {
   // GrabFrame and StreamFrames calls open at once on one camera; more are
   // RESOURCE_EXHAUSTED. Each costs a thread and at most a few frames.
   int max_streams_per_camera = 32;
+  // Frames each stream may hold while its client is busy: 1 keeps only the
+  // newest (least latency); more ride out short stalls (at most 64).
+  int stream_queue_frames = 1;
 };
 
 class CameraServiceImpl final : public v1::CameraService::Service {
  public:
   explicit CameraServiceImpl(ServiceContext context, CameraServiceOptions options = {})
-      : context_(std::move(context)), streams_(options.max_streams_per_camera) {}
+      : context_(std::move(context)),
+        streams_(options.max_streams_per_camera, options.stream_queue_frames) {}
 
   grpc::Status ListCameras(grpc::ServerContext* context, const v1::ListCamerasRequest* request,
                            v1::ListCamerasResponse* response) override;

@@ -54,7 +54,7 @@ absl::StatusOr<FrameSubscription> FrameStreams::SubscribeRaw(const ManagedCamera
   if (!slot.ok()) return slot.status();
   FrameSubscription subscription;
   subscription.slot_ = *std::move(slot);
-  subscription.queue_ = camera.grabber->Subscribe({drivers::QueuePolicy::kLatestFrame});
+  subscription.queue_ = camera.grabber->Subscribe(queue_);
   return subscription;
 }
 
@@ -118,8 +118,13 @@ absl::StatusOr<FrameSubscription> FrameStreams::SubscribeUndistorted(
     }
   }
   subscription.upstream_dropped_at_start_ = subscription.feed_->dropped();
-  subscription.queue_ = subscription.feed_->Subscribe();
+  subscription.queue_ = subscription.feed_->Subscribe(queue_);
   return subscription;
+}
+
+drivers::SubscriptionOptions FrameStreams::QueueOptions(int queue_frames) {
+  if (queue_frames <= 1) return {drivers::QueuePolicy::kLatestFrame};
+  return {drivers::QueuePolicy::kDropOldest, size_t(queue_frames)};
 }
 
 int FrameStreams::Streams(const ManagedCamera& camera) const {

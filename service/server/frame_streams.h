@@ -73,8 +73,11 @@ struct UndistortRequest {
 
 class FrameStreams {
  public:
-  // At most `max_streams_per_camera` subscriptions per camera at a time.
-  explicit FrameStreams(int max_streams_per_camera) : max_streams_(max_streams_per_camera) {}
+  // At most `max_streams_per_camera` subscriptions per camera at a time,
+  // each holding up to `queue_frames` frames (1: the newest only; more: the
+  // oldest is dropped when full).
+  explicit FrameStreams(int max_streams_per_camera, int queue_frames = 1)
+      : max_streams_(max_streams_per_camera), queue_(QueueOptions(queue_frames)) {}
   ~FrameStreams();
 
   // ResourceExhausted when the camera has its maximum of subscriptions.
@@ -88,6 +91,7 @@ class FrameStreams {
   int Streams(const ManagedCamera& camera) const;
   int Feeds(const ManagedCamera& camera) const;
   int max_streams_per_camera() const { return max_streams_; }
+  static drivers::SubscriptionOptions QueueOptions(int queue_frames);
 
  private:
   struct FeedKey {
@@ -113,6 +117,7 @@ class FrameStreams {
       const FeedKey& key, const UndistortRequest& request);
 
   const int max_streams_;
+  const drivers::SubscriptionOptions queue_;
   mutable std::mutex mutex_;
   std::map<const ManagedCamera*, CameraState> cameras_;
   // Most recently used first; a handful of maps (4 bytes per output pixel each).

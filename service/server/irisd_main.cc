@@ -26,6 +26,10 @@
 namespace iris::service {
 namespace {
 
+// A stream's queue beyond this buys latency, not smoothness (and 64 frames
+// of 4K BGR are 1.6 GB).
+constexpr int kMaxStreamQueueFrames = 64;
+
 struct DaemonConfig {
   std::string listen = "127.0.0.1:50051";
   std::vector<std::string> cameras;
@@ -35,10 +39,12 @@ struct DaemonConfig {
   std::string tls_key_file;
   std::string token_file;
   int max_streams_per_camera = CameraServiceOptions{}.max_streams_per_camera;
+  int stream_queue_frames = CameraServiceOptions{}.stream_queue_frames;
 };
 
 // The config file has the flags' names: listen, cameras (list), discover,
-// store, tls_cert, tls_key, token_file, max_streams_per_camera.
+// store, tls_cert, tls_key, token_file, max_streams_per_camera,
+// stream_queue_frames.
 absl::Status LoadConfig(const std::string& path, DaemonConfig* config) {
   YAML::Node root;
   try {
@@ -56,6 +62,9 @@ absl::Status LoadConfig(const std::string& path, DaemonConfig* config) {
     if (root["token_file"]) config->token_file = root["token_file"].as<std::string>();
     if (root["max_streams_per_camera"]) {
       config->max_streams_per_camera = root["max_streams_per_camera"].as<int>();
+    }
+    if (root["stream_queue_frames"]) {
+      config->stream_queue_frames = root["stream_queue_frames"].as<int>();
     }
   } catch (const YAML::Exception& e) {
     return absl::InvalidArgumentError(fmt::format("config {}: {}", path, e.what()));
@@ -91,6 +100,9 @@ int Run(int argc, char** argv) {
       app.add_option("--max-streams-per-camera", flags.max_streams_per_camera,
                      "Frame streams one camera serves at once; more are RESOURCE_EXHAUSTED")
           ->check(CLI::PositiveNumber);
+  auto* queue_frames =
+      app.add_option("--stream-queue-frames", flags.stream_queue_frames,
+                     "Frames a stream holds while its client is busy (1: newest only)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -112,6 +124,12 @@ int Run(int argc, char** argv) {
   if (key->count()) config.tls_key_file = flags.tls_key_file;
   if (token->count()) config.token_file = flags.token_file;
   if (max_streams->count()) config.max_streams_per_camera = flags.max_streams_per_camera;
+  if (queue_frames->count()) config.stream_queue_frames = flags.stream_queue_frames;
+  if (config.stream_queue_frames < 1 || config.stream_queue_frames > kMaxStreamQueueFrames) {
+    std::cerr << "irisd: stream_queue_frames = " << config.stream_queue_frames << ": expected 1 to "
+              << kMaxStreamQueueFrames << "\n";
+    return 2;
+  }
   if (config.max_streams_per_camera < 1) {
     std::cerr << "irisd: max_streams_per_camera = " << config.max_streams_per_camera
               << ": expected at least 1\n";
@@ -159,7 +177,8 @@ int Run(int argc, char** argv) {
 
   std::vector<std::unique_ptr<grpc::Service>> services;
   services.push_back(std::make_unique<CameraServiceImpl>(
-      context, CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera}));
+      context, CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera,
+                                    .stream_queue_frames = config.stream_queue_frames}));
   services.push_back(std::make_unique<CalibrationServiceImpl>(context));
   services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
 

@@ -42,9 +42,9 @@ UndistortedFeed::~UndistortedFeed() {
   CloseAll(absl::CancelledError(fmt::format("the undistortion of camera {} stopped", camera_id_)));
 }
 
-std::shared_ptr<drivers::FrameQueue> UndistortedFeed::Subscribe() {
-  auto queue = std::make_shared<drivers::FrameQueue>(
-      drivers::SubscriptionOptions{drivers::QueuePolicy::kLatestFrame});
+std::shared_ptr<drivers::FrameQueue> UndistortedFeed::Subscribe(
+    drivers::SubscriptionOptions options) {
+  auto queue = std::make_shared<drivers::FrameQueue>(options);
   std::lock_guard lock(mutex_);
   if (ended_) {
     queue->Close(end_status_);

@@ -39,7 +39,7 @@ class UndistortedFeed {
 
   // A latest-frame queue of undistorted frames from now on; closed with the
   // camera's reason when its stream ends.
-  std::shared_ptr<drivers::FrameQueue> Subscribe();
+  std::shared_ptr<drivers::FrameQueue> Subscribe(drivers::SubscriptionOptions options);
 
   const calib::UndistortMap& map() const { return *map_; }
   // Camera frames the feed itself skipped because undistorting was slower

@@ -651,6 +651,51 @@ TEST(CameraServiceStreams, TooManyStreamsPerCameraIsResourceExhausted) {
   readers[1]->Finish();
 }
 
+// Frames that arrive at once after the client paused for 1.5 s on a 10 fps
+// camera: those the stream held, plus what gRPC had in flight.
+int FramesHeldThroughAPause(int stream_queue_frames) {
+  const std::string uri =
+      fmt::format("sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=10&{}", kStill);
+  auto server = TestServer::Start({uri}, {.stream_queue_frames = stream_queue_frames});
+  if (server == nullptr) return -1;
+  // A small receive window, so that gRPC itself holds little: what arrives
+  // at once is then the stream's queue.
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  arguments.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 << 10);
+  arguments.SetMaxReceiveMessageSize(64 << 20);
+  auto stub = v1::CameraService::NewStub(
+      grpc::CreateCustomChannel(fmt::format("127.0.0.1:{}", server->server->port()),
+                                grpc::InsecureChannelCredentials(), arguments));
+  v1::StreamFramesRequest request;
+  request.set_camera_id("cam0");
+  auto context = Context();
+  auto reader = stub->StreamFrames(context.get(), request);
+  v1::Frame frame;
+  EXPECT_TRUE(reader->Read(&frame));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  EXPECT_TRUE(reader->Read(&frame));
+  const auto first = Clock::now();
+  int at_once = 1;
+  // Live frames come 100 ms apart; held ones back to back.
+  while (reader->Read(&frame) && Clock::now() - first < std::chrono::milliseconds(60)) ++at_once;
+  context->TryCancel();
+  reader->Finish();
+  return at_once;
+}
+
+TEST(CameraServiceStreams, AStreamHoldsAsManyFramesAsItsQueueAllows) {
+  const int newest_only = FramesHeldThroughAPause(1);
+  const int eight = FramesHeldThroughAPause(8);
+  std::cout << fmt::format(
+      "after a 1.5 s pause: {} frame(s) at once with a 1-frame queue, {} "
+      "with an 8-frame queue\n",
+      newest_only, eight);
+  EXPECT_LE(newest_only, 3);
+  EXPECT_GE(eight, 8);
+  EXPECT_LE(eight, 10);
+}
+
 TEST(CameraServiceStreams, AStreamWhoseCameraStopsForGoodEndsUnavailable) {
   auto server = TestServer::Start({CameraUris()[0]});
   ASSERT_NE(server, nullptr);
