@@ -10,6 +10,15 @@ if(IRIS_BUILD_TESTS)
   set_tests_properties(calib_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
 endif()
 
+# Target detection accuracy and speed beside OpenCV's checkerboard detectors
+# and the AprilTag library, on the same simulated images (--quick).
+iris_add_executable(NAME iris_detect_bench SRCS detect_bench.cc
+  DEPS iris::calib iris::sim iris::opencv PkgConfig::APRILTAG fmt::fmt)
+if(IRIS_BUILD_TESTS)
+  add_test(NAME detect_bench_smoke COMMAND iris_detect_bench --quick)
+  set_tests_properties(detect_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
+endif()
+
 # iris_add_bench(NAME foo_bench SRCS foo_bench.cc DEPS ...): a Google
 # Benchmark executable and its smoke run (--benchmark_min_time=0.01).
 function(iris_add_bench)
