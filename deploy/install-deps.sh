@@ -12,7 +12,7 @@ packages=(
   libaravis-dev aravis-tools libusb-1.0-0-dev libcamera-dev libv4l-dev
   # RPC
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
-  libabsl-dev libssl-dev python3 python3-grpcio python3-protobuf
+  libabsl-dev libssl-dev openssl python3 python3-grpcio python3-protobuf
   # config, output, command line, logging
   libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev libspdlog-dev
   # tests and benchmarks
