@@ -21,8 +21,12 @@ namespace {
 constexpr double kWindowPerSpacing = 0.5;
 constexpr double kMinHalfWindowPx = 2;
 constexpr double kMaxHalfWindowPx = 16;
-// Edges sampled for the blur measure, spread over the board.
+// Edges sampled for the blur measure, spread over the board, each averaged
+// along its middle over samples this far apart: at 2 px rather than 1 the
+// board's median moves by < 0.02 px on the simulator and on OpenCV's sample
+// views, in half the time.
 constexpr int kBlurEdges = 16;
+constexpr double kBlurAlongStepPx = 2;
 // OpenCV 4.6's classic detector can spend seconds grouping quads when the
 // board is partly out of view: 3.6 s of CPU on a 1280x960 frame (55 s with
 // CALIB_CB_NORMALIZE_IMAGE), 0.1 s on the same frame halved; whole boards it
@@ -237,7 +241,8 @@ double BoardEdgeBlur(const cv::Mat& grey, const std::vector<cv::Point2f>& corner
   for (size_t k = stride / 2; k < edges.size(); k += stride) {
     const cv::Point2d a = corners[size_t(edges[k].first)], b = corners[size_t(edges[k].second)];
     // Across the edge, the squares on either side are flat for a spacing.
-    const auto sigma = EdgeBlurSigma(grey, a, b, 0.45 * cv::norm(b - a));
+    const auto sigma =
+        EdgeBlurSigma(grey, a, b, 0.45 * cv::norm(b - a), /*min_step=*/20, kBlurAlongStepPx);
     if (sigma) blur.push_back(*sigma);
   }
   return Median(blur);

@@ -1,59 +1,290 @@
 #include "saddle_refine.h"
 
+#include <algorithm>
 #include <cmath>
-#include <opencv2/imgproc.hpp>
+#include <limits>
+#include <opencv2/core/hal/intrin.hpp>
+#include <vector>
 
 namespace iris::calib {
 namespace {
 
-// Value and gradient of the bilinear interpolant of `patch` at (x, y), patch
-// pixel coordinates; the caller keeps (x, y) at least one pixel inside.
-float Bilinear(const cv::Mat& patch, double x, double y, float* gx, float* gy) {
-  const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
-  const float fx = float(x - x0), fy = float(y - y0);
-  const float* top = patch.ptr<float>(y0) + x0;
-  const float* bottom = patch.ptr<float>(y0 + 1) + x0;
-  const float a = top[0], b = top[1], c = bottom[0], d = bottom[1];
-  *gx = (1 - fy) * (b - a) + fy * (d - c);
-  *gy = (1 - fx) * (c - a) + fx * (d - b);
-  return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * c + fx * d);
-}
-
-struct Offset {
-  int u, v;
-  double weight;
+// One row of the half disc: offsets (u, v) for u in [u_begin, u_end].
+struct DiscRow {
+  int v, u_begin, u_end;
 };
 
-// One of each pair (v, -v) in the disc |v| < half, weighted (1 - r^2/h^2)^2:
-// smooth to zero at the rim, so the integer grid's asymmetry about a
-// non-integer centre does not bias the fit.
-std::vector<Offset> HalfDisc(double half) {
-  std::vector<Offset> offsets;
-  const int n = int(std::ceil(half));
-  for (int v = 0; v <= n; ++v) {
-    for (int u = -n; u <= n; ++u) {
-      if (v == 0 && u <= 0) continue;
-      const double r2 = double(u * u + v * v) / (half * half);
-      if (r2 >= 1) continue;
-      offsets.push_back({u, v, (1 - r2) * (1 - r2)});
+// One of each pair (v, -v) in the disc |v| < half, row by row, with weight
+// (1 - r^2/h^2)^2 for each offset in that order: smooth to zero at the rim,
+// so the integer grid's asymmetry about a non-integer centre does not bias
+// the fit.
+struct HalfDisc {
+  double half = 0;
+  std::vector<DiscRow> rows;
+  std::vector<float> weights;
+
+  void Build(double half_px) {
+    half = half_px;
+    rows.clear();
+    weights.clear();
+    const int n = int(std::ceil(half));
+    for (int v = 0; v <= n; ++v) {
+      DiscRow row{v, 0, -1};
+      bool any = false;
+      for (int u = v == 0 ? 1 : -n; u <= n; ++u) {
+        const double r2 = double(u * u + v * v) / (half * half);
+        if (r2 >= 1) continue;
+        if (!any) row.u_begin = u;
+        any = true;
+        row.u_end = u;
+        weights.push_back(float((1 - r2) * (1 - r2)));
+      }
+      if (any) rows.push_back(row);
     }
   }
-  return offsets;
+};
+
+// What one fit needs besides the image, kept across the corners of a board
+// so that neither the disc nor the buffers are rebuilt for each.
+struct Workspace {
+  HalfDisc disc;
+  double kernel_sigma = std::numeric_limits<double>::quiet_NaN();  // none built yet
+  std::vector<float> kernel;                                       // 2 margin + 1 taps, normalised
+  std::vector<cv::v_float32x4> kernel_lanes;  // taps 0 .. margin, each in every lane
+  std::vector<float> source, rows;
+  cv::Mat patch;
+};
+
+void BuildKernel(double sigma, Workspace* work) {
+  work->kernel_sigma = sigma;
+  work->kernel.clear();
+  const int margin = sigma > 0 ? int(std::ceil(3 * sigma)) : 0;
+  double sum = 0;
+  std::vector<double> taps;
+  for (int j = -margin; j <= margin; ++j) {
+    taps.push_back(sigma > 0 ? std::exp(-0.5 * j * j / (sigma * sigma)) : 1);
+    sum += taps.back();
+  }
+  for (const double tap : taps) work->kernel.push_back(float(tap / sum));
+  work->kernel_lanes.clear();
+  for (int j = 0; j <= margin; ++j) {
+    work->kernel_lanes.push_back(cv::v_setall_f32(work->kernel[size_t(j)]));
+  }
 }
 
-}  // namespace
+// work->patch = the grey levels of `rect` as float, smoothed by the
+// separable kernel, without the margin of kernel.size() / 2 the smoothing
+// eats on each side: a square of rect.width - 2 margin pixels (rows padded to
+// whole SIMD blocks). cv::GaussianBlur took ~5 us on the 47x47 patch of a
+// 16 px window, mostly setting up its filter and more than the fit itself;
+// this takes ~1.5 us.
+void SmoothPatch(const cv::Mat& grey, const cv::Rect& rect, Workspace* work) {
+  using cv::v_float32x4;
+  constexpr int kLanes = v_float32x4::nlanes;
+  const std::vector<float>& kernel = work->kernel;
+  const int margin = int(kernel.size() / 2);
+  const int size = rect.width - 2 * margin;
+  const int padded = (size + kLanes - 1) / kLanes * kLanes;
+  // The source as float, each row padded so that the last block's loads stay
+  // inside it.
+  const int source_stride = padded + 2 * margin;
+  work->source.resize(size_t(rect.height * source_stride));
+  for (int y = 0; y < rect.height; ++y) {
+    const uint8_t* in = grey.ptr<uint8_t>(rect.y + y) + rect.x;
+    float* out = work->source.data() + y * source_stride;
+    int x = 0;
+    for (; x + kLanes <= rect.width; x += kLanes) {
+      cv::v_store(out + x, cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(in + x))));
+    }
+    for (; x < rect.width; ++x) out[x] = in[x];
+    for (; x < source_stride; ++x) out[x] = 0;
+  }
+  // A symmetric kernel: the taps at -j and +j share a multiply.
+  const cv::v_float32x4* k = work->kernel_lanes.data();
+  // Along the rows, every source row.
+  work->rows.resize(size_t(rect.height * padded));
+  for (int y = 0; y < rect.height; ++y) {
+    const float* in = work->source.data() + y * source_stride;
+    float* out = work->rows.data() + y * padded;
+    for (int x = 0; x < padded; x += kLanes, in += kLanes) {
+      v_float32x4 sum = k[margin] * cv::v_load(in + margin);
+      for (int j = 0; j < margin; ++j) {
+        sum = cv::v_muladd(k[j], cv::v_load(in + j) + cv::v_load(in + 2 * margin - j), sum);
+      }
+      cv::v_store(out + x, sum);
+    }
+  }
+  // Down the columns.
+  work->patch.create(size, padded, CV_32F);
+  for (int y = 0; y < size; ++y) {
+    const float* in = work->rows.data() + y * padded;
+    float* out = work->patch.ptr<float>(y);
+    for (int x = 0; x < padded; x += kLanes) {
+      const float* column = in + x;
+      v_float32x4 sum = k[margin] * cv::v_load(column + margin * padded);
+      for (int j = 0; j < margin; ++j) {
+        sum = cv::v_muladd(
+            k[j], cv::v_load(column + j * padded) + cv::v_load(column + (2 * margin - j) * padded),
+            sum);
+      }
+      cv::v_store(out + x, sum);
+    }
+  }
+}
 
-std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2d& start,
-                                           double half_window_px,
-                                           const SaddleRefineOptions& options) {
+// The bilinear interpolant's weights at a fractional position (fx, fy): every
+// sample c + v and c - v of one estimate c shares them.
+struct BilinearWeights {
+  float w00, w01, w10, w11;  // of pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
+  float fx, fy;
+  explicit BilinearWeights(float x, float y)
+      : w00((1 - x) * (1 - y)), w01(x * (1 - y)), w10((1 - x) * y), w11(x * y), fx(x), fy(y) {}
+};
+
+// The Gauss-Newton normal equations of the fit at c (patch coordinates):
+// H = sum w J^T J and g = sum w J^T r over the half disc, with
+// r = I(c + v) - I(c - v) and J = dr/dc. c + v and c - v fall at the same
+// fraction of a pixel, so one set of bilinear weights, applied to the
+// differences of the two sides, gives r and J; 4 offsets at a time.
+void NormalEquations(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2d& c, double* h00,
+                     double* h01, double* h11, double* g0, double* g1) {
+  using cv::v_float32x4;
+  constexpr int kLanes = v_float32x4::nlanes;
+  const int x0 = int(std::floor(c.x)), y0 = int(std::floor(c.y));
+  const BilinearWeights w(float(c.x - x0), float(c.y - y0));
+  const v_float32x4 w00 = cv::v_setall_f32(w.w00), w01 = cv::v_setall_f32(w.w01);
+  const v_float32x4 w10 = cv::v_setall_f32(w.w10), w11 = cv::v_setall_f32(w.w11);
+  const v_float32x4 fx = cv::v_setall_f32(w.fx), fy = cv::v_setall_f32(w.fy);
+  const v_float32x4 one_fx = cv::v_setall_f32(1 - w.fx), one_fy = cv::v_setall_f32(1 - w.fy);
+  const float* weight = disc.weights.data();
+  for (const DiscRow& row : disc.rows) {
+    const float* plus0 = patch.ptr<float>(y0 + row.v) + x0;
+    const float* plus1 = patch.ptr<float>(y0 + row.v + 1) + x0;
+    const float* minus0 = patch.ptr<float>(y0 - row.v) + x0;
+    const float* minus1 = patch.ptr<float>(y0 - row.v + 1) + x0;
+    // This row's share of h00 .. g1.
+    v_float32x4 s00 = cv::v_setzero_f32(), s01 = s00, s11 = s00, t0 = s00, t1 = s00;
+    int u = row.u_begin;
+    for (; u + kLanes - 1 <= row.u_end; u += kLanes, weight += kLanes) {
+      // Offsets u .. u + 3: the minus side runs backwards.
+      const v_float32x4 d00 = cv::v_load(plus0 + u) - cv::v_reverse(cv::v_load(minus0 - u - 3));
+      const v_float32x4 d01 = cv::v_load(plus0 + u + 1) - cv::v_reverse(cv::v_load(minus0 - u - 2));
+      const v_float32x4 d10 = cv::v_load(plus1 + u) - cv::v_reverse(cv::v_load(minus1 - u - 3));
+      const v_float32x4 d11 = cv::v_load(plus1 + u + 1) - cv::v_reverse(cv::v_load(minus1 - u - 2));
+      const v_float32x4 r = w00 * d00 + w01 * d01 + w10 * d10 + w11 * d11;
+      const v_float32x4 jx = one_fy * (d01 - d00) + fy * (d11 - d10);
+      const v_float32x4 jy = one_fx * (d10 - d00) + fx * (d11 - d01);
+      const v_float32x4 wt = cv::v_load(weight);
+      const v_float32x4 wjx = wt * jx, wjy = wt * jy;
+      s00 = cv::v_muladd(wjx, jx, s00);
+      s01 = cv::v_muladd(wjx, jy, s01);
+      s11 = cv::v_muladd(wjy, jy, s11);
+      t0 = cv::v_muladd(wjx, r, t0);
+      t1 = cv::v_muladd(wjy, r, t1);
+    }
+    float e00 = 0, e01 = 0, e11 = 0, f0 = 0, f1 = 0;  // the offsets left over
+    for (; u <= row.u_end; ++u, ++weight) {
+      const float d00 = plus0[u] - minus0[-u], d01 = plus0[u + 1] - minus0[1 - u];
+      const float d10 = plus1[u] - minus1[-u], d11 = plus1[u + 1] - minus1[1 - u];
+      const float r = w.w00 * d00 + w.w01 * d01 + w.w10 * d10 + w.w11 * d11;
+      const float jx = (1 - w.fy) * (d01 - d00) + w.fy * (d11 - d10);
+      const float jy = (1 - w.fx) * (d10 - d00) + w.fx * (d11 - d01);
+      const float wjx = *weight * jx, wjy = *weight * jy;
+      e00 += wjx * jx;
+      e01 += wjx * jy;
+      e11 += wjy * jy;
+      f0 += wjx * r;
+      f1 += wjy * r;
+    }
+    *h00 += double(cv::v_reduce_sum(s00)) + e00;
+    *h01 += double(cv::v_reduce_sum(s01)) + e01;
+    *h11 += double(cv::v_reduce_sum(s11)) + e11;
+    *g0 += double(cv::v_reduce_sum(t0)) + f0;
+    *g1 += double(cv::v_reduce_sum(t1)) + f1;
+  }
+}
+
+// Weighted second moments of the pairs (a, b) = (I(c + v), I(c - v)) over
+// the half disc, about their common mean.
+struct Moments {
+  double w = 0, aa = 0, bb = 0, ab = 0;
+};
+
+Moments PairMoments(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2d& c) {
+  using cv::v_float32x4;
+  constexpr int kLanes = v_float32x4::nlanes;
+  const int x0 = int(std::floor(c.x)), y0 = int(std::floor(c.y));
+  const BilinearWeights w(float(c.x - x0), float(c.y - y0));
+  const v_float32x4 w00 = cv::v_setall_f32(w.w00), w01 = cv::v_setall_f32(w.w01);
+  const v_float32x4 w10 = cv::v_setall_f32(w.w10), w11 = cv::v_setall_f32(w.w11);
+  // Levels are taken relative to one near the centre, so that the float
+  // sums do not cancel when the moments are centred.
+  const float reference = patch.at<float>(y0, x0);
+  const v_float32x4 ref = cv::v_setall_f32(reference);
+  double sum_w = 0, sum_a = 0, sum_b = 0, sum_aa = 0, sum_bb = 0, sum_ab = 0;
+  const float* weight = disc.weights.data();
+  for (const DiscRow& row : disc.rows) {
+    const float* plus0 = patch.ptr<float>(y0 + row.v) + x0;
+    const float* plus1 = patch.ptr<float>(y0 + row.v + 1) + x0;
+    const float* minus0 = patch.ptr<float>(y0 - row.v) + x0;
+    const float* minus1 = patch.ptr<float>(y0 - row.v + 1) + x0;
+    v_float32x4 sw = cv::v_setzero_f32(), sa = sw, sb = sw, saa = sw, sbb = sw, sab = sw;
+    int u = row.u_begin;
+    for (; u + kLanes - 1 <= row.u_end; u += kLanes, weight += kLanes) {
+      const v_float32x4 a = w00 * cv::v_load(plus0 + u) + w01 * cv::v_load(plus0 + u + 1) +
+                            w10 * cv::v_load(plus1 + u) + w11 * cv::v_load(plus1 + u + 1) - ref;
+      const v_float32x4 b =
+          cv::v_reverse(w00 * cv::v_load(minus0 - u - 3) + w01 * cv::v_load(minus0 - u - 2) +
+                        w10 * cv::v_load(minus1 - u - 3) + w11 * cv::v_load(minus1 - u - 2)) -
+          ref;
+      const v_float32x4 wt = cv::v_load(weight);
+      const v_float32x4 wa = wt * a, wb = wt * b;
+      sw += wt;
+      sa += wa;
+      sb += wb;
+      saa = cv::v_muladd(wa, a, saa);
+      sbb = cv::v_muladd(wb, b, sbb);
+      sab = cv::v_muladd(wa, b, sab);
+    }
+    for (; u <= row.u_end; ++u, ++weight) {
+      const double a = w.w00 * plus0[u] + w.w01 * plus0[u + 1] + w.w10 * plus1[u] +
+                       w.w11 * plus1[u + 1] - reference;
+      const double b = w.w00 * minus0[-u] + w.w01 * minus0[1 - u] + w.w10 * minus1[-u] +
+                       w.w11 * minus1[1 - u] - reference;
+      sum_w += *weight;
+      sum_a += *weight * a;
+      sum_b += *weight * b;
+      sum_aa += *weight * a * a;
+      sum_bb += *weight * b * b;
+      sum_ab += *weight * a * b;
+    }
+    sum_w += cv::v_reduce_sum(sw);
+    sum_a += cv::v_reduce_sum(sa);
+    sum_b += cv::v_reduce_sum(sb);
+    sum_aa += cv::v_reduce_sum(saa);
+    sum_bb += cv::v_reduce_sum(sbb);
+    sum_ab += cv::v_reduce_sum(sab);
+  }
+  const double mean = (sum_a + sum_b) / (2 * sum_w);
+  return {sum_w, sum_aa - 2 * mean * sum_a + mean * mean * sum_w,
+          sum_bb - 2 * mean * sum_b + mean * mean * sum_w,
+          sum_ab - mean * (sum_a + sum_b) + mean * mean * sum_w};
+}
+
+std::optional<SaddleFit> Refine(const cv::Mat& grey, const cv::Point2d& start,
+                                double half_window_px, const SaddleRefineOptions& options,
+                                Workspace* work) {
   CV_Assert(grey.type() == CV_8UC1);
   if (!(half_window_px >= 1) || !std::isfinite(start.x) || !std::isfinite(start.y)) {
     return std::nullopt;
   }
+  if (work->disc.half != half_window_px) work->disc.Build(half_window_px);
+  if (work->disc.weights.size() < 8) return std::nullopt;
+  if (work->kernel_sigma != options.presmooth_sigma) BuildKernel(options.presmooth_sigma, work);
+
   // A patch around the start holding every sample the fit can reach, plus a
   // margin so that the smoothing does not see the patch's edge.
-  const int smooth_margin =
-      options.presmooth_sigma > 0 ? int(std::ceil(3 * options.presmooth_sigma)) : 0;
+  const int smooth_margin = int(work->kernel.size() / 2);
   const int reach = int(std::ceil(half_window_px + options.max_shift_px)) + 2;
   const int radius = reach + smooth_margin;
   const int cx = int(std::lround(start.x)), cy = int(std::lround(start.y));
@@ -62,34 +293,17 @@ std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2
       rect.y + rect.height > grey.rows) {
     return std::nullopt;
   }
-  cv::Mat patch;
-  grey(rect).convertTo(patch, CV_32F);
-  if (options.presmooth_sigma > 0) {
-    cv::GaussianBlur(patch, patch, cv::Size(2 * smooth_margin + 1, 2 * smooth_margin + 1),
-                     options.presmooth_sigma, options.presmooth_sigma, cv::BORDER_REPLICATE);
-  }
-  const std::vector<Offset> offsets = HalfDisc(half_window_px);
-  if (offsets.size() < 8) return std::nullopt;
+  SmoothPatch(grey, rect, work);
+  const cv::Mat& patch = work->patch;
 
   // The estimate in patch coordinates.
-  const cv::Point2d origin(rect.x, rect.y);
+  const cv::Point2d origin(rect.x + smooth_margin, rect.y + smooth_margin);
   const cv::Point2d begin = start - origin;
   cv::Point2d c = begin;
   bool converged = false;
   for (int iteration = 0; iteration < options.max_iterations; ++iteration) {
     double h00 = 0, h01 = 0, h11 = 0, g0 = 0, g1 = 0;
-    for (const Offset& o : offsets) {
-      float ax, ay, bx, by;
-      const float a = Bilinear(patch, c.x + o.u, c.y + o.v, &ax, &ay);
-      const float b = Bilinear(patch, c.x - o.u, c.y - o.v, &bx, &by);
-      // d/dc of I(c + v) - I(c - v).
-      const double r = a - b, jx = ax - bx, jy = ay - by;
-      h00 += o.weight * jx * jx;
-      h01 += o.weight * jx * jy;
-      h11 += o.weight * jy * jy;
-      g0 += o.weight * jx * r;
-      g1 += o.weight * jy * r;
-    }
+    NormalEquations(patch, work->disc, c, &h00, &h01, &h11, &g0, &g1);
     const double det = h00 * h11 - h01 * h01;
     if (!(det > 1e-12 * (h00 + h11) * (h00 + h11))) return std::nullopt;
     cv::Point2d step(-(h11 * g0 - h01 * g1) / det, -(h00 * g1 - h01 * g0) / det);
@@ -106,30 +320,21 @@ std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2
   if (!converged) return std::nullopt;
 
   // How symmetric the window is about the result.
-  double sum_w = 0, sum_a = 0, sum_b = 0;
-  std::vector<std::pair<float, float>> pairs(offsets.size());
-  for (size_t k = 0; k < offsets.size(); ++k) {
-    const Offset& o = offsets[k];
-    float unused_x, unused_y;
-    pairs[k].first = Bilinear(patch, c.x + o.u, c.y + o.v, &unused_x, &unused_y);
-    pairs[k].second = Bilinear(patch, c.x - o.u, c.y - o.v, &unused_x, &unused_y);
-    sum_w += o.weight;
-    sum_a += o.weight * pairs[k].first;
-    sum_b += o.weight * pairs[k].second;
-  }
-  const double mean = (sum_a + sum_b) / (2 * sum_w);
-  double aa = 0, bb = 0, ab = 0;
-  for (size_t k = 0; k < offsets.size(); ++k) {
-    const double a = pairs[k].first - mean, b = pairs[k].second - mean;
-    aa += offsets[k].weight * a * a;
-    bb += offsets[k].weight * b * b;
-    ab += offsets[k].weight * a * b;
-  }
-  const double contrast = std::sqrt((aa + bb) / (2 * sum_w));
+  const Moments m = PairMoments(patch, work->disc, c);
+  const double contrast = std::sqrt(std::max(0.0, m.aa + m.bb) / (2 * m.w));
   if (!(contrast >= options.min_contrast)) return std::nullopt;
-  const double symmetry = ab / std::sqrt(aa * bb);
+  const double symmetry = m.ab / std::sqrt(m.aa * m.bb);
   if (!(symmetry >= options.min_symmetry)) return std::nullopt;
   return SaddleFit{c + origin, symmetry};
+}
+
+}  // namespace
+
+std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2d& start,
+                                           double half_window_px,
+                                           const SaddleRefineOptions& options) {
+  Workspace work;
+  return Refine(grey, start, half_window_px, options, &work);
 }
 
 std::vector<bool> RefineSaddlePoints(const cv::Mat& grey, std::vector<cv::Point2f>* corners,
@@ -137,9 +342,9 @@ std::vector<bool> RefineSaddlePoints(const cv::Mat& grey, std::vector<cv::Point2
                                      const SaddleRefineOptions& options) {
   CV_Assert(half_windows_px.size() == corners->size());
   std::vector<bool> accepted(corners->size(), false);
+  Workspace work;
   for (size_t k = 0; k < corners->size(); ++k) {
-    const auto fit =
-        RefineSaddlePoint(grey, cv::Point2d((*corners)[k]), half_windows_px[k], options);
+    const auto fit = Refine(grey, cv::Point2d((*corners)[k]), half_windows_px[k], options, &work);
     if (!fit) continue;
     (*corners)[k] = cv::Point2f(fit->pixel);
     accepted[k] = true;

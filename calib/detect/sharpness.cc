@@ -10,11 +10,13 @@ namespace {
 constexpr double kTenToNinetyPerSigma = 2.5631;  // 2 * 1.2816, the 90% quantile of N(0, 1)
 constexpr double kStepPx = 0.25;                 // profile sampling along the normal
 
-double BilinearU8(const cv::Mat& grey, double x, double y) {
-  const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+// The caller keeps (x, y) inside [0, cols - 2] x [0, rows - 2], where
+// truncation is floor.
+double BilinearU8(const uint8_t* pixels, size_t step, double x, double y) {
+  const int x0 = int(x), y0 = int(y);
   const double fx = x - x0, fy = y - y0;
-  const uint8_t* top = grey.ptr<uint8_t>(y0) + x0;
-  const uint8_t* bottom = grey.ptr<uint8_t>(y0 + 1) + x0;
+  const uint8_t* top = pixels + size_t(y0) * step + size_t(x0);
+  const uint8_t* bottom = top + step;
   return (1 - fy) * ((1 - fx) * top[0] + fx * top[1]) +
          fy * ((1 - fx) * bottom[0] + fx * bottom[1]);
 }
@@ -22,15 +24,15 @@ double BilinearU8(const cv::Mat& grey, double x, double y) {
 }  // namespace
 
 std::optional<double> EdgeBlurSigma(const cv::Mat& grey, const cv::Point2d& a, const cv::Point2d& b,
-                                    double reach_px, double min_step) {
+                                    double reach_px, double min_step, double along_step_px) {
   const cv::Point2d along = b - a;
   const double length = std::hypot(along.x, along.y);
-  if (!(length > 2) || !(reach_px >= 2)) return std::nullopt;
+  if (!(length > 2) || !(reach_px >= 2) || !(along_step_px > 0)) return std::nullopt;
   const cv::Point2d e = along * (1 / length);
   const cv::Point2d n(-e.y, e.x);
   const cv::Point2d middle = (a + b) * 0.5;
   const double half_span = 0.2 * length;
-  const int along_samples = std::max(1, int(2 * half_span) + 1);
+  const int along_samples = std::max(1, int(2 * half_span / along_step_px) + 1);
   const int steps = int(std::ceil(reach_px / kStepPx));
 
   // Every sample must be inside the image for the bilinear read.
@@ -40,14 +42,18 @@ std::optional<double> EdgeBlurSigma(const cv::Mat& grey, const cv::Point2d& a, c
       if (p.x < 0 || p.y < 0 || p.x > grey.cols - 2 || p.y > grey.rows - 2) return std::nullopt;
     }
   }
+  // The samples' offsets along the edge, the same for every profile point.
+  std::vector<cv::Point2d> along_offsets(static_cast<size_t>(along_samples));
+  for (int k = 0; k < along_samples; ++k) {
+    const double s = along_samples == 1 ? 0 : -half_span + 2 * half_span * k / (along_samples - 1);
+    along_offsets[size_t(k)] = s * e;
+  }
   std::vector<double> profile(size_t(2 * steps + 1));
   for (int i = -steps; i <= steps; ++i) {
+    const cv::Point2d across = middle + (i * kStepPx) * n;
     double sum = 0;
-    for (int k = 0; k < along_samples; ++k) {
-      const double s =
-          along_samples == 1 ? 0 : -half_span + 2 * half_span * k / (along_samples - 1);
-      const cv::Point2d p = middle + (i * kStepPx) * n + s * e;
-      sum += BilinearU8(grey, p.x, p.y);
+    for (const cv::Point2d& offset : along_offsets) {
+      sum += BilinearU8(grey.data, grey.step, across.x + offset.x, across.y + offset.y);
     }
     profile[size_t(i + steps)] = sum / along_samples;
   }

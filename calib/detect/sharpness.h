@@ -17,12 +17,13 @@ namespace iris::calib {
 // The edge spread (as a Gaussian sigma, px) across the straight edge from
 // `a` to `b`, measured at its middle from `reach_px` on either side (keep
 // that inside the two flat regions the edge separates), averaged along the
-// middle 40% of the edge. An edge too wide to rise from 10% to 90% between
-// the profile's outer quarters reads as that bound, 1.5 reach / 2.563.
-// nullopt when the profile leaves the image or its step is below `min_step`
-// grey levels.
+// middle 40% of the edge over samples `along_step_px` apart. An edge too
+// wide to rise from 10% to 90% between the profile's outer quarters reads as
+// that bound, 1.5 reach / 2.563. nullopt when the profile leaves the image or
+// its step is below `min_step` grey levels.
 std::optional<double> EdgeBlurSigma(const cv::Mat& grey, const cv::Point2d& a, const cv::Point2d& b,
-                                    double reach_px, double min_step = 20);
+                                    double reach_px, double min_step = 20,
+                                    double along_step_px = 1);
 
 // Median of the measured values; NaN when there are none.
 double Median(std::span<const double> values);

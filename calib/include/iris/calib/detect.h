@@ -56,10 +56,11 @@ struct GreyImage {
 
 struct DetectOptions {
   // Checkerboards: OpenCV's classic detector (on a copy halved until its
-  // shorter side is under 960 px; whole boards only), then the sector-based
-  // one (findChessboardCornersSB: more robust, ~100x slower: ~0.2-0.3 s per
-  // 1280x960 frame) where it fails, as on every view with part of the board
-  // out of sight. Turn it off for live previews.
+  // shorter side is under 960 px; whole boards only; ~1 ms per 1280x960 frame
+  // with the refinement), then the sector-based one (findChessboardCornersSB:
+  // more robust, ~200x slower: ~0.2-0.3 s per frame) where it fails, as on
+  // every view with part of the board out of sight. Turn it off for live
+  // previews.
   bool sector_based_fallback = true;
   // Refine each corner by the point symmetry of its X-junction (checkerboard
   // corners; aprilgrid tag corners that touch a black crossing square).
