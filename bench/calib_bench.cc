@@ -5,7 +5,13 @@
 //   2. accuracy per model on simulated corners with known truth: intrinsics
 //      and the projection error over the whole image (true vs estimated lens);
 //   3. the spread of the estimates over repeated noise draws against the
-//      Cramer-Rao bound from the Jacobian at the truth.
+//      Cramer-Rao bound from the Jacobian at the truth;
+//   4. per model, from rendered images: Iris's detector and solver, OpenCV's
+//      (findChessboardCorners + cornerSubPix, then calibrateCamera or
+//      fisheye::calibrate) and the noise floor (Iris's solver on the true
+//      corners plus noise at Iris's measured detector accuracy), compared
+//      with the true lens over the whole image and over the part the views
+//      cover.
 //
 //   iris_calib_bench [--quick]
 #include <fmt/format.h>
@@ -14,12 +20,18 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <map>
 #include <numeric>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
 #include <random>
+#include <tuple>
 #include <vector>
 
 #include "iris/calib/calibrate.h"
+#include "iris/calib/detect.h"
+#include "iris/calib/quality.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/geometry/camera_models.h"
 #include "iris/sim/renderer.h"
@@ -217,28 +229,35 @@ void SolveTime(bool quick) {
   fmt::print("ratio = Iris time / cv::calibrateCamera time (lower is faster)\n");
 }
 
+// The simulated lenses of sections 2 and 4, one per model (scene URIs without
+// a seed); kb4 is a wide fisheye-like lens.
+struct Lens {
+  ModelId model;
+  std::string uri;
+};
+
+const std::vector<Lens>& Lenses() {
+  static const std::vector<Lens> lenses = {
+      {ModelId::kPinhole, "sim:checkerboard?model=pinhole"},
+      {ModelId::kRadTan5, "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0"},
+      {ModelId::kRadTan8,
+       "sim:checkerboard?model=radtan8&dist=-0.28,0.09,0.0008,-0.0005,0,0.05,0.01,0"},
+      {ModelId::kKannalaBrandt4,
+       "sim:checkerboard?model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&max_tilt=50"},
+  };
+  return lenses;
+}
+
 void Accuracy(bool quick) {
   fmt::print(
       "\n== 2. Accuracy per model, 25 views, truth corners + N(0, 0.3^2) px, mean over trials "
       "==\n");
-  struct Case {
-    ModelId model;
-    std::string uri;
-  };
-  const std::vector<Case> cases = {
-      {ModelId::kPinhole, "sim:checkerboard?model=pinhole&seed=21"},
-      {ModelId::kRadTan5,
-       "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=22"},
-      {ModelId::kRadTan8,
-       "sim:checkerboard?model=radtan8&dist=-0.28,0.09,0.0008,-0.0005,0,0.05,0.01,0&seed=23"},
-      {ModelId::kKannalaBrandt4,
-       "sim:checkerboard?model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&seed=24&max_tilt=50"},
-  };
   const int trials = quick ? 3 : 10;
   fmt::print("{:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>12} {:>12}\n", "model", "solver", "|dfx|",
              "|dfy|", "|dcx|", "|dcy|", "proj rms px", "proj max px");
-  for (const Case& c : cases) {
-    const sim::SimScene scene = Scene(c.uri);
+  for (size_t l = 0; l < Lenses().size(); ++l) {
+    const Lens& c = Lenses()[l];
+    const sim::SimScene scene = Scene(fmt::format("{}&seed={}", c.uri, 21 + l));
     std::mt19937 rng(7);
     std::array<double, 6> iris{}, opencv{};
     for (int t = 0; t < trials; ++t) {
@@ -346,6 +365,299 @@ void CramerRao(bool quick) {
       trials, 100.0 / std::sqrt(2.0 * (trials - 1)));
 }
 
+// How far an estimated lens is from the true one: the intrinsics, and the
+// projection error (CompareModels) over the region the views cover and over
+// the whole image.
+struct LensError {
+  std::array<double, 4> intrinsics{};  // |fx - fx_true|, |fy - ..|, |cx - ..|, |cy - ..|
+  double covered_rms_px = 0;
+  double whole_rms_px = 0;
+};
+
+LensError CompareWithTruth(const Camera& truth, const Camera& estimate,
+                           const calib::SupportedRegion& covered) {
+  const absl::StatusOr<calib::ModelDifference> d = calib::CompareModels(truth, estimate, covered);
+  if (!d.ok()) {
+    fmt::print(stderr, "CompareModels: {}\n", std::string(d.status().message()));
+    std::exit(1);
+  }
+  LensError error;
+  for (int i = 0; i < 4; ++i) error.intrinsics[i] = std::abs(estimate.params[i] - truth.params[i]);
+  error.covered_rms_px = d->inside_rms_px;
+  const double n = d->samples_inside + d->samples_outside;
+  error.whole_rms_px = std::sqrt((d->inside_rms_px * d->inside_rms_px * d->samples_inside +
+                                  d->outside_rms_px * d->outside_rms_px * d->samples_outside) /
+                                 std::max(n, 1.0));
+  return error;
+}
+
+// Detected minus true corner positions. A corner more than a pixel off is a
+// gross error, left to the solver's outlier rejection: counted, and kept out
+// of the accuracy.
+struct CornerErrors {
+  double sum_squared = 0;
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  int count = 0;
+  int gross = 0;
+
+  void Add(const Eigen::Vector2d& error) {
+    if (error.norm() > 1) {
+      ++gross;
+      return;
+    }
+    sum_squared += error.squaredNorm();
+    sum += error;
+    ++count;
+  }
+  void Add(const CornerErrors& other) {
+    sum_squared += other.sum_squared;
+    sum += other.sum;
+    count += other.count;
+    gross += other.gross;
+  }
+  double Rms() const { return std::sqrt(sum_squared / std::max(count, 1)); }  // 2D
+  Eigen::Vector2d Mean() const { return sum / std::max(count, 1); }
+};
+
+using TruthById = std::map<int, Eigen::Vector2d>;
+
+TruthById ById(const sim::FrameTruth& truth) {
+  TruthById by_id;
+  for (const auto& corner : truth.corners) {
+    by_id[corner.id] = Eigen::Vector2d(corner.pixel[0], corner.pixel[1]);
+  }
+  return by_id;
+}
+
+// OpenCV's calibration sample: the classic detector, then cornerSubPix in an
+// 11x11 window. OpenCV gives the corners row by row from one end of the
+// board or the other; the end nearer the truth fixes the ids (the 9x6 board
+// looks the same turned by 180 degrees, so either is a valid labelling).
+// OpenCV's pixel (0,0) is the centre of the top-left pixel, as Iris's and
+// the simulator's (docs/CONVENTIONS.md): no shift.
+std::optional<calib::ViewObservations> OpenCvDetect(const drivers::Frame& frame,
+                                                    const geometry::CheckerboardSpec& board,
+                                                    const TruthById& truth) {
+  const cv::Mat image(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
+                      size_t(frame.stride));
+  std::vector<cv::Point2f> found;
+  const cv::Size pattern(board.cols, board.rows);
+  if (!cv::findChessboardCorners(image, pattern, found,
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
+    return std::nullopt;
+  }
+  cv::cornerSubPix(image, found, cv::Size(11, 11), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 1e-4));
+  const int n = int(found.size());
+  double forward = 0, backward = 0;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d p(found[i].x, found[i].y);
+    forward += (p - truth.at(i)).squaredNorm();
+    backward += (p - truth.at(n - 1 - i)).squaredNorm();
+  }
+  calib::ViewObservations view;
+  for (int i = 0; i < n; ++i) {
+    view.corners.push_back(
+        {forward <= backward ? i : n - 1 - i, Eigen::Vector2d(found[i].x, found[i].y)});
+  }
+  std::sort(view.corners.begin(), view.corners.end(),
+            [](const auto& a, const auto& b) { return a.corner_id < b.corner_id; });
+  return view;
+}
+
+// Iris's solver on the views and corners Iris detected, put at their true
+// positions plus N(0, sigma^2) per axis: the accuracy the detector's noise
+// alone allows, averaged over `draws` noise draws.
+struct NoiseFloor {
+  LensError mean;
+  std::vector<double> covered_rms_px;  // per draw
+};
+
+NoiseFloor CalibrateAtTheNoiseFloor(const sim::SimScene& scene, ModelId model,
+                                    const std::vector<calib::ViewObservations>& views,
+                                    const std::vector<TruthById>& truth, double sigma, int draws,
+                                    const calib::SupportedRegion& covered) {
+  std::mt19937 rng(17);
+  std::normal_distribution<double> noise(0.0, sigma);
+  NoiseFloor floor;
+  for (int d = 0; d < draws; ++d) {
+    std::vector<calib::ViewObservations> noisy = views;
+    for (size_t v = 0; v < noisy.size(); ++v) {
+      for (auto& corner : noisy[v].corners) {
+        corner.pixel = truth[v].at(corner.corner_id) + Eigen::Vector2d(noise(rng), noise(rng));
+      }
+    }
+    const LensError e =
+        CompareWithTruth(scene.camera, IrisCalibrate(scene, noisy, model, false).camera, covered);
+    for (int i = 0; i < 4; ++i) floor.mean.intrinsics[i] += e.intrinsics[i] / draws;
+    floor.mean.covered_rms_px += e.covered_rms_px / draws;
+    floor.mean.whole_rms_px += e.whole_rms_px / draws;
+    floor.covered_rms_px.push_back(e.covered_rms_px);
+  }
+  return floor;
+}
+
+// One rendered image set: every view detected by Iris and by OpenCV, each
+// calibrated, and the noise floor of the views Iris used.
+struct ImageSet {
+  int iris_views = 0;
+  int opencv_views = 0;
+  CornerErrors iris_corners, opencv_corners;
+  double covered_fraction = 0;
+  LensError iris, opencv;
+  NoiseFloor floor;
+};
+
+ImageSet CalibrateImageSet(const Lens& lens, uint64_t seed, int num_views, int draws) {
+  const sim::SimScene scene = Scene(fmt::format("{}&blur=0.7&noise=2&seed={}", lens.uri, seed));
+  auto renderer = sim::Renderer::Create(scene);
+  if (!renderer.ok()) {
+    fmt::print(stderr, "renderer: {}\n", std::string(renderer.status().message()));
+    std::exit(1);
+  }
+  const auto& board = std::get<geometry::CheckerboardSpec>(scene.target.board);
+  ImageSet set;
+  std::vector<calib::ViewObservations> iris_views, opencv_views;
+  std::vector<TruthById> iris_truth;  // per Iris view
+  for (int v = 0; v < num_views; ++v) {
+    const TruthById truth = ById(sim::TruthForFrame(scene, uint64_t(v)));
+    const drivers::Frame frame =
+        (*renderer)->Render(uint64_t(v), {scene.exposure_us, scene.gain_db});
+    const calib::GreyImage image{frame.width, frame.height, frame.stride, frame.data.get()};
+    if (auto found = calib::DetectTarget(scene.target, image); found.ok()) {
+      for (const auto& corner : found->corners) {
+        set.iris_corners.Add(corner.pixel - truth.at(corner.corner_id));
+      }
+      iris_views.push_back({fmt::format("view_{}", v), std::move(found->corners)});
+      iris_truth.push_back(truth);
+    }
+    if (auto found = OpenCvDetect(frame, board, truth)) {
+      for (const auto& corner : found->corners) {
+        set.opencv_corners.Add(corner.pixel - truth.at(corner.corner_id));
+      }
+      found->name = fmt::format("view_{}", v);
+      opencv_views.push_back(*std::move(found));
+    }
+  }
+  set.iris_views = int(iris_views.size());
+  set.opencv_views = int(opencv_views.size());
+
+  // The region covered: the hull of the true positions of the corners used.
+  std::vector<Eigen::Vector2d> corners_seen;
+  for (size_t v = 0; v < iris_views.size(); ++v) {
+    for (const auto& corner : iris_views[v].corners) {
+      corners_seen.push_back(iris_truth[v].at(corner.corner_id));
+    }
+  }
+  const calib::SupportedRegion covered = calib::SupportedRegionOf(corners_seen, scene.camera);
+  set.covered_fraction = covered.area_fraction;
+
+  set.iris = CompareWithTruth(scene.camera,
+                              IrisCalibrate(scene, iris_views, lens.model, false).camera, covered);
+  set.opencv = CompareWithTruth(scene.camera,
+                                OpenCvCalibrate(scene, opencv_views, lens.model).camera, covered);
+  set.floor = CalibrateAtTheNoiseFloor(scene, lens.model, iris_views, iris_truth,
+                                       set.iris_corners.Rms() / std::sqrt(2.0), draws, covered);
+  return set;
+}
+
+void AddTo(const LensError& e, double weight, LensError* sum) {
+  for (int i = 0; i < 4; ++i) sum->intrinsics[i] += weight * e.intrinsics[i];
+  sum->covered_rms_px += weight * e.covered_rms_px;
+  sum->whole_rms_px += weight * e.whole_rms_px;
+}
+
+std::string Ratios(const std::vector<double>& ratios) {
+  std::string text;
+  for (double r : ratios) text += fmt::format(" {:.2f}", r);
+  return text;
+}
+
+void FromImages(bool quick) {
+  // One calibration's error is a single draw of a widely spread quantity
+  // (see the floor's spread over its draws): means over sets are compared.
+  const int num_sets = quick ? 1 : 10;
+  const int num_views = quick ? 8 : 20;
+  const int draws = quick ? 3 : 10;
+  fmt::print(
+      "\n== 4. From rendered images: mean over {} set(s) of {} views (1280x960, blur 0.7, "
+      "noise 2); floor = Iris's solver on the true corners + noise at Iris's detector "
+      "accuracy, {} draws per set ==\n",
+      num_sets, num_views, draws);
+  fmt::print("{:>8} {:>7} {:>6} {:>10} {:>6} {:>8} {:>8} {:>8} {:>8} {:>11} {:>11}\n", "model",
+             "solver", "views", "corner px", "gross", "|dfx|", "|dfy|", "|dcx|", "|dcy|",
+             "covered px", "whole px");
+  for (size_t l = 0; l < Lenses().size(); ++l) {
+    const Lens& lens = Lenses()[l];
+    if (quick && lens.model != ModelId::kRadTan5) continue;
+    LensError iris, opencv, floor;
+    CornerErrors iris_corners, opencv_corners;
+    int iris_views = 0, opencv_views = 0;
+    double covered_fraction = 0;
+    std::vector<double> to_floor, to_opencv, whole_to_opencv;
+    int floor_draws_above = 0;
+    double floor_cv = 0;
+    for (int s = 0; s < num_sets; ++s) {
+      const ImageSet set = CalibrateImageSet(lens, 41 + l + 10 * s, num_views, draws);
+      AddTo(set.iris, 1.0 / num_sets, &iris);
+      AddTo(set.opencv, 1.0 / num_sets, &opencv);
+      AddTo(set.floor.mean, 1.0 / num_sets, &floor);
+      iris_corners.Add(set.iris_corners);
+      opencv_corners.Add(set.opencv_corners);
+      iris_views += set.iris_views;
+      opencv_views += set.opencv_views;
+      covered_fraction += set.covered_fraction / num_sets;
+      to_floor.push_back(set.iris.covered_rms_px / set.floor.mean.covered_rms_px);
+      to_opencv.push_back(set.iris.covered_rms_px / set.opencv.covered_rms_px);
+      whole_to_opencv.push_back(set.iris.whole_rms_px / set.opencv.whole_rms_px);
+      const double mean = set.floor.mean.covered_rms_px;
+      double sum_squared = 0;
+      for (double e : set.floor.covered_rms_px) {
+        floor_draws_above += e > 1.2 * mean;
+        sum_squared += (e - mean) * (e - mean);
+      }
+      floor_cv += std::sqrt(sum_squared / std::max(draws - 1, 1)) / mean / num_sets;
+    }
+    const std::string model(geometry::ModelName(lens.model));
+    for (const auto& [name, views, corners, e] :
+         {std::tuple{"Iris", iris_views, &iris_corners, &iris},
+          std::tuple{"OpenCV", opencv_views, &opencv_corners, &opencv},
+          std::tuple{"floor", iris_views, &iris_corners, &floor}}) {
+      fmt::print(
+          "{:>8} {:>7} {:>6} {:>10.4f} {:>6} {:>8.3f} {:>8.3f} {:>8.3f} {:>8.3f} {:>11.4f} "
+          "{:>11.4f}\n",
+          model, name, views, corners->Rms(), e == &floor ? "-" : fmt::format("{}", corners->gross),
+          e->intrinsics[0], e->intrinsics[1], e->intrinsics[2], e->intrinsics[3], e->covered_rms_px,
+          e->whole_rms_px);
+    }
+    const auto worse = [](const std::vector<double>& ratios) {
+      return std::count_if(ratios.begin(), ratios.end(), [](double r) { return r > 1; });
+    };
+    fmt::print(
+        "{:>8} covered ({:.0f}% of the image): Iris/floor {:.3f}, Iris/OpenCV {:.3f}; whole: "
+        "Iris/floor {:.3f}, Iris/OpenCV {:.3f}\n",
+        "", 100 * covered_fraction, iris.covered_rms_px / floor.covered_rms_px,
+        iris.covered_rms_px / opencv.covered_rms_px, iris.whole_rms_px / floor.whole_rms_px,
+        iris.whole_rms_px / opencv.whole_rms_px);
+    fmt::print("{:>8} per set, covered Iris/floor: {}\n", "", Ratios(to_floor));
+    fmt::print("{:>8} per set, covered Iris/OpenCV:{}  (Iris worse in {} of {})\n", "",
+               Ratios(to_opencv), worse(to_opencv), num_sets);
+    fmt::print("{:>8} per set, whole Iris/OpenCV:  {}  (Iris worse in {} of {})\n", "",
+               Ratios(whole_to_opencv), worse(whole_to_opencv), num_sets);
+    fmt::print("{:>8} floor draws: covered error CV {:.2f}, {} of {} above 1.2x their set's mean\n",
+               "", floor_cv, floor_draws_above, num_sets * draws);
+    fmt::print(
+        "{:>8} mean corner offset from truth: Iris ({:+.4f}, {:+.4f}), OpenCV ({:+.4f}, "
+        "{:+.4f}) px\n",
+        "", iris_corners.Mean().x(), iris_corners.Mean().y(), opencv_corners.Mean().x(),
+        opencv_corners.Mean().y());
+  }
+  fmt::print(
+      "corner px = 2D RMS of detected - true corners within 1 px (floor: of the noise added); "
+      "gross = corners more than 1 px off; covered = the hull of the corners used; views "
+      "summed over the sets\n");
+}
+
 }  // namespace
 }  // namespace iris::bench
 
@@ -355,5 +667,6 @@ int main(int argc, char** argv) {
   iris::bench::SolveTime(quick);
   iris::bench::Accuracy(quick);
   iris::bench::CramerRao(quick);
+  iris::bench::FromImages(quick);
   return 0;
 }
