@@ -1,59 +1,51 @@
 // Runs `iris calibrate` as a user would: on OpenCV's real sample images, on
-// frames `iris grab` saved from the simulator (against its ground truth), and
-// on the bad inputs a user will hand it.
+// frames `iris grab` saved from the simulator (against its ground truth), on
+// image sets rendered in process (against the noise floor), and on the bad
+// inputs a user will hand it.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
+#include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <random>
 #include <string>
+#include <vector>
+
+#include "iris/calib/calibrate.h"
+#include "iris/calib/detect.h"
+#include "iris/calib/quality.h"
+#include "iris/drivers/camera_uri.h"
+#include "iris/drivers/frame.h"
+#include "iris/geometry/camera_models.h"
+#include "iris/geometry/target.h"
+#include "iris/sim/renderer.h"
+#include "iris/sim/scene.h"
+#include "test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+namespace calib = iris::calib;
+namespace geometry = iris::geometry;
+namespace sim = iris::sim;
+using iris::test_support::CommandResult;
+using iris::test_support::TempDir;
 
 constexpr char kRealImages[] = "../shared/data/opencv-chessboard-left";
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-Result RunIris(const std::string& args) {
-  const std::string command = std::string(IRIS_CLI_PATH) + " " + args + " 2>&1";
-  Result result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> chunk;
-  size_t n;
-  while ((n = fread(chunk.data(), 1, chunk.size(), pipe)) > 0)
-    result.output.append(chunk.data(), n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
+CommandResult RunIris(const std::string& args) {
+  return iris::test_support::RunCommand(std::string(IRIS_CLI_PATH) + " " + args);
 }
-
-class TempDir {
- public:
-  TempDir() {
-    char pattern[] = "/tmp/iris_calibrate_test_XXXXXX";
-    path_ = mkdtemp(pattern);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
-
-void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
 
 nlohmann::json ReadJson(const std::string& path) {
   std::ifstream in(path);
@@ -64,16 +56,23 @@ bool Contains(const std::string& text, const std::string& part) {
   return text.find(part) != std::string::npos;
 }
 
+// "frame_000007.png", as iris grab names its frames.
+std::string FrameName(int index) {
+  char name[32];
+  std::snprintf(name, sizeof(name), "frame_%06d.png", index);
+  return name;
+}
+
 constexpr char kCheckerboard9x6[] =
     "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.025\n"
     "colSpacingMeters: 0.025\n";
 
 TEST(IrisCalibrate, CalibratesOpenCvsSampleImagesLikeOpenCv) {
   TempDir dir;
-  WriteText(dir.File("target.yaml"), kCheckerboard9x6);
-  const Result result = RunIris("calibrate --target " + dir.File("target.yaml") + " --images " +
-                                kRealImages + " --out " + dir.File("calib.yaml") + " --json " +
-                                dir.File("calib.json") + " --ros " + dir.File("ros.yaml"));
+  const std::string target = dir.File("target.yaml", kCheckerboard9x6);
+  const CommandResult result = RunIris("calibrate --target " + target + " --images " + kRealImages +
+                                       " --out " + dir.File("calib.yaml") + " --json " +
+                                       dir.File("calib.json") + " --ros " + dir.File("ros.yaml"));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_TRUE(Contains(result.output, "views    13 used, 0 rejected")) << result.output;
 
@@ -106,15 +105,18 @@ TEST(IrisCalibrate, CalibratesOpenCvsSampleImagesLikeOpenCv) {
 }
 
 // One `iris grab` of the simulated checkerboard camera, shared by the tests
-// below: 20 frames with ground truth (camera.json) and target.yaml.
+// below, as a user would take one: 20 frames with ground truth (camera.json,
+// frame_*.json) and target.yaml. At 10 fps the simulator usually renders
+// every frame in time; a frame skipped under load changes the views, not
+// the truth, which frame_*.json gives for the sequence actually saved.
 class IrisCalibrateSim : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     frames_ = new TempDir;
-    grab_ =
-        new Result(RunIris("grab 'sim:checkerboard?blur=0.7&noise=2&seed=5&fps=60' --count 20 "
-                           "--out " +
-                           frames_->path()));
+    grab_ = new CommandResult(
+        RunIris("grab 'sim:checkerboard?blur=0.7&noise=2&seed=5&fps=10' --count 20 "
+                "--out " +
+                frames_->path()));
   }
   static void TearDownTestSuite() {
     delete frames_;
@@ -125,24 +127,22 @@ class IrisCalibrateSim : public ::testing::Test {
   // A folder with the first `count` frames and the target.
   static void CopyFrames(int count, const TempDir& to) {
     for (int i = 0; i < count; ++i) {
-      const std::string name =
-          "frame_" + std::string(6 - std::to_string(i).size(), '0') + std::to_string(i) + ".png";
-      fs::copy_file(frames_->File(name), to.File(name));
+      fs::copy_file(frames_->File(FrameName(i)), to.File(FrameName(i)));
     }
     fs::copy_file(frames_->File("target.yaml"), to.File("target.yaml"));
   }
 
   static TempDir* frames_;
-  static Result* grab_;
+  static CommandResult* grab_;
 };
 
 TempDir* IrisCalibrateSim::frames_ = nullptr;
-Result* IrisCalibrateSim::grab_ = nullptr;
+CommandResult* IrisCalibrateSim::grab_ = nullptr;
 
 TEST_F(IrisCalibrateSim, RecoversTheTrueLens) {
   TempDir out;
   // No --target: the folder's target.yaml, as iris grab wrote it.
-  const Result result =
+  const CommandResult result =
       RunIris("calibrate --images " + frames_->path() + " --json " + out.File("calib.json"));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   const nlohmann::json truth = ReadJson(frames_->File("camera.json"));
@@ -164,8 +164,8 @@ TEST_F(IrisCalibrateSim, RecoversTheTrueLens) {
 TEST_F(IrisCalibrateSim, SkipsACorruptImageWithTheReason) {
   TempDir dir;
   CopyFrames(6, dir);
-  WriteText(dir.File("frame_000099.png"), "not a png");
-  const Result result = RunIris("calibrate --images " + dir.path());
+  dir.File("frame_000099.png", "not a png");
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_TRUE(Contains(result.output, "frame_000099.png")) << result.output;
   EXPECT_TRUE(Contains(result.output, "rejected: cannot be read as an image")) << result.output;
@@ -176,40 +176,250 @@ TEST_F(IrisCalibrateSim, RefusesImagesOfDifferentSizes) {
   TempDir dir;
   CopyFrames(3, dir);
   cv::imwrite(dir.File("small.png"), cv::Mat::zeros(240, 320, CV_8UC1));
-  const Result result = RunIris("calibrate --images " + dir.path());
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, dir.File("small.png") + " is 320x240")) << result.output;
   EXPECT_TRUE(Contains(result.output, "1280x960")) << result.output;
 }
 
 TEST_F(IrisCalibrateSim, RefusesOptionsTheModelDoesNotHave) {
-  const Result result = RunIris("calibrate --images " + frames_->path() + " --fix-k4");
+  const CommandResult result = RunIris("calibrate --images " + frames_->path() + " --fix-k4");
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, "model radtan5 has no k4")) << result.output;
-  const Result unknown = RunIris("calibrate --images " + frames_->path() + " --model fisheye9");
+  const CommandResult unknown =
+      RunIris("calibrate --images " + frames_->path() + " --model fisheye9");
   EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
   EXPECT_TRUE(Contains(unknown.output, "unknown camera model 'fisheye9'")) << unknown.output;
 }
 
+// The lens of a calib.json, as iris calibrate writes it.
+geometry::Camera CameraFromJson(const nlohmann::json& json) {
+  const absl::StatusOr<geometry::ModelId> model =
+      geometry::ParseModelName(json.at("model").get<std::string>());
+  EXPECT_TRUE(model.ok()) << json.dump();
+  const absl::StatusOr<geometry::Camera> camera = geometry::Camera::Create(
+      model.value_or(geometry::ModelId::kPinhole), json.at("width").get<int>(),
+      json.at("height").get<int>(), json.at("fx").get<double>(), json.at("fy").get<double>(),
+      json.at("cx").get<double>(), json.at("cy").get<double>(),
+      json.at("distortion").get<std::vector<double>>());
+  EXPECT_TRUE(camera.ok()) << json.dump();
+  return camera.value_or(geometry::Camera{});
+}
+
+// A simulated image set as a user hands it to iris calibrate (frame_*.png
+// and target.yaml in `dir`), with the frames and their truth kept here.
+// Rendered in process rather than grabbed: frame n is view n of the scene on
+// every run, whatever the load, where a free-running grab skips frames.
+struct ImageSet {
+  sim::SimScene scene;
+  std::vector<iris::drivers::Frame> frames;
+  std::vector<std::map<int, Eigen::Vector2d>> true_corners;  // per frame, by corner id
+};
+
+void RenderImageSet(const std::string& uri, int num_frames, const TempDir& dir, ImageSet* set) {
+  const absl::StatusOr<iris::drivers::CameraUri> parsed = iris::drivers::ParseCameraUri(uri);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  absl::StatusOr<sim::SimScene> scene = sim::SceneFromUri(*parsed);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  set->scene = *std::move(scene);
+  const absl::StatusOr<std::unique_ptr<sim::Renderer>> renderer = sim::Renderer::Create(set->scene);
+  ASSERT_TRUE(renderer.ok()) << renderer.status();
+  dir.File("target.yaml", geometry::TargetToYaml(set->scene.target));
+  for (int i = 0; i < num_frames; ++i) {
+    const iris::drivers::Frame frame =
+        (*renderer)->Render(uint64_t(i), {set->scene.exposure_us, set->scene.gain_db});
+    const cv::Mat grey(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
+                       size_t(frame.stride));
+    ASSERT_TRUE(cv::imwrite(dir.File(FrameName(i)), grey)) << dir.File(FrameName(i));
+    std::map<int, Eigen::Vector2d> truth;
+    for (const sim::CornerTruth& corner : sim::TruthForFrame(set->scene, uint64_t(i)).corners) {
+      truth[corner.id] = Eigen::Vector2d(corner.pixel[0], corner.pixel[1]);
+    }
+    set->frames.push_back(frame);
+    set->true_corners.push_back(std::move(truth));
+  }
+}
+
+// Iris's detector on the frames of a set (the pixels of its PNGs), against
+// their truth.
+struct Detections {
+  std::vector<calib::ViewObservations> views;                // where the board was found
+  std::vector<std::map<int, Eigen::Vector2d>> true_corners;  // per view, by corner id
+  std::vector<Eigen::Vector2d> seen;                         // true pixels of the corners found
+  double sigma_px = 0;  // per-axis RMS error of the corners within 1 px of the truth
+  int measured = 0;
+  int gross = 0;  // corners more than 1 px off: outliers for the solver, not noise
+};
+
+Detections DetectAgainstTruth(const ImageSet& set) {
+  Detections detections;
+  double sum_squared = 0;
+  for (size_t i = 0; i < set.frames.size(); ++i) {
+    const iris::drivers::Frame& frame = set.frames[i];
+    absl::StatusOr<calib::TargetDetection> found = calib::DetectTarget(
+        set.scene.target,
+        calib::GreyImage{frame.width, frame.height, frame.stride, frame.data.get()});
+    if (!found.ok()) continue;
+    const std::map<int, Eigen::Vector2d>& truth = set.true_corners[i];
+    for (const calib::CornerObservation& corner : found->corners) {
+      const Eigen::Vector2d& true_pixel = truth.at(corner.corner_id);
+      detections.seen.push_back(true_pixel);
+      const double error = (corner.pixel - true_pixel).norm();
+      if (error > 1) {
+        ++detections.gross;
+      } else {
+        sum_squared += error * error;
+        ++detections.measured;
+      }
+    }
+    detections.views.push_back({FrameName(int(i)), std::move(found->corners)});
+    detections.true_corners.push_back(truth);
+  }
+  detections.sigma_px = std::sqrt(sum_squared / std::max(detections.measured, 1) / 2);
+  return detections;
+}
+
+// Mean covered-region projection error of Iris's solver on the detected
+// views' true corners plus N(0, sigma^2) per axis, over `draws` draws; the
+// noise of set `seed` is independent of every other set's. 0 on failure.
+double NoiseFloor(const geometry::TargetSpec& target, const geometry::Camera& truth,
+                  const Detections& detections, const calib::SupportedRegion& covered,
+                  uint64_t seed, int draws) {
+  calib::CalibrationOptions options;  // iris calibrate's, for the model
+  options.model = truth.model;
+  options.compute_covariance = false;
+  double floor = 0;
+  for (int draw = 0; draw < draws; ++draw) {
+    std::seed_seq seeds{uint32_t(seed), uint32_t(draw)};
+    std::mt19937 rng(seeds);
+    std::normal_distribution<double> noise(0.0, detections.sigma_px);
+    std::vector<calib::ViewObservations> noisy = detections.views;
+    for (size_t v = 0; v < noisy.size(); ++v) {
+      for (calib::CornerObservation& corner : noisy[v].corners) {
+        corner.pixel = detections.true_corners[v].at(corner.corner_id) +
+                       Eigen::Vector2d(noise(rng), noise(rng));
+      }
+    }
+    const absl::StatusOr<calib::CalibrationResult> solved =
+        calib::Calibrate(target, noisy, truth.width, truth.height, options);
+    EXPECT_TRUE(solved.ok()) << solved.status();
+    if (!solved.ok()) return 0;
+    const absl::StatusOr<calib::ModelDifference> difference =
+        calib::CompareModels(truth, solved->camera, covered);
+    EXPECT_TRUE(difference.ok()) << difference.status();
+    if (!difference.ok()) return 0;
+    floor += difference->inside_rms_px / draws;
+  }
+  return floor;
+}
+
+// One set's covered-region projection errors: iris calibrate's and the
+// floor's, with what they rest on.
+struct FloorComparison {
+  double iris_px = 0;
+  double floor_px = 0;
+  double sigma_px = 0;
+  double covered_fraction = 0;
+  int views = 0;
+  int gross = 0;
+};
+
+void CompareWithTheFloor(uint64_t seed, int num_frames, int draws, FloorComparison* comparison) {
+  // Half the size and focal length of the fixture's camera (the same field
+  // of view and distortion): a quarter of the pixels to render and detect.
+  const std::string uri =
+      "sim:checkerboard?width=640&height=480&fx=450&fy=450&blur=0.7&noise=2&seed=" +
+      std::to_string(seed);
+  TempDir dir("iris_calibrate_floor");
+  ImageSet set;
+  ASSERT_NO_FATAL_FAILURE(RenderImageSet(uri, num_frames, dir, &set));
+  const CommandResult result =
+      RunIris("calibrate --images " + dir.path() + " --json " + dir.File("calib.json"));
+  ASSERT_EQ(result.exit_code, 0) << uri << "\n" << result.output;
+  const geometry::Camera& truth = set.scene.camera;
+  const geometry::Camera estimate = CameraFromJson(ReadJson(dir.File("calib.json")));
+  ASSERT_EQ(estimate.model, truth.model) << result.output;
+
+  const Detections detections = DetectAgainstTruth(set);
+  ASSERT_GE(detections.views.size(), size_t(num_frames) * 3 / 4) << uri;
+  ASSERT_GT(detections.measured, 0) << uri;
+  const calib::SupportedRegion covered = calib::SupportedRegionOf(detections.seen, truth);
+  const absl::StatusOr<calib::ModelDifference> iris =
+      calib::CompareModels(truth, estimate, covered);
+  ASSERT_TRUE(iris.ok()) << iris.status();
+  comparison->iris_px = iris->inside_rms_px;
+  comparison->floor_px = NoiseFloor(set.scene.target, truth, detections, covered, seed, draws);
+  ASSERT_GT(comparison->floor_px, 0) << uri;
+  comparison->sigma_px = detections.sigma_px;
+  comparison->covered_fraction = covered.area_fraction;
+  comparison->views = int(detections.views.size());
+  comparison->gross = detections.gross;
+}
+
+// Acceptance: over the part of the image the views cover, the lens that
+// `iris calibrate` recovers is within 1.2x of the noise floor, i.e. of what
+// Iris's solver makes of the same views' true corners plus Gaussian noise at
+// the detector's accuracy, measured on the same images.
+//
+// WARNING: one calibration's error is a single draw of a widely spread
+// quantity (coefficient of variation ~0.45 over noise draws at the floor:
+// even the floor's own draws exceed 1.2x their mean a quarter of the time),
+// so one set cannot show it. The criterion is on expected values: the mean
+// error over a fixed list of sets against the mean floor. The seeds are
+// 1..kSets, chosen before any result; do not pick them by outcome.
+TEST(IrisCalibrateNoiseFloor,
+     MeanProjectionErrorOverTheCoveredImageIsWithinTwentyPercentOfTheFloor) {
+  constexpr int kSets = 20;
+  constexpr int kFrames = 20;
+  // Per set. The criterion divides by the mean over all kSets * kDraws
+  // draws, good to ~3% (CV 0.45 / sqrt(200)); more draws cost time for little.
+  constexpr int kDraws = 10;
+  double iris_sum = 0;
+  double floor_sum = 0;
+  std::string ratios;
+  for (uint64_t seed = 1; seed <= kSets; ++seed) {
+    FloorComparison set;
+    ASSERT_NO_FATAL_FAILURE(CompareWithTheFloor(seed, kFrames, kDraws, &set)) << "seed " << seed;
+    iris_sum += set.iris_px;
+    floor_sum += set.floor_px;
+    char line[200];
+    std::snprintf(line, sizeof(line),
+                  "seed %2d: %2d views, covered %2.0f%%, detector sigma %.4f px, %d gross; "
+                  "iris %.4f px, floor %.4f px, ratio %.2f\n",
+                  int(seed), set.views, 100 * set.covered_fraction, set.sigma_px, set.gross,
+                  set.iris_px, set.floor_px, set.iris_px / set.floor_px);
+    std::cout << line;
+    std::snprintf(line, sizeof(line), " %.2f", set.iris_px / set.floor_px);
+    ratios += line;
+  }
+  const double ratio = iris_sum / floor_sum;
+  std::cout << "mean iris / mean floor over " << kSets << " sets: " << ratio << "\n";
+  RecordProperty("covered_ratio_to_floor", std::to_string(ratio));
+  RecordProperty("covered_ratio_to_floor_per_set", ratios);
+  EXPECT_LE(ratio, 1.2) << "mean covered-region error over " << kSets << " sets: iris calibrate "
+                        << iris_sum / kSets << " px RMS, noise floor " << floor_sum / kSets
+                        << " px; per set:" << ratios;
+}
+
 TEST(IrisCalibrate, MissingFolderIsNamed) {
-  const Result result = RunIris("calibrate --images /nonexistent/iris/frames");
+  const CommandResult result = RunIris("calibrate --images /nonexistent/iris/frames");
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, "/nonexistent/iris/frames: no such folder")) << result.output;
 }
 
 TEST(IrisCalibrate, EmptyFolderIsNamed) {
   TempDir dir;
-  WriteText(dir.File("target.yaml"), kCheckerboard9x6);
-  const Result result = RunIris("calibrate --images " + dir.path());
+  dir.File("target.yaml", kCheckerboard9x6);
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, dir.path() + ": no images")) << result.output;
 }
 
 TEST(IrisCalibrate, MalformedTargetIsNamed) {
   TempDir dir;
-  WriteText(dir.File("target.yaml"), "target_type: checkerboard\ntargetCols: nine\n");
-  const Result result = RunIris(std::string("calibrate --target ") + dir.File("target.yaml") +
-                                " --images " + kRealImages);
+  dir.File("target.yaml", "target_type: checkerboard\ntargetCols: nine\n");
+  const CommandResult result = RunIris(std::string("calibrate --target ") +
+                                       dir.File("target.yaml") + " --images " + kRealImages);
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, "target " + dir.File("target.yaml"))) << result.output;
 }
@@ -217,7 +427,7 @@ TEST(IrisCalibrate, MalformedTargetIsNamed) {
 TEST(IrisCalibrate, MissingTargetSaysWhereItLooked) {
   TempDir dir;
   cv::imwrite(dir.File("a.png"), cv::Mat::zeros(48, 64, CV_8UC1));
-  const Result result = RunIris("calibrate --images " + dir.path());
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, dir.File("target.yaml") + " does not exist"))
       << result.output;
@@ -225,10 +435,10 @@ TEST(IrisCalibrate, MissingTargetSaysWhereItLooked) {
 
 TEST(IrisCalibrate, TooFewUsableViewsListsTheReasons) {
   TempDir dir;
-  WriteText(dir.File("target.yaml"), kCheckerboard9x6);
+  dir.File("target.yaml", kCheckerboard9x6);
   cv::imwrite(dir.File("blank1.png"), cv::Mat::zeros(240, 320, CV_8UC1));
   cv::imwrite(dir.File("blank2.png"), cv::Mat(240, 320, CV_8UC1, cv::Scalar(128)));
-  const Result result = RunIris("calibrate --images " + dir.path());
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, "too few usable views")) << result.output;
   EXPECT_TRUE(Contains(result.output, "blank1.png: no checkerboard")) << result.output;
@@ -236,9 +446,10 @@ TEST(IrisCalibrate, TooFewUsableViewsListsTheReasons) {
 
 TEST(IrisCalibrate, MissingOutputFolderIsCaughtBeforeTheWork) {
   TempDir dir;
-  WriteText(dir.File("target.yaml"), kCheckerboard9x6);
-  const Result result = RunIris("calibrate --target " + dir.File("target.yaml") + " --images " +
-                                kRealImages + " --out " + dir.File("no/such/calib.yaml"));
+  dir.File("target.yaml", kCheckerboard9x6);
+  const CommandResult result =
+      RunIris("calibrate --target " + dir.File("target.yaml") + " --images " + kRealImages +
+              " --out " + dir.File("no/such/calib.yaml"));
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, "does not exist")) << result.output;
   EXPECT_FALSE(Contains(result.output, "detecting")) << result.output;
