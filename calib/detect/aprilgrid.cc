@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -10,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <set>
+#include <span>
 
 #include "apriltag.h"
 #include "saddle_refine.h"
@@ -24,13 +26,15 @@ constexpr double kWindowPerPure = 0.9;
 constexpr double kMinHalfWindowPx = 2;
 constexpr double kMaxHalfWindowPx = 16;
 constexpr int kBlurEdges = 16;
-// When the board says tags in view were missed, the library looks again on
-// images that part tags from crossing squares differently (see
-// DetectAprilGrid): brightened mid-tones, then the squares of the tags found
-// so far painted out (twice).
-enum class Recovery { kBrightened, kPainted };
-constexpr Recovery kRecoveryPasses[] = {Recovery::kBrightened, Recovery::kPainted,
-                                        Recovery::kPainted};
+// When the board says tags in view were missed, the library looks again (see
+// DetectAprilGrid). Where crossing squares touch the tags, on images that
+// part them differently: brightened mid-tones, then the squares of the tags
+// found so far painted out (twice). Where there are none, nothing needs
+// parting: on the image as it is, the library's own view.
+enum class Recovery { kPlain, kBrightened, kPainted };
+constexpr Recovery kSquaresRecovery[] = {Recovery::kBrightened, Recovery::kPainted,
+                                         Recovery::kPainted};
+constexpr Recovery kPlainRecovery[] = {Recovery::kPlain};
 // grey' = 255 (grey / 255)^gamma: the library's local threshold (midway
 // between the local extremes) moves toward black by a fraction of the blur.
 constexpr double kBrightenGamma = 0.4;
@@ -44,6 +48,22 @@ constexpr int kMaxEdgeSideErrors = 0;
 // A predicted tag counts as in view when its corners are this far inside.
 constexpr double kInViewMarginPx = 8;
 constexpr double kMinPredictedEdgePx = 12;
+// Tag corners without a crossing square are fitted to the tag's edges
+// (CornersFromEdges). Each edge's band reaches this far to either side, in
+// bits of the black border (clear of the data bits, which blur would mix
+// in), but no less than kMinEdgeBandPx and no more than kMaxEdgeBandPx; it
+// stops kEdgeMarginBlurs blur sigmas short of a corner, where the other
+// edge's blur begins. On the simulator's boards without squares (blur 0.7 px,
+// noise 2, radtan5) this gives 0.04 px RMS against the library's 0.095
+// (refine_edges), and stays below it up to a blur of 2.5 px.
+constexpr double kEdgeBandBits = 0.5;
+constexpr double kMinEdgeBandPx = 2;
+constexpr double kMaxEdgeBandPx = 8;
+constexpr double kEdgeMarginBlurs = 2;
+constexpr double kMinEdgeStep = 20;      // grey levels between the black border and the white gap
+constexpr double kMaxEdgeFitMovePx = 3;  // further from the library's corner: a misfit
+constexpr double kRefitMovePx = 0.25;    // bands re-centred on corners that moved more
+constexpr int kMaxEdgeFitRounds = 3;
 
 // Around a tag corner of Kalibr's layout the pattern is a pure X-junction
 // (the tag's black border, the crossing square, the two white gaps) out to
@@ -177,6 +197,233 @@ int EdgeSideErrors(const cv::Mat& grey, const std::array<Eigen::Vector2d, 4>& qu
   return errors;
 }
 
+// Whether the board is printed with Kalibr's black squares at the gap
+// crossings: the majority vote of the found tags' corners, each comparing
+// the middle of its crossing square with the tag's black border and the
+// white gap beside it (from the tag's homography; the squares are ~2 bits
+// across, so blur and distortion do not reach their middle).
+bool HasCrossingSquares(const cv::Mat& grey, const geometry::AprilGridSpec& grid,
+                        const TagsById& found) {
+  const double gap = grid.tag_spacing;  // in tag edges
+  const double half_border = 0.5 * grid.border_bits / (kDataBits + 2 * grid.border_bits);
+  const std::vector<cv::Point2f> unit = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+  auto at = [&](const cv::Point2f& p) {
+    const int x = int(std::lround(p.x)), y = int(std::lround(p.y));
+    return x >= 0 && y >= 0 && x < grey.cols && y < grey.rows ? int(grey.at<uint8_t>(y, x)) : -1;
+  };
+  int black = 0, white = 0;
+  for (const auto& [id, tag] : found) {
+    std::vector<cv::Point2f> quad;
+    for (const auto& corner : tag.corners) quad.push_back(ToCv(corner));
+    const cv::Mat image_from_tag = cv::getPerspectiveTransform(unit, quad);
+    std::vector<cv::Point2f> samples;
+    for (const cv::Point2f& corner : unit) {
+      // Away from the tag (x, y) at this corner; square, gap and border a
+      // quarter of the edge along from it.
+      const float x = corner.x > 0 ? 1.f : -1.f, y = corner.y > 0 ? 1.f : -1.f;
+      samples.push_back(corner + cv::Point2f(x, y) * float(gap / 2));
+      samples.push_back(corner + cv::Point2f(x * float(gap / 2), -y * 0.25f));
+      samples.push_back(corner + cv::Point2f(-x * float(half_border), -y * 0.25f));
+    }
+    cv::perspectiveTransform(samples, samples, image_from_tag);
+    for (size_t i = 0; i < samples.size(); i += 3) {
+      const int square = at(samples[i]), gap_grey = at(samples[i + 1]), border = at(samples[i + 2]);
+      if (square < 0 || gap_grey < 0 || border < 0 || gap_grey - border < kMinEdgeStep) continue;
+      (2 * square < gap_grey + border ? black : white) += 1;
+    }
+  }
+  return black >= white;
+}
+
+struct Line {
+  Eigen::Vector2d point;
+  Eigen::Vector2d direction;  // unit
+};
+
+// The straight edge that best explains the pixels of a band as a blurred
+// step, dark inside to bright outside: the model
+//   lo + (hi - lo) Phi((s - offset - tilt u) / sigma),
+// s the distance along `outward` from the line through `origin` along
+// `along` (unit vectors), u the position t along it scaled to [-1, 1] over
+// [t0, t1], fitted by least squares from sigma = sigma_guess. A pixel's area
+// adds to the Gaussian blur in quadrature, so the model holds on the pixels
+// themselves, and no interpolation between them biases the edge (the
+// mid-level crossings of interpolated profiles across the same bands gave
+// 0.07 px RMS where this gives 0.04). The band is the pixels with
+// t0 <= t <= t1 and |s| <= half_width in the image. nullopt when too little
+// of either side of it is in the image, the step is under kMinEdgeStep or
+// the edge leaves the band.
+std::optional<Line> FitEdgeStep(const cv::Mat& grey, const Eigen::Vector2d& origin,
+                                const Eigen::Vector2d& along, const Eigen::Vector2d& outward,
+                                double t0, double t1, double half_width, double sigma_guess) {
+  struct Sample {
+    double u, s, grey;
+  };
+  std::vector<Sample> band;
+  double x_min = INFINITY, x_max = -INFINITY, y_min = INFINITY, y_max = -INFINITY;
+  for (const double t : {t0, t1}) {
+    for (const double s : {-half_width, half_width}) {
+      const Eigen::Vector2d p = origin + t * along + s * outward;
+      x_min = std::min(x_min, p.x()), x_max = std::max(x_max, p.x());
+      y_min = std::min(y_min, p.y()), y_max = std::max(y_max, p.y());
+    }
+  }
+  // Near the image's edge, what of the band is in view.
+  x_min = std::max(x_min, 0.0), y_min = std::max(y_min, 0.0);
+  x_max = std::min(x_max, grey.cols - 1.0), y_max = std::min(y_max, grey.rows - 1.0);
+  const double t_mid = (t0 + t1) / 2, t_half = (t1 - t0) / 2;
+  int inside = 0, outside = 0;  // samples in the band's inner and outer halves
+  for (int y = int(std::ceil(y_min)); y <= int(std::floor(y_max)); ++y) {
+    const uint8_t* row = grey.ptr<uint8_t>(y);
+    for (int x = int(std::ceil(x_min)); x <= int(std::floor(x_max)); ++x) {
+      const Eigen::Vector2d p = Eigen::Vector2d(x, y) - origin;
+      const double t = p.dot(along), s = p.dot(outward);
+      if (t >= t0 && t <= t1 && std::abs(s) <= half_width) {
+        band.push_back({(t - t_mid) / t_half, s, double(row[x])});
+        inside += s < -half_width / 2;
+        outside += s > half_width / 2;
+      }
+    }
+  }
+  // Both levels need seeing along at least half the band.
+  const double min_level_samples = 0.5 * (half_width / 2) * (t1 - t0);
+  constexpr size_t kMinSamples = 20;
+  if (band.size() < kMinSamples || inside < min_level_samples || outside < min_level_samples) {
+    return std::nullopt;
+  }
+  using Vector5 = Eigen::Matrix<double, 5, 1>;
+  using Matrix5 = Eigen::Matrix<double, 5, 5>;
+  // Sum of squared residuals at `fit`, with the normal equations there.
+  auto evaluate = [&band](const Vector5& fit, Matrix5* normal, Vector5* gradient) {
+    normal->setZero();
+    gradient->setZero();
+    const double lo = fit[2], step = fit[3] - fit[2], sigma = fit[4];
+    double cost = 0;
+    for (const Sample& sample : band) {
+      const double z = (sample.s - fit[0] - fit[1] * sample.u) / sigma;
+      const double cdf = 0.5 * std::erfc(-z * M_SQRT1_2);
+      const double pdf = std::exp(-0.5 * z * z) / std::sqrt(2 * M_PI);
+      const double d_offset = -step * pdf / sigma;
+      Vector5 jacobian;
+      jacobian << d_offset, d_offset * sample.u, 1 - cdf, cdf, d_offset * z;
+      const double residual = sample.grey - (lo + step * cdf);
+      normal->selfadjointView<Eigen::Lower>().rankUpdate(jacobian);
+      *gradient += jacobian * residual;
+      cost += residual * residual;
+    }
+    *normal = normal->selfadjointView<Eigen::Lower>();
+    return cost;
+  };
+  Vector5 fit;  // offset, tilt (px), lo, hi (grey levels), sigma (px)
+  {
+    std::vector<double> levels;
+    for (const Sample& sample : band) levels.push_back(sample.grey);
+    std::sort(levels.begin(), levels.end());
+    fit << 0, 0, levels[levels.size() / 10], levels[levels.size() * 9 / 10], sigma_guess;
+  }
+  // Levenberg-Marquardt: a small band seen from a corner half a pixel off
+  // can send plain Gauss-Newton astray.
+  constexpr int kMaxIterations = 20;
+  constexpr double kMinSigma = 0.3;
+  constexpr double kConvergedPx = 1e-4;
+  Matrix5 normal;
+  Vector5 gradient;
+  double cost = evaluate(fit, &normal, &gradient);
+  double damping = 1e-3;
+  for (int iteration = 0; iteration < kMaxIterations && damping < 1e4; ++iteration) {
+    Matrix5 damped = normal;
+    damped.diagonal() *= 1 + damping;
+    const Eigen::LDLT<Matrix5> solver(damped);
+    if (solver.info() != Eigen::Success) return std::nullopt;
+    const Vector5 update = solver.solve(gradient);
+    if (!update.allFinite()) return std::nullopt;
+    Vector5 candidate = fit + update;
+    candidate[4] = std::max(candidate[4], kMinSigma);
+    Matrix5 candidate_normal;
+    Vector5 candidate_gradient;
+    const double candidate_cost = evaluate(candidate, &candidate_normal, &candidate_gradient);
+    if (!(candidate_cost < cost)) {
+      damping *= 10;
+      continue;
+    }
+    fit = candidate;
+    cost = candidate_cost;
+    normal = candidate_normal;
+    gradient = candidate_gradient;
+    damping = std::max(damping / 10, 1e-7);
+    if (std::abs(update[0]) + std::abs(update[1]) < kConvergedPx) break;
+  }
+  if (!(fit[3] - fit[2] >= kMinEdgeStep) || !(std::abs(fit[0]) <= half_width)) {
+    return std::nullopt;
+  }
+  return Line{origin + t_mid * along + fit[0] * outward,
+              (along + fit[1] / t_half * outward).normalized()};
+}
+
+std::optional<Eigen::Vector2d> Intersect(const Line& a, const Line& b) {
+  const double det = a.direction.x() * b.direction.y() - a.direction.y() * b.direction.x();
+  if (std::abs(det) < 1e-3) return std::nullopt;
+  const Eigen::Vector2d between = b.point - a.point;
+  const double along_a = (between.x() * b.direction.y() - between.y() * b.direction.x()) / det;
+  return a.point + along_a * a.direction;
+}
+
+// A tag's corners where there is no crossing square to make X-junctions:
+// each where the lines fitted to the halves of its two edges next to it
+// meet (lens distortion bends a whole edge by tenths of a pixel, a half
+// much less). `quad` is the library's, `blur_px` the image's edge blur
+// (sigma). A corner is nullopt where one of its half edges does not fit
+// (mostly at the image's edge) or it would move more than
+// kMaxEdgeFitMovePx.
+std::array<std::optional<Eigen::Vector2d>, 4> CornersFromEdges(
+    const cv::Mat& grey, const std::array<Eigen::Vector2d, 4>& quad, int border_bits,
+    double blur_px) {
+  const double tag_bits = kDataBits + 2 * border_bits;
+  const double margin = kEdgeMarginBlurs * blur_px;
+  std::array<std::optional<Eigen::Vector2d>, 4> fitted;
+  std::array<Eigen::Vector2d, 4> corners = quad;  // the bands' guide: the latest fit, or the quad
+  for (int round = 0; round < kMaxEdgeFitRounds; ++round) {
+    const Eigen::Vector2d centre = (corners[0] + corners[1] + corners[2] + corners[3]) / 4;
+    // Edge k runs from corner k to corner k + 1; its first half ends at
+    // corner k, its second at corner k + 1.
+    std::array<std::optional<Line>, 4> first_half, second_half;
+    for (size_t k = 0; k < 4; ++k) {
+      const Eigen::Vector2d& from = corners[k];
+      const Eigen::Vector2d& to = corners[(k + 1) % 4];
+      const double length = (to - from).norm();
+      if (!(length > 4 * margin)) return {};
+      const Eigen::Vector2d along = (to - from) / length;
+      Eigen::Vector2d outward(along.y(), -along.x());
+      if (outward.dot(from - centre) < 0) outward = -outward;
+      // The border's depth at a corner: its other edge across this one.
+      auto band = [&](const Eigen::Vector2d& other_edge) {
+        const double bit =
+            std::abs(along.x() * other_edge.y() - along.y() * other_edge.x()) / tag_bits;
+        return std::clamp(kEdgeBandBits * border_bits * bit, kMinEdgeBandPx, kMaxEdgeBandPx);
+      };
+      first_half[k] = FitEdgeStep(grey, from, along, outward, margin, length / 2,
+                                  band(corners[(k + 3) % 4] - from), blur_px);
+      second_half[k] = FitEdgeStep(grey, from, along, outward, length / 2, length - margin,
+                                   band(corners[(k + 2) % 4] - to), blur_px);
+    }
+    double moved = 0;
+    for (size_t k = 0; k < 4; ++k) {
+      const std::optional<Line>& before = second_half[(k + 3) % 4];
+      const std::optional<Line>& after = first_half[k];
+      std::optional<Eigen::Vector2d> corner;
+      if (before && after) corner = Intersect(*before, *after);
+      if (corner && !((*corner - quad[k]).norm() <= kMaxEdgeFitMovePx)) corner.reset();
+      fitted[k] = corner;
+      if (corner) {
+        moved = std::max(moved, (*corner - corners[k]).norm());
+        corners[k] = *corner;
+      }
+    }
+    if (moved <= kRefitMovePx) break;
+  }
+  return fitted;
+}
+
 cv::Mat BrightenMidTones(const cv::Mat& grey) {
   cv::Mat table(1, 256, CV_8U);
   for (int i = 0; i < 256; ++i) {
@@ -241,26 +488,45 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
   // The first pass's dilation parts most tags from their crossing squares,
   // not all: an edge whose white side faces down-right does not move, and
   // blur joins regions over more than a pixel. Where the board says a tag
-  // should be but none was found, look again. Tags found then have corners
-  // biased by the brightening or bitten by the paint: only the refinement may
-  // place them.
-  std::set<int> exact;
-  for (const auto& [id, tag] : on_board) exact.insert(id);
+  // should be but none was found, look again. On a board without the
+  // squares the dilation only thinned the tags' borders (it loses small
+  // 1-bit tags), so look again on the image as it is; with too few tags to
+  // predict any, do that first. Tags found on brightened or painted images
+  // have biased or bitten corners: only the X-junction refinement may place
+  // them.
   AprilTagOptions again = tag_options;
   again.separate_touching_squares = false;
-  bool painted_for_nothing = false;
-  for (const Recovery recovery : kRecoveryPasses) {
-    if (painted_for_nothing || CountMissingInView(grid, on_board, grey.size()) == 0) break;
-    absl::StatusOr<std::vector<AprilTagDetection>> more = DetectAprilTagsInMat(
-        recovery == Recovery::kBrightened ? BrightenMidTones(grey)
-                                          : PaintCrossingSquaresWhite(grey, grid, on_board),
-        again);
+  auto look_again = [&](Recovery recovery) -> absl::StatusOr<int> {
+    const cv::Mat image = recovery == Recovery::kPlain ? grey
+                          : recovery == Recovery::kBrightened
+                              ? BrightenMidTones(grey)
+                              : PaintCrossingSquaresWhite(grey, grid, on_board);
+    absl::StatusOr<std::vector<AprilTagDetection>> more = DetectAprilTagsInMat(image, again);
     if (!more.ok()) return more.status();
     int added = 0;
     for (const AprilTagDetection& tag : *more) {
       if (tag.id < num_tags && on_board.emplace(tag.id, tag).second) ++added;
     }
-    painted_for_nothing = recovery == Recovery::kPainted && added == 0;
+    return added;
+  };
+  bool looked_plain = false;
+  if (on_board.size() < 2) {
+    if (absl::StatusOr<int> added = look_again(Recovery::kPlain); !added.ok()) {
+      return added.status();
+    }
+    looked_plain = true;
+  }
+  const bool crossing_squares = HasCrossingSquares(grey, grid, on_board);
+  bool painted_for_nothing = false;
+  for (const Recovery recovery : crossing_squares ? std::span<const Recovery>(kSquaresRecovery)
+                                                  : std::span<const Recovery>(kPlainRecovery)) {
+    if (painted_for_nothing || (recovery == Recovery::kPlain && looked_plain) ||
+        CountMissingInView(grid, on_board, grey.size()) == 0) {
+      break;
+    }
+    absl::StatusOr<int> added = look_again(recovery);
+    if (!added.ok()) return added.status();
+    painted_for_nothing = recovery == Recovery::kPainted && *added == 0;
   }
   if (int(on_board.size()) < options.min_tags) {
     std::string seen = on_board.empty() ? "none" : "";
@@ -310,72 +576,77 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
     }
   }
 
-  // Each corner an X-junction where a crossing square touches it. On a board
-  // printed with the squares (most corners refine) a corner that does not
-  // is dropped: the library's quad can be a few pixels off there (a square
-  // the dilation did not part). On a board without them a corner keeps the
-  // library's estimate if the first pass found it (its dilation undone
-  // exactly). Without refinement every corner is the library's.
-  struct TagFit {
-    int id;
-    const AprilTagDetection* tag;
-    bool exact;
-    std::array<std::optional<Eigen::Vector2d>, 4> fit;
-  };
-  std::vector<TagFit> fits;
-  long junctions = 0;
+  // With crossing squares, each corner is refined as the X-junction they
+  // make, and one that does not refine is dropped: the library's quad can be
+  // a few pixels off there (a square the dilation did not part). Without
+  // them, each corner is fitted to the tag's edges; where they do not fit,
+  // the library's corner stays if its quad follows the tag's border (near
+  // the image's edge, where the white around a tag is cut, it can be pixels
+  // off). Without refinement every corner is the library's.
+  const bool refine = options.saddle_refinement;
+  if (refine) detection.method += crossing_squares ? "+saddle" : "+edges";
+  const long num_corners = 4 * long(on_board.size());
+  long kept = 0, no_junction = 0, no_edges = 0;
+  std::vector<int> unreadable;
   for (const auto& [id, tag] : on_board) {
-    TagFit& tag_fit = fits.emplace_back(TagFit{id, &tag, exact.count(id) > 0, {}});
-    for (int k = 0; k < 4; ++k) {
-      const Eigen::Vector2d& corner = tag.corners[size_t(k)];
-      const double window =
-          std::clamp(kWindowPerPure * pure_bits * BitPx(tag.corners, k, grid.border_bits),
-                     kMinHalfWindowPx, kMaxHalfWindowPx);
-      if (!options.saddle_refinement) continue;
-      if (const auto fit = RefineSaddlePoint(grey, cv::Point2d(corner.x(), corner.y()), window)) {
-        tag_fit.fit[size_t(k)] = Eigen::Vector2d(fit->pixel.x, fit->pixel.y);
-        ++junctions;
+    std::array<std::optional<Eigen::Vector2d>, 4> fit;
+    bool library_corners_follow_border = !refine;
+    if (refine && crossing_squares) {
+      for (size_t k = 0; k < 4; ++k) {
+        const Eigen::Vector2d& corner = tag.corners[k];
+        const double window =
+            std::clamp(kWindowPerPure * pure_bits * BitPx(tag.corners, int(k), grid.border_bits),
+                       kMinHalfWindowPx, kMaxHalfWindowPx);
+        if (const auto junction =
+                RefineSaddlePoint(grey, cv::Point2d(corner.x(), corner.y()), window)) {
+          fit[k] = Eigen::Vector2d(junction->pixel.x, junction->pixel.y);
+        }
+      }
+    } else if (refine) {
+      const double blur = std::isfinite(detection.edge_blur_px) ? detection.edge_blur_px : 1.0;
+      fit = CornersFromEdges(grey, tag.corners, grid.border_bits, blur);
+      if (!(fit[0] && fit[1] && fit[2] && fit[3])) {
+        library_corners_follow_border = EdgeSideErrors(grey, tag.corners, grid.border_bits) == 0;
       }
     }
-  }
-  const long num_corners = 4 * long(fits.size());
-  const bool crossing_squares = 2 * junctions > num_corners;
-  detection.method += crossing_squares ? "+saddle" : "";
-  long kept = 0, dropped = 0;
-  std::vector<int> unreadable;
-  for (const TagFit& tag_fit : fits) {
     std::array<Eigen::Vector2d, 4> best;
-    for (size_t k = 0; k < 4; ++k) best[k] = tag_fit.fit[k].value_or(tag_fit.tag->corners[k]);
-    if (EdgeSideErrors(grey, best, grid.border_bits) > kMaxEdgeSideErrors) {
-      unreadable.push_back(tag_fit.id);
+    for (size_t k = 0; k < 4; ++k) best[k] = fit[k].value_or(tag.corners[k]);
+    // Only a crossing square merged into a tag misleads the library's quad
+    // (and the junction refinement) so far that the edge fit would not
+    // catch it. Without the squares this check would only cost tags whose
+    // bits are too small for its samples to clear the blur (~2 px at 60
+    // degrees of tilt), which the library and the edge fit read right.
+    if (crossing_squares && EdgeSideErrors(grey, best, grid.border_bits) > kMaxEdgeSideErrors) {
+      unreadable.push_back(id);
       continue;
     }
     for (size_t k = 0; k < 4; ++k) {
-      const int corner_id = 4 * tag_fit.id + int(k);
-      if (tag_fit.fit[k]) {
-        detection.corners.push_back({corner_id, *tag_fit.fit[k]});
-      } else if (!options.saddle_refinement) {
-        detection.corners.push_back({corner_id, tag_fit.tag->corners[k]});
-      } else if (!crossing_squares && tag_fit.exact) {
-        detection.corners.push_back({corner_id, tag_fit.tag->corners[k]});
-        ++kept;
+      const int corner_id = 4 * id + int(k);
+      if (fit[k] || library_corners_follow_border) {
+        detection.corners.push_back({corner_id, best[k]});
+        kept += refine && !fit[k];
       } else {
-        ++dropped;
+        ++(crossing_squares ? no_junction : no_edges);
       }
     }
   }
   if (kept > 0) {
     detection.notes.push_back(
-        fmt::format("{} of {} tag corners kept the AprilTag library's estimate: no X-junction "
-                    "(black crossing square) around them",
+        fmt::format("{} of {} tag corners kept the AprilTag library's estimate: their tag's edges "
+                    "did not fit there",
                     kept, num_corners));
   }
-  if (dropped > 0) {
+  if (no_junction > 0) {
+    detection.notes.push_back(
+        fmt::format("{} of {} tag corners dropped: no X-junction where the board's crossing "
+                    "squares should make one (a misfit quad, an occlusion or the image edge)",
+                    no_junction, num_corners));
+  }
+  if (no_edges > 0) {
     detection.notes.push_back(fmt::format(
-        "{} of {} tag corners dropped: no X-junction {}", dropped, num_corners,
-        crossing_squares ? "where the board's crossing squares should make one (a misfit quad, "
-                           "an occlusion or the image edge)"
-                         : "to refine a corner found on a brightened or painted image"));
+        "{} of {} tag corners dropped: their tag's edges did not fit there, and the library's "
+        "quad does not follow the tag's border (at the image edge, or a misfit quad)",
+        no_edges, num_corners));
   }
   if (!unreadable.empty()) {
     detection.notes.push_back(fmt::format(

@@ -161,26 +161,70 @@ TEST(AprilGridDetect, FindsEveryTagOfOneBitBorderBoards) {
   ExpectEveryTagFoundAccurately(scene, "aprilgrid, 1-bit border");
 }
 
-// Without the crossing squares a tag corner is an L, not an X: the corner
-// stays the library's, moved back out by the dilation's shift (which would
-// leave ~0.7 px of error if it were not undone).
-TEST(AprilGridDetect, BoardsWithoutCrossingSquaresKeepTheLibraryCorners) {
-  const sim::SimScene scene = SceneOrDie("sim:aprilgrid?corner_squares=0&blur=0.7&noise=2&seed=3");
-  auto renderer = RendererOrDie(scene);
-  ASSERT_NE(renderer, nullptr);
-  TagStats stats;
-  for (uint64_t sequence = 0; sequence < 2; ++sequence) {
-    const auto detection = DetectTarget(scene.target, Grey(ToMat(renderer->Render(sequence, {}))));
-    ASSERT_TRUE(detection.ok()) << detection.status();
-    ASSERT_EQ(detection->notes.size(), 1u);
-    EXPECT_NE(detection->notes[0].find("kept the AprilTag library's estimate"), std::string::npos)
-        << detection->notes[0];
-    ExpectMatchesTruth(scene, sim::TruthForFrame(scene, sequence), *detection, &stats);
+// Without the crossing squares a tag corner is an L, not an X: nothing to
+// refine as a junction, and nothing touching the tags to part. The library
+// alone finds every tag; Iris must too, and place the corners better than
+// the library's own edge refinement (refine_edges): 0.075 px RMS where the
+// fit of the tags' edges gives 0.043 on the whole boards, 0.094 against 0.033
+// on the partial views (on the bench's stronger lens, 0.09 against 0.04).
+TEST(AprilGridDetect, FindsEveryTagOfBoardsWithoutCrossingSquaresMoreAccuratelyThanTheLibrary) {
+  for (const char* uri : {"sim:aprilgrid?corner_squares=0&blur=0.7&noise=2&seed=3",
+                          "sim:aprilgrid?corner_squares=0&full_board=0&blur=0.7&noise=2&seed=5"}) {
+    for (const int border_bits : {1, 2}) {
+      SCOPED_TRACE(fmt::format("{}, {}-bit border", uri, border_bits));
+      sim::SimScene scene = SceneOrDie(uri);
+      std::get<geometry::AprilGridSpec>(scene.target.board).border_bits = border_bits;
+      const bool whole_boards = scene.views.full_board;
+      auto renderer = RendererOrDie(scene);
+      ASSERT_NE(renderer, nullptr);
+      // The library as Iris calls it: the family widened to the border.
+      AprilTagOptions library;
+      library.border_bits = border_bits;
+      library.quad_decimate = 2;
+      library.nthreads = 2;
+      TagStats stats;
+      RmsAccumulator library_rms;
+      for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {
+        const cv::Mat image = ToMat(renderer->Render(sequence, {}));
+        const sim::FrameTruth truth = sim::TruthForFrame(scene, sequence);
+        const auto detection = DetectTarget(scene.target, Grey(image));
+        ASSERT_TRUE(detection.ok()) << "frame " << sequence << ": " << detection.status();
+        EXPECT_EQ(detection->method, "apriltag+edges");
+        // Partial views may keep or drop a corner at the image's edge.
+        if (whole_boards) {
+          EXPECT_TRUE(detection->notes.empty()) << detection->notes.front();
+        }
+        ExpectMatchesTruth(scene, truth, *detection, &stats);
+
+        std::set<int> ours;
+        for (const CornerObservation& corner : detection->corners) {
+          ours.insert(corner.corner_id / 4);
+        }
+        const auto tags = DetectAprilTags(Grey(image), library);
+        ASSERT_TRUE(tags.ok()) << tags.status();
+        const auto truth_by_id = TruthById(truth);
+        for (const AprilTagDetection& tag : *tags) {
+          EXPECT_EQ(ours.count(tag.id), 1u)
+              << "tag " << tag.id << " of frame " << sequence << " found by the library only";
+          for (size_t k = 0; k < 4; ++k) {
+            const auto it = truth_by_id.find(4 * tag.id + int(k));
+            if (it == truth_by_id.end()) continue;
+            library_rms.Add(tag.corners[k].x() - it->second[0], tag.corners[k].y() - it->second[1]);
+          }
+        }
+      }
+      std::cout << fmt::format(
+          "no crossing squares, {}, {}-bit border: {} of {} tags found, corner RMS vs truth "
+          "{:.4f} px (max {:.3f}); the library alone {:.4f} px (max {:.3f})\n",
+          whole_boards ? "whole boards" : "partial views", border_bits, stats.tags_found,
+          stats.tags_in_view, stats.rms.Rms(), stats.rms.max, library_rms.Rms(), library_rms.max);
+      EXPECT_GT(stats.tags_in_view, 0);
+      EXPECT_EQ(stats.tags_found, stats.tags_in_view);
+      EXPECT_GT(library_rms.count, 0);
+      // Measured 0.33-0.57 of the library's; 0.75 still asks for a clear gain.
+      EXPECT_LE(stats.rms.Rms(), 0.75 * library_rms.Rms());
+    }
   }
-  std::cout << fmt::format("no crossing squares: {} of {} tags, library corner RMS {:.4f} px\n",
-                           stats.tags_found, stats.tags_in_view, stats.rms.Rms());
-  EXPECT_EQ(stats.tags_found, stats.tags_in_view);
-  EXPECT_LE(stats.rms.Rms(), 0.15);
 }
 
 TEST(AprilGridDetect, PartialViewsUseTheTagsInView) {

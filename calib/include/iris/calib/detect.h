@@ -13,15 +13,20 @@
 // AprilTag grids: the AprilTag library's tag36h11 detector, with the family
 // widened to the board's black border (Kalibr prints 2 bits), on an image in
 // which Kalibr's black squares at the gap crossings no longer touch the tags
-// (DetectAprilTags, separate_touching_squares); where the board's homography
-// says a tag in view was still missed (blur joins them over more than a
-// pixel), again on the image with its mid-tones brightened, then with the
-// crossing squares of the tags found painted white. Tag t's corners become
-// ids 4t..4t+3, each refined as an X-junction where the crossing square
-// makes one; on a board printed with the squares, a corner without a
-// junction is dropped, and so is a tag whose corners do not follow its
-// border (the library's quad was off by more than the refinement reaches);
-// `notes` says so.
+// (DetectAprilTags, separate_touching_squares). The tags found tell whether
+// the board has those squares (the grey level in the middle of each). Where
+// the board's homography says a tag in view was still missed: with the
+// squares (blur joins them over more than a pixel), again on the image with
+// its mid-tones brightened, then with the crossing squares of the tags found
+// painted white; without them (the parting thins small tags' borders), on
+// the image as it is, as the library alone sees it. Tag t's corners become
+// ids 4t..4t+3. With the squares each is refined as the X-junction they
+// make; a corner without a junction is dropped, and so is a tag whose
+// corners do not follow its border (the library's quad was off by more than
+// the refinement reaches). Without them each is where the lines fitted to
+// the tag's two border edges beside it meet; where those do not fit (mostly
+// at the image's edge), the library's corner stays if its quad follows the
+// border, else the corner is dropped. `notes` says what was kept or dropped.
 //
 // Example:
 //   geometry::TargetSpec target = *geometry::LoadTargetYaml("target.yaml");
@@ -63,7 +68,8 @@ struct DetectOptions {
   // previews.
   bool sector_based_fallback = true;
   // Refine each corner by the point symmetry of its X-junction (checkerboard
-  // corners; aprilgrid tag corners that touch a black crossing square).
+  // corners; aprilgrid tag corners that touch a black crossing square), and
+  // aprilgrid tag corners without a crossing square by their tag's edges.
   bool saddle_refinement = true;
   // Reject a view whose edges spread wider than this: the Gaussian sigma, in
   // pixels, that would give the median 10-90% edge width, the pixel's own
@@ -81,7 +87,8 @@ struct DetectOptions {
 
 struct TargetDetection {
   std::vector<CornerObservation> corners;  // sorted by corner id
-  std::string method;       // "classic+saddle", "sector-based+saddle", "apriltag+saddle", ...
+  // "classic+saddle", "sector-based+saddle", "apriltag+saddle", "apriltag+edges", ...
+  std::string method;
   double edge_blur_px = 0;  // as DetectOptions::max_edge_blur_px, median over the board
   // What a person should know about an accepted view: tags not on the board
   // that were ignored, corners the refinement left alone or dropped.
