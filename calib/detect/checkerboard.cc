@@ -2,12 +2,14 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/QR>
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <numbers>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 #include "saddle_refine.h"
 #include "sharpness.h"
@@ -21,6 +23,13 @@ namespace {
 constexpr double kWindowPerSpacing = 0.5;
 constexpr double kMinHalfWindowPx = 2;
 constexpr double kMaxHalfWindowPx = 16;
+// Rounds of retrying the corners the fit missed from where the others put
+// them; each round's refined corners sharpen the next one's prediction.
+constexpr int kGridRetryRounds = 3;
+// The correction for bent edges is first order in the bend, and at most
+// 0.03 px on the simulator's fisheye views and the real sample views: one
+// beyond this says the bend was misjudged, and is not made.
+constexpr double kMaxBendCorrectionPx = 0.2;
 // Edges sampled for the blur measure, spread over the board, each averaged
 // along its middle over samples this far apart: at 2 px rather than 1 the
 // board's median moves by < 0.02 px on the simulator and on OpenCV's sample
@@ -228,6 +237,193 @@ std::vector<double> LocalSpacing(const std::vector<cv::Point2f>& corners, int co
   return spacing;
 }
 
+// Where a smooth model of the board in the image puts every corner, fitted
+// to the corners marked `known`: image = P(c, r) / (1 + g c + h r), P a
+// polynomial of total degree `degree` in the corner's column and row. Degree
+// 1 is a homography; 2 and 3 follow a lens's distortion too: on the
+// simulator's strongly foreshortened kb4 views degree 3 puts most missed
+// corners within 0.7 px (a few within 3.5 px, where degree 2 does better),
+// a homography of their 5x5 neighbours within 1-3 px. nullopt when too few
+// corners are known to fit it twice over.
+std::optional<std::vector<cv::Point2d>> PredictFromGrid(const std::vector<cv::Point2f>& corners,
+                                                        const std::vector<bool>& known, int cols,
+                                                        int rows, int degree) {
+  // Board coordinates in [-1, 1], pixels centred and scaled to ~1, so that
+  // the monomials are of one size.
+  const auto board = [&](size_t k) {
+    return Eigen::Vector2d(2.0 * double(int(k) % cols) / (cols - 1) - 1,
+                           2.0 * double(int(k) / cols) / (rows - 1) - 1);
+  };
+  std::vector<std::pair<int, int>> powers;  // of c and r, no higher than the grid resolves
+  for (int d = 0; d <= degree; ++d) {
+    for (int j = 0; j <= d; ++j) {
+      if (d - j < cols && j < rows) powers.emplace_back(d - j, j);
+    }
+  }
+  const auto monomials = [&](const Eigen::Vector2d& b) {
+    Eigen::VectorXd m(powers.size());
+    for (size_t i = 0; i < powers.size(); ++i) {
+      m[Eigen::Index(i)] = std::pow(b.x(), powers[i].first) * std::pow(b.y(), powers[i].second);
+    }
+    return m;
+  };
+  const Eigen::Index n_mono = Eigen::Index(powers.size());
+  std::vector<size_t> fitted;
+  Eigen::Vector2d mean(0, 0);
+  for (size_t k = 0; k < corners.size(); ++k) {
+    if (!known[k]) continue;
+    fitted.push_back(k);
+    mean += Eigen::Vector2d(corners[k].x, corners[k].y);
+  }
+  if (Eigen::Index(fitted.size()) < 2 * (n_mono + 1)) return std::nullopt;
+  mean /= double(fitted.size());
+  double scale = 0;
+  for (size_t k : fitted) scale += (Eigen::Vector2d(corners[k].x, corners[k].y) - mean).norm();
+  scale /= double(fitted.size());
+  if (!(scale > 0)) return std::nullopt;
+
+  // Linear in the unknowns once multiplied out by the denominator:
+  // P_x(b) - x (g c + h r) = x, and likewise for y.
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(Eigen::Index(2 * fitted.size()), 2 * n_mono + 2);
+  Eigen::VectorXd rhs(a.rows());
+  for (size_t i = 0; i < fitted.size(); ++i) {
+    const Eigen::Vector2d b = board(fitted[i]);
+    const Eigen::Vector2d p =
+        (Eigen::Vector2d(corners[fitted[i]].x, corners[fitted[i]].y) - mean) / scale;
+    const Eigen::VectorXd m = monomials(b);
+    for (int axis = 0; axis < 2; ++axis) {
+      const Eigen::Index row = Eigen::Index(2 * i) + axis;
+      a.block(row, axis * n_mono, 1, n_mono) = m.transpose();
+      a(row, 2 * n_mono) = -p[axis] * b.x();
+      a(row, 2 * n_mono + 1) = -p[axis] * b.y();
+      rhs[row] = p[axis];
+    }
+  }
+  const Eigen::VectorXd x = a.colPivHouseholderQr().solve(rhs);
+  if (!x.allFinite()) return std::nullopt;
+  std::vector<cv::Point2d> predicted(corners.size());
+  for (size_t k = 0; k < corners.size(); ++k) {
+    const Eigen::Vector2d b = board(k);
+    const Eigen::VectorXd m = monomials(b);
+    const double denominator = 1 + x[2 * n_mono] * b.x() + x[2 * n_mono + 1] * b.y();
+    const Eigen::Vector2d p(x.head(n_mono).dot(m), x.segment(n_mono, n_mono).dot(m));
+    const Eigen::Vector2d pixel = p / denominator * scale + mean;
+    predicted[k] = cv::Point2d(pixel.x(), pixel.y());
+  }
+  return predicted;
+}
+
+std::vector<double> SaddleWindows(const std::vector<cv::Point2f>& corners, int cols, int rows) {
+  std::vector<double> windows = LocalSpacing(corners, cols, rows);
+  for (double& w : windows)
+    w = std::clamp(kWindowPerSpacing * w, kMinHalfWindowPx, kMaxHalfWindowPx);
+  return windows;
+}
+
+// How the row and the column of corners through corner k bend (see
+// EdgeBend), from its refined neighbours: the second difference of three
+// corners in a row, centred on k where it can be, normal to the row and
+// divided by the squared step, is the row's curvature. nullopt where too few
+// neighbours are refined; a row of two corners counts as straight.
+std::optional<EdgeBend> EdgeBendAt(const std::vector<cv::Point2f>& corners,
+                                   const std::vector<bool>& refined, int cols, int rows, int k) {
+  struct Edge {
+    cv::Point2d direction;
+    double curvature = 0;
+  };
+  // Along the row (or column) of k: corner i of n, at index start + i * step.
+  const auto edge = [&](int i, int n, int start, int step) -> std::optional<Edge> {
+    const auto at = [&](int j) { return cv::Point2d(corners[size_t(start + j * step)]); };
+    const auto usable = [&](int j) { return j >= 0 && j < n && refined[size_t(start + j * step)]; };
+    for (const int centre : {i, i + 1, i - 1}) {  // three corners, as centred on k as refined
+      if (!usable(centre - 1) || !usable(centre) || !usable(centre + 1)) continue;
+      const cv::Point2d first = (at(centre + 1) - at(centre - 1)) * 0.5;
+      const cv::Point2d second = at(centre + 1) - 2 * at(centre) + at(centre - 1);
+      const double length = cv::norm(first);
+      if (!(length > 0)) return std::nullopt;
+      const cv::Point2d direction = first / length;
+      const cv::Point2d normal(-direction.y, direction.x);
+      return Edge{direction, normal.dot(second) / (length * length)};
+    }
+    if (n == 2 && usable(0) && usable(1)) {
+      const cv::Point2d first = at(1) - at(0);
+      if (!(cv::norm(first) > 0)) return std::nullopt;
+      return Edge{first / cv::norm(first), 0};
+    }
+    return std::nullopt;
+  };
+  const int r = k / cols, c = k % cols;
+  const auto along_row = edge(c, cols, r * cols, 1);
+  const auto along_column = edge(r, rows, c, cols);
+  if (!along_row || !along_column) return std::nullopt;
+  // q solves n_i . q = k_i (d_i . v)^2: q = k_1 (d_1 . v)^2 m_1 + k_2 (d_2 . v)^2 m_2,
+  // m_1 and m_2 the columns of the inverse of the matrix of rows n_1, n_2.
+  const cv::Point2d d1 = along_row->direction, d2 = along_column->direction;
+  const cv::Point2d n1(-d1.y, d1.x), n2(-d2.y, d2.x);
+  const double det = n1.x * n2.y - n1.y * n2.x;
+  if (!(std::abs(det) > 0.1)) return std::nullopt;  // edges within ~6 degrees of each other
+  const cv::Point2d m1 = along_row->curvature * cv::Point2d(n2.y, -n2.x) / det;
+  const cv::Point2d m2 = along_column->curvature * cv::Point2d(-n1.y, n1.x) / det;
+  return EdgeBend{d1.x * d1.x * m1 + d2.x * d2.x * m2, 2 * (d1.x * d1.y * m1 + d2.x * d2.y * m2),
+                  d1.y * d1.y * m1 + d2.y * d2.y * m2};
+}
+
+// Refines every corner as an X-junction over a window sized from its own
+// neighbours. The fit reaches SaddleRefineOptions::max_shift_px from its
+// start: a corner it misses (the sector-based detector's corners are up to
+// ~11 px off on strongly foreshortened fisheye views) is tried again from
+// where the grid of the corners refined puts it, refitted as more are found.
+// Then each is corrected for the bend of the edges through it, as its
+// refined neighbours show it. Returns, per corner, whether it was refined;
+// the others keep their start.
+std::vector<bool> RefineBoardCorners(const cv::Mat& grey, int cols, int rows,
+                                     std::vector<cv::Point2f>* corners) {
+  SaddleRefineOptions options;
+  options.bend_response = true;
+  std::vector<std::optional<SaddleFit>> fits =
+      RefineSaddlePoints(grey, corners, SaddleWindows(*corners, cols, rows), options);
+  std::vector<bool> refined(fits.size());
+  for (size_t k = 0; k < fits.size(); ++k) refined[k] = fits[k].has_value();
+  for (int round = 0; round < kGridRetryRounds; ++round) {
+    if (std::find(refined.begin(), refined.end(), false) == refined.end()) break;
+    bool progress = false;
+    for (const int degree : {3, 2}) {
+      const auto predicted = PredictFromGrid(*corners, refined, cols, rows, degree);
+      if (!predicted) continue;
+      // The windows from the corners as refined or predicted: an unrefined
+      // start several pixels off misjudges its neighbours' distance.
+      std::vector<cv::Point2f> guess = *corners;
+      for (size_t k = 0; k < guess.size(); ++k) {
+        if (!refined[k]) guess[k] = cv::Point2f((*predicted)[k]);
+      }
+      const std::vector<double> windows = SaddleWindows(guess, cols, rows);
+      for (size_t k = 0; k < guess.size(); ++k) {
+        if (refined[k]) continue;
+        fits[k] = RefineSaddlePoint(grey, (*predicted)[k], windows[k], options);
+        if (fits[k]) {
+          (*corners)[k] = cv::Point2f(fits[k]->pixel);
+          refined[k] = true;
+          progress = true;
+        }
+      }
+    }
+    if (!progress) break;
+  }
+  // Every bend from the uncorrected corners, then every correction.
+  std::vector<cv::Point2f> corrected = *corners;
+  for (size_t k = 0; k < corners->size(); ++k) {
+    if (!fits[k]) continue;
+    const auto bend = EdgeBendAt(*corners, refined, cols, rows, int(k));
+    if (!bend) continue;
+    const cv::Point2d pixel = CorrectForBentEdges(*fits[k], *bend);
+    if (cv::norm(pixel - fits[k]->pixel) <= kMaxBendCorrectionPx) {
+      corrected[k] = cv::Point2f(pixel);
+    }
+  }
+  *corners = std::move(corrected);
+  return refined;
+}
+
 // Median edge spread over up to kBlurEdges square edges across the board.
 double BoardEdgeBlur(const cv::Mat& grey, const std::vector<cv::Point2f>& corners, int cols,
                      int rows) {
@@ -305,23 +501,31 @@ absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardS
         detection.edge_blur_px, options.max_edge_blur_px));
   }
 
+  // Whether a corner goes on: all unless the saddle fit missed it and its
+  // start is too coarse to hand on.
+  std::vector<bool> keep(corners.size(), true);
   if (options.saddle_refinement) {
-    const std::vector<double> spacing = LocalSpacing(corners, board.cols, board.rows);
-    std::vector<double> windows(spacing.size());
-    for (size_t k = 0; k < spacing.size(); ++k) {
-      windows[k] = std::clamp(kWindowPerSpacing * spacing[k], kMinHalfWindowPx, kMaxHalfWindowPx);
-    }
-    const std::vector<bool> refined = RefineSaddlePoints(grey, &corners, windows);
+    const std::vector<bool> refined = RefineBoardCorners(grey, board.cols, board.rows, &corners);
     const long failed = std::count(refined.begin(), refined.end(), false);
+    const bool classic = detection.method == "classic";
     detection.method += "+saddle";
-    if (failed > 0) {
+    if (failed > 0 && classic) {
       detection.notes.push_back(fmt::format(
-          "{} of {} corners kept the {} estimate: no symmetric X-junction around them", failed,
-          corners.size(), detection.method == "classic+saddle" ? "cornerSubPix" : "sector-based"));
+          "{} of {} corners kept the cornerSubPix estimate: no symmetric X-junction around them",
+          failed, corners.size()));
+    } else if (failed > 0) {
+      // Without CALIB_CB_ACCURACY the sector-based corners are good to a few
+      // pixels only: a wrong corner is worse than a missing one.
+      keep = refined;
+      detection.notes.push_back(fmt::format(
+          "{} of {} corners dropped: no symmetric X-junction near the sector-based estimate or "
+          "where the other corners put them",
+          failed, corners.size()));
     }
   }
   detection.corners.reserve(corners.size());
   for (size_t id = 0; id < corners.size(); ++id) {
+    if (!keep[id]) continue;
     detection.corners.push_back({int(id), Eigen::Vector2d(corners[id].x, corners[id].y)});
   }
   return detection;

@@ -1,6 +1,7 @@
 #include "saddle_refine.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <opencv2/core/hal/intrin.hpp>
@@ -204,6 +205,79 @@ void NormalEquations(const cv::Mat& patch, const HalfDisc& disc, const cv::Point
   }
 }
 
+// The moments CorrectForBentEdges needs at c: over the half disc,
+// h = sum w J J^T and m[k] = sum w J J^T x^2, x y, y^2 (k = 0, 1, 2), each
+// symmetric 2x2 kept as (00, 01, 11). A bend q(v) moves the minimum of the
+// fit, whose residuals pair c + v with c - v + q(v) and c - v with
+// c + v + q(v), by -1/2 h^-1 sum w J J^T q(v) to first order.
+void BendMoments(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2d& c,
+                 std::array<double, 3>* h, std::array<std::array<double, 3>, 3>* m) {
+  using cv::v_float32x4;
+  constexpr int kLanes = v_float32x4::nlanes;
+  static_assert(kLanes == 4);
+  const int x0 = int(std::floor(c.x)), y0 = int(std::floor(c.y));
+  const BilinearWeights w(float(c.x - x0), float(c.y - y0));
+  const v_float32x4 fx = cv::v_setall_f32(w.fx), fy = cv::v_setall_f32(w.fy);
+  const v_float32x4 one_fx = cv::v_setall_f32(1 - w.fx), one_fy = cv::v_setall_f32(1 - w.fy);
+  const v_float32x4 lane_offsets(0, 1, 2, 3);
+  const float* weight = disc.weights.data();
+  for (const DiscRow& row : disc.rows) {
+    // Every other row: h and m are smooth across the rows (an edge's profile
+    // spans ~5 of them), and the correction moves by < 0.0001 px on average
+    // on the simulator's views, in half the time.
+    if (row.v % 2 != 0) {
+      weight += row.u_end - row.u_begin + 1;
+      continue;
+    }
+    const float* plus0 = patch.ptr<float>(y0 + row.v) + x0;
+    const float* plus1 = patch.ptr<float>(y0 + row.v + 1) + x0;
+    const float* minus0 = patch.ptr<float>(y0 - row.v) + x0;
+    const float* minus1 = patch.ptr<float>(y0 - row.v + 1) + x0;
+    // This row's sum w J J^T times 1, x and x^2 (y is the row's).
+    std::array<v_float32x4, 3> s0, s1, s2;
+    for (size_t i = 0; i < 3; ++i) s0[i] = s1[i] = s2[i] = cv::v_setzero_f32();
+    std::array<double, 3> e0{}, e1{}, e2{};  // the offsets left over
+    int u = row.u_begin;
+    for (; u + kLanes - 1 <= row.u_end; u += kLanes, weight += kLanes) {
+      const v_float32x4 d00 = cv::v_load(plus0 + u) - cv::v_reverse(cv::v_load(minus0 - u - 3));
+      const v_float32x4 d01 = cv::v_load(plus0 + u + 1) - cv::v_reverse(cv::v_load(minus0 - u - 2));
+      const v_float32x4 d10 = cv::v_load(plus1 + u) - cv::v_reverse(cv::v_load(minus1 - u - 3));
+      const v_float32x4 d11 = cv::v_load(plus1 + u + 1) - cv::v_reverse(cv::v_load(minus1 - u - 2));
+      const v_float32x4 jx = one_fy * (d01 - d00) + fy * (d11 - d10);
+      const v_float32x4 jy = one_fx * (d10 - d00) + fx * (d11 - d01);
+      const v_float32x4 x = cv::v_setall_f32(float(u)) + lane_offsets;
+      const v_float32x4 wt = cv::v_load(weight);
+      const std::array<v_float32x4, 3> jj = {wt * jx * jx, wt * jx * jy, wt * jy * jy};
+      for (size_t i = 0; i < 3; ++i) {
+        const v_float32x4 xjj = x * jj[i];
+        s0[i] += jj[i];
+        s1[i] += xjj;
+        s2[i] = cv::v_muladd(x, xjj, s2[i]);
+      }
+    }
+    for (; u <= row.u_end; ++u, ++weight) {
+      const float d00 = plus0[u] - minus0[-u], d01 = plus0[u + 1] - minus0[1 - u];
+      const float d10 = plus1[u] - minus1[-u], d11 = plus1[u + 1] - minus1[1 - u];
+      const double jx = (1 - w.fy) * (d01 - d00) + w.fy * (d11 - d10);
+      const double jy = (1 - w.fx) * (d10 - d00) + w.fx * (d11 - d01);
+      const std::array<double, 3> jj = {*weight * jx * jx, *weight * jx * jy, *weight * jy * jy};
+      for (size_t i = 0; i < 3; ++i) {
+        e0[i] += jj[i];
+        e1[i] += u * jj[i];
+        e2[i] += double(u) * u * jj[i];
+      }
+    }
+    const double y = row.v;
+    for (size_t i = 0; i < 3; ++i) {
+      const double t0 = cv::v_reduce_sum(s0[i]) + e0[i];
+      (*h)[i] += t0;
+      (*m)[0][i] += cv::v_reduce_sum(s2[i]) + e2[i];
+      (*m)[1][i] += y * (cv::v_reduce_sum(s1[i]) + e1[i]);
+      (*m)[2][i] += y * y * t0;
+    }
+  }
+}
+
 // Weighted second moments of the pairs (a, b) = (I(c + v), I(c - v)) over
 // the half disc, about their common mean.
 struct Moments {
@@ -325,7 +399,18 @@ std::optional<SaddleFit> Refine(const cv::Mat& grey, const cv::Point2d& start,
   if (!(contrast >= options.min_contrast)) return std::nullopt;
   const double symmetry = m.ab / std::sqrt(m.aa * m.bb);
   if (!(symmetry >= options.min_symmetry)) return std::nullopt;
-  return SaddleFit{c + origin, symmetry};
+  SaddleFit fit{c + origin, symmetry};
+  if (options.bend_response) {
+    std::array<double, 3> h{};
+    std::array<std::array<double, 3>, 3> moments{};
+    BendMoments(patch, work->disc, c, &h, &moments);
+    const cv::Matx22d h_inverse = cv::Matx22d(h[0], h[1], h[1], h[2]).inv();
+    for (size_t k = 0; k < 3; ++k) {
+      const std::array<double, 3>& mk = moments[k];
+      fit.bend_response[k] = -0.5 * h_inverse * cv::Matx22d(mk[0], mk[1], mk[1], mk[2]);
+    }
+  }
+  return fit;
 }
 
 }  // namespace
@@ -337,19 +422,25 @@ std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2
   return Refine(grey, start, half_window_px, options, &work);
 }
 
-std::vector<bool> RefineSaddlePoints(const cv::Mat& grey, std::vector<cv::Point2f>* corners,
-                                     const std::vector<double>& half_windows_px,
-                                     const SaddleRefineOptions& options) {
+cv::Point2d CorrectForBentEdges(const SaddleFit& fit, const EdgeBend& bend) {
+  const cv::Vec2d shift = fit.bend_response[0] * cv::Vec2d(bend.xx.x, bend.xx.y) +
+                          fit.bend_response[1] * cv::Vec2d(bend.xy.x, bend.xy.y) +
+                          fit.bend_response[2] * cv::Vec2d(bend.yy.x, bend.yy.y);
+  return fit.pixel + cv::Point2d(shift[0], shift[1]);
+}
+
+std::vector<std::optional<SaddleFit>> RefineSaddlePoints(const cv::Mat& grey,
+                                                         std::vector<cv::Point2f>* corners,
+                                                         const std::vector<double>& half_windows_px,
+                                                         const SaddleRefineOptions& options) {
   CV_Assert(half_windows_px.size() == corners->size());
-  std::vector<bool> accepted(corners->size(), false);
+  std::vector<std::optional<SaddleFit>> fits(corners->size());
   Workspace work;
   for (size_t k = 0; k < corners->size(); ++k) {
-    const auto fit = Refine(grey, cv::Point2d((*corners)[k]), half_windows_px[k], options, &work);
-    if (!fit) continue;
-    (*corners)[k] = cv::Point2f(fit->pixel);
-    accepted[k] = true;
+    fits[k] = Refine(grey, cv::Point2d((*corners)[k]), half_windows_px[k], options, &work);
+    if (fits[k]) (*corners)[k] = cv::Point2f(fits[k]->pixel);
   }
-  return accepted;
+  return fits;
 }
 
 }  // namespace iris::calib

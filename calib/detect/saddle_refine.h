@@ -20,6 +20,7 @@
 // Coordinates are OpenCV's: pixel (0,0) is the centre of the top-left pixel.
 #pragma once
 
+#include <array>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <vector>
@@ -37,12 +38,35 @@ struct SaddleRefineOptions {
   // Standard deviation of the window's grey levels (a black/white junction of
   // contrast C has C / 2); below this the corner fails.
   double min_contrast = 5;
+  // Fill SaddleFit::bend_response (one more pass over the window).
+  bool bend_response = false;
+};
+
+// How a lens bends the two edges through a junction. Point symmetry holds
+// for straight edges only: with edges of curvature k_i (unit direction d_i,
+// normal n_i) the pixel at the same distance from both edges as c + v, on
+// their other sides, is c - v + q(v) with n_i . q(v) = k_i (d_i . v)^2, a
+// quadratic form in v = (x, y):
+//   q(v) = xx x^2 + xy x y + yy y^2   (pixels, v in pixels).
+// The fit ignores q and lands off the junction, towards the edges' centres
+// of curvature: by ~0.02 px with a 16 px window on the simulator's kb4
+// fisheye views (fx 500) at 400 px from the centre, ~0.005 px on radtan5
+// (k1 -0.28).
+struct EdgeBend {
+  cv::Point2d xx, xy, yy;
 };
 
 struct SaddleFit {
   cv::Point2d pixel;
   double symmetry = 0;  // as SaddleRefineOptions::min_symmetry
+  // The shift of the junction per unit of each term of an EdgeBend (xx, xy,
+  // yy), to first order; with SaddleRefineOptions::bend_response only (zero
+  // otherwise). See CorrectForBentEdges.
+  std::array<cv::Matx22d, 3> bend_response{};
 };
+
+// The junction `fit` found, corrected for edges bent by `bend`.
+cv::Point2d CorrectForBentEdges(const SaddleFit& fit, const EdgeBend& bend);
 
 // Refines one junction starting at `start`, fitting over a disc of
 // `half_window_px` (keep it inside the junction's pure region: no other edge
@@ -53,10 +77,11 @@ std::optional<SaddleFit> RefineSaddlePoint(const cv::Mat& grey, const cv::Point2
                                            const SaddleRefineOptions& options = {});
 
 // Refines `corners` in place, corner k over a disc of half_windows_px[k]
-// (same size as corners). Returns, per corner, whether the fit was accepted;
-// a corner that failed keeps its value.
-std::vector<bool> RefineSaddlePoints(const cv::Mat& grey, std::vector<cv::Point2f>* corners,
-                                     const std::vector<double>& half_windows_px,
-                                     const SaddleRefineOptions& options = {});
+// (same size as corners). Returns, per corner, the fit if it was accepted; a
+// corner that failed keeps its value.
+std::vector<std::optional<SaddleFit>> RefineSaddlePoints(const cv::Mat& grey,
+                                                         std::vector<cv::Point2f>* corners,
+                                                         const std::vector<double>& half_windows_px,
+                                                         const SaddleRefineOptions& options = {});
 
 }  // namespace iris::calib

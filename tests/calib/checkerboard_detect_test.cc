@@ -283,8 +283,12 @@ TEST(CheckerboardDetect, FindsKalibrsTestBoardInOrderAndOnSmootherLinesThanCorne
       "Kalibr test board: {}, edge blur {:.2f} px; RMS off smooth lines: Iris {:.3f} px, "
       "OpenCV classic + cornerSubPix {:.3f} px; the two differ by {:.3f} px RMS (max {:.3f})\n",
       found->method, found->edge_blur_px, ours_off, theirs_off, difference.Rms(), difference.max);
-  EXPECT_LT(difference.max, 2.5) << "both find the centre of each crossing's gap";
-  EXPECT_LE(ours_off, theirs_off);
+  // cornerSubPix settles anywhere in the ~4 px gap, the saddle fit at its
+  // centre of symmetry: 0.06 px RMS off smooth lines (0.41 px while the six
+  // corners the fit missed from cornerSubPix's start kept that start, before
+  // they were retried from where the grid puts them).
+  EXPECT_LT(difference.max, 3.0) << "both find the centre of each crossing's gap";
+  EXPECT_LE(ours_off, 0.5 * theirs_off);
 }
 
 TEST(CheckerboardDetect, RejectsABlurredBoardAndSaysWhy) {
@@ -333,6 +337,107 @@ TEST(CheckerboardDetect, BoardPartlyOutOfViewIsNotFound) {
         << detection.status();
   }
   EXPECT_EQ(partial_views, 3) << "the scene gave too few partial views";
+}
+
+// bench/calib_bench.cc's fisheye lens (section 4), and views of it whose
+// board is so foreshortened near the image's edge that the classic detector
+// misses it and the sector-based one finds it with corners 2-11 px off.
+constexpr char kFisheyeScene[] =
+    "sim:checkerboard?model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&max_tilt=50&blur=0.7&"
+    "noise=2";
+struct SeedView {
+  uint64_t seed, view;
+};
+constexpr SeedView kForeshortenedFisheyeViews[] = {{64, 3}, {64, 14}, {54, 3}, {94, 4}};
+
+sim::SimScene FisheyeScene(uint64_t seed) {
+  return SceneOrDie(fmt::format("{}&seed={}", kFisheyeScene, seed));
+}
+
+TEST(CheckerboardDetect, StronglyForeshortenedFisheyeViewsHaveEveryCornerWithinHalfAPixel) {
+  RmsAccumulator rms;
+  for (const auto& [seed, view] : kForeshortenedFisheyeViews) {
+    const sim::SimScene scene = FisheyeScene(seed);
+    auto renderer = RendererOrDie(scene);
+    ASSERT_NE(renderer, nullptr);
+    const cv::Mat image = ToMat(renderer->Render(view, {scene.exposure_us, scene.gain_db}));
+    const auto found = DetectTarget(scene.target, Grey(image));
+    ASSERT_TRUE(found.ok()) << "seed " << seed << " view " << view << ": " << found.status();
+    EXPECT_EQ(found->method, "sector-based+saddle") << "the view no longer tests the fallback";
+    EXPECT_TRUE(found->notes.empty()) << found->notes.front();
+    ExpectIdsMatchTruth(*found, sim::TruthForFrame(scene, view), scene.target.NumCorners(), &rms);
+    if (HasFatalFailure()) return;
+  }
+  std::cout << fmt::format(
+      "{} strongly foreshortened kb4 views, sector-based + saddle: {} corners, RMS {:.4f} px (max "
+      "{:.3f})\n",
+      std::size(kForeshortenedFisheyeViews), rms.count, rms.Rms(), rms.max);
+}
+
+TEST(CheckerboardDetect, SectorBasedCornerWithoutAJunctionIsDroppedWithANote) {
+  const auto [seed, view] = kForeshortenedFisheyeViews[0];
+  const sim::SimScene scene = FisheyeScene(seed);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  cv::Mat image = ToMat(renderer->Render(view, {scene.exposure_us, scene.gain_db}));
+  const sim::FrameTruth truth = sim::TruthForFrame(scene, view);
+  // A black stroke from corner 20 (row 2, column 2) into the white square
+  // towards corner 12 (row 1, column 3): no longer point-symmetric, the
+  // junction cannot be confirmed, and the sector-based estimate is not kept.
+  constexpr int kSpoiled = 20, kTowards = 12;
+  const auto truth_by_id = TruthById(truth);
+  const cv::Point2d corner(truth_by_id.at(kSpoiled)[0], truth_by_id.at(kSpoiled)[1]);
+  const cv::Point2d towards(truth_by_id.at(kTowards)[0], truth_by_id.at(kTowards)[1]);
+  const cv::Point2d along = (towards - corner) / cv::norm(towards - corner);
+  cv::line(image, cv::Point(corner + 2 * along), cv::Point(corner + 14 * along), cv::Scalar(25), 3);
+
+  const auto found = DetectTarget(scene.target, Grey(image));
+  ASSERT_TRUE(found.ok()) << found.status();
+  ASSERT_EQ(found->method, "sector-based+saddle");
+  ASSERT_EQ(found->notes.size(), 1u);
+  EXPECT_NE(found->notes[0].find("1 of 54 corners dropped"), std::string::npos) << found->notes[0];
+  RmsAccumulator rms;
+  ExpectIdsMatchTruth(*found, truth, scene.target.NumCorners() - 1, &rms);
+  for (const CornerObservation& c : found->corners) EXPECT_NE(c.corner_id, kSpoiled);
+}
+
+// A lens bends the edges through each corner, and a point-symmetry fit that
+// takes them for straight lands off the corner towards their centres of
+// curvature: towards the image centre on this fisheye, by 0.01-0.02 px at
+// 200-500 px from it. Corrected for the bend its neighbours show, no bias
+// is left.
+TEST(CheckerboardDetect, FisheyeCornersAreNotPulledTowardsTheImageCentre) {
+  const sim::SimScene scene = FisheyeScene(44);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Point2d centre(scene.camera.params[2], scene.camera.params[3]);
+  constexpr double kFromCentrePx = 200;
+  double radial_sum = 0;
+  int radial_count = 0;
+  RmsAccumulator rms;
+  for (uint64_t view = 0; view < 20; ++view) {
+    const cv::Mat image = ToMat(renderer->Render(view, {scene.exposure_us, scene.gain_db}));
+    const auto found = DetectTarget(scene.target, Grey(image));
+    if (!found.ok()) continue;
+    const auto truth = TruthById(sim::TruthForFrame(scene, view));
+    for (const CornerObservation& corner : found->corners) {
+      const cv::Point2d true_pixel(truth.at(corner.corner_id)[0], truth.at(corner.corner_id)[1]);
+      const cv::Point2d error = cv::Point2d(corner.pixel.x(), corner.pixel.y()) - true_pixel;
+      rms.Add(error.x, error.y);
+      const cv::Point2d outwards = true_pixel - centre;
+      if (cv::norm(outwards) < kFromCentrePx) continue;
+      radial_sum += error.dot(outwards) / cv::norm(outwards);
+      ++radial_count;
+    }
+  }
+  ASSERT_GT(radial_count, 500);
+  const double radial_mean = radial_sum / radial_count;
+  std::cout << fmt::format(
+      "kb4, 20 views: {} corners, RMS {:.4f} px; {} corners beyond {} px from the centre, mean "
+      "outward offset {:+.4f} px\n",
+      rms.count, rms.Rms(), radial_count, kFromCentrePx, radial_mean);
+  EXPECT_LT(std::abs(radial_mean), 0.004);
+  EXPECT_LT(rms.Rms(), 0.02);
 }
 
 }  // namespace
