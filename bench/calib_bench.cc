@@ -200,8 +200,8 @@ void SolveTime(bool quick) {
   const sim::SimScene scene =
       Scene("sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=11&max_tilt=45");
   std::mt19937 rng(1);
-  fmt::print("{:>6} {:>8} {:>14} {:>14} {:>14} {:>10}\n", "views", "corners", "Iris ms",
-             "Iris+cov ms", "OpenCV ms", "ratio");
+  fmt::print("{:>6} {:>8} {:>14} {:>14} {:>14} {:>10} {:>11}\n", "views", "corners", "Iris ms",
+             "Iris+cov ms", "OpenCV ms", "ratio", "iterations");
   for (int count : {25, 50, 100, 200, 500}) {
     if (quick && count > 100) break;
     const Views views = MakeViews(scene, count, 0.2, &rng);
@@ -209,8 +209,12 @@ void SolveTime(bool quick) {
     for (const auto& v : views.observed) corners += int(v.corners.size());
     const int repeats = count <= 50 ? 9 : 3;
     std::vector<double> iris, iris_cov, opencv;
+    int iterations = 0;
     for (int r = 0; r < repeats; ++r) {
-      iris.push_back(IrisCalibrate(scene, views.observed, ModelId::kRadTan5, false).solve_seconds);
+      const calib::CalibrationResult result =
+          IrisCalibrate(scene, views.observed, ModelId::kRadTan5, false);
+      iris.push_back(result.solve_seconds);
+      iterations = result.iterations;
       iris_cov.push_back(
           IrisCalibrate(scene, views.observed, ModelId::kRadTan5, true).solve_seconds);
     }
@@ -222,11 +226,13 @@ void SolveTime(bool quick) {
     }
     const double ours = Median(iris) * 1e3;
     const double theirs = run_opencv ? Median(opencv) * 1e3 : 0;
-    fmt::print("{:>6} {:>8} {:>14.2f} {:>14.2f} {:>14} {:>10}\n", count, corners, ours,
+    fmt::print("{:>6} {:>8} {:>14.2f} {:>14.2f} {:>14} {:>10} {:>11}\n", count, corners, ours,
                Median(iris_cov) * 1e3, run_opencv ? fmt::format("{:.2f}", theirs) : "-",
-               run_opencv ? fmt::format("{:.3f}x", ours / theirs) : "-");
+               run_opencv ? fmt::format("{:.3f}x", ours / theirs) : "-", iterations);
   }
-  fmt::print("ratio = Iris time / cv::calibrateCamera time (lower is faster)\n");
+  fmt::print(
+      "ratio = Iris time / cv::calibrateCamera time (lower is faster); iterations = Iris's "
+      "Levenberg-Marquardt iterations over its solves\n");
 }
 
 // The simulated lenses of sections 2 and 4, one per model (scene URIs without
