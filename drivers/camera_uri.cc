@@ -66,6 +66,19 @@ absl::StatusOr<std::string> PercentDecode(std::string_view text) {
   return out;
 }
 
+// Percent-encodes what would end a URI path, key or value early.
+std::string PercentEncode(std::string_view text) {
+  std::string out;
+  for (char c : text) {
+    if (c == '%' || c == '&' || c == '=' || c == '?' || c == '#' || c == ' ') {
+      out += fmt::format("%{:02X}", static_cast<unsigned char>(c));
+    } else {
+      out.push_back(c);
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<CameraUri> ParseCameraUri(std::string_view uri) {
@@ -166,6 +179,16 @@ absl::Status CameraUri::CheckKeys(const std::vector<std::string_view>& known) co
     }
   }
   return absl::OkStatus();
+}
+
+std::string CameraUri::ToString() const {
+  std::string text = fmt::format("{}:{}", scheme, PercentEncode(path));
+  char separator = '?';
+  for (const auto& [key, value] : query) {  // std::map: sorted
+    text += fmt::format("{}{}={}", separator, PercentEncode(key), PercentEncode(value));
+    separator = '&';
+  }
+  return text;
 }
 
 }  // namespace iris::drivers

@@ -24,30 +24,6 @@ constexpr std::string_view kScheme = "sim";
 constexpr std::string_view kModel = "Iris synthetic camera";
 constexpr double kMaxFps = 240;
 
-// Percent-encodes what would end a URI path, key or value early.
-std::string EscapeUriPart(std::string_view text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '%' || c == '&' || c == '=' || c == '?' || c == '#' || c == ' ') {
-      out += fmt::format("%{:02X}", static_cast<unsigned char>(c));
-    } else {
-      out.push_back(c);
-    }
-  }
-  return out;
-}
-
-// The URI with its keys in sorted order: one spelling per camera.
-std::string CanonicalUri(const drivers::CameraUri& uri) {
-  std::string text = fmt::format("{}:{}", kScheme, EscapeUriPart(uri.path));
-  char separator = '?';
-  for (const auto& [key, value] : uri.query) {  // std::map: sorted
-    text += fmt::format("{}{}={}", separator, EscapeUriPart(key), EscapeUriPart(value));
-    separator = '&';
-  }
-  return text;
-}
-
 // FNV-1a: stable across runs and platforms, unlike std::hash.
 uint64_t Fnv1a(std::string_view text) {
   uint64_t hash = 0xcbf29ce484222325ULL;
@@ -60,7 +36,7 @@ uint64_t Fnv1a(std::string_view text) {
 
 drivers::CameraInfo InfoFor(const drivers::CameraUri& uri, const SimScene& scene) {
   drivers::CameraInfo info;
-  info.uri = CanonicalUri(uri);
+  info.uri = uri.ToString();
   info.backend = std::string(kScheme);
   info.model = std::string(kModel);
   info.serial = fmt::format("SIM-{:012X}", Fnv1a(info.uri) & 0xFFFFFFFFFFFFULL);

@@ -109,17 +109,6 @@ absl::StatusOr<StreamOptions> ParseStreamOptions(const CameraUri& uri) {
   return options;
 }
 
-// The URI that opens the same camera with the same options.
-std::string CanonicalUri(const CameraUri& uri) {
-  std::string text = fmt::format("{}:{}", kScheme, uri.path);
-  char separator = '?';
-  for (const auto& [key, value] : uri.query) {
-    text += fmt::format("{}{}={}", separator, key, value);
-    separator = '&';
-  }
-  return text;
-}
-
 absl::StatusOr<std::unique_ptr<FrameSource>> Open(const CameraUri& uri) {
   absl::StatusOr<StreamOptions> options = ParseStreamOptions(uri);
   if (!options.ok()) return options.status();
@@ -158,7 +147,7 @@ absl::StatusOr<std::unique_ptr<FrameSource>> Open(const CameraUri& uri) {
       return status;
     }
   }
-  return MakeAravisSource(std::move(camera), CanonicalUri(uri), *options);
+  return MakeAravisSource(std::move(camera), uri.ToString(), *options);
 }
 
 class AravisBackend final : public CameraBackend {

@@ -50,16 +50,6 @@ absl::StatusOr<SourceOptions> ParseSourceOptions(const CameraUri& uri) {
   return options;
 }
 
-std::string CanonicalUri(const CameraUri& uri) {
-  std::string text = fmt::format("{}:{}", kScheme, uri.path);
-  char separator = '?';
-  for (const auto& [key, value] : uri.query) {
-    text += fmt::format("{}{}={}", separator, key, value);
-    separator = '&';
-  }
-  return text;
-}
-
 absl::StatusOr<std::unique_ptr<FrameSource>> Open(const CameraUri& uri) {
   absl::StatusOr<SourceOptions> options = ParseSourceOptions(uri);
   if (!options.ok()) return options.status();
@@ -79,7 +69,7 @@ absl::StatusOr<std::unique_ptr<FrameSource>> Open(const CameraUri& uri) {
         fmt::format("no libcamera camera '{}'; {}", uri.path,
                     ids.empty() ? "libcamera found no camera" : "libcamera has " + ids));
   }
-  return MakeLibcameraSource(*std::move(manager), std::move(camera), CanonicalUri(uri), *options);
+  return MakeLibcameraSource(*std::move(manager), std::move(camera), uri.ToString(), *options);
 }
 
 class LibcameraBackend final : public CameraBackend {

@@ -164,5 +164,19 @@ TEST(CameraUri, CheckKeysNamesTheUnknownKeyAndTheKnownOnes) {
   EXPECT_TRUE(Parse("sim:board").CheckKeys({}).ok());
 }
 
+TEST(CameraUri, ToStringSortsKeysAndParsesBackToTheSameUri) {
+  EXPECT_EQ(Parse("sim:board?seed=3&fx=900").ToString(), "sim:board?fx=900&seed=3");
+  EXPECT_EQ(Parse("v4l2:/dev/video0").ToString(), "v4l2:/dev/video0");
+  // Decoded parts that hold a separator are encoded again.
+  const CameraUri awkward = Parse("aravis:My%20Camera%3F1?name=a%26b%3Dc&x=50%25");
+  EXPECT_EQ(awkward.path, "My Camera?1");
+  const std::string text = awkward.ToString();
+  EXPECT_EQ(text, "aravis:My%20Camera%3F1?name=a%26b%3Dc&x=50%25");
+  const CameraUri back = Parse(text);
+  EXPECT_EQ(back.scheme, awkward.scheme);
+  EXPECT_EQ(back.path, awkward.path);
+  EXPECT_EQ(back.query, awkward.query);
+}
+
 }  // namespace
 }  // namespace iris::drivers

@@ -25,6 +25,10 @@ struct CameraUri {
   absl::StatusOr<std::vector<double>> GetDoubles(std::string_view key) const;
   // Errors for query keys outside `known`, so that typos do not pass silently.
   absl::Status CheckKeys(const std::vector<std::string_view>& known) const;
+
+  // The URI text, keys in sorted order and what would end a part early
+  // percent-encoded: one spelling per camera, parsed back to this URI.
+  std::string ToString() const;
 };
 
 // InvalidArgument saying what was expected for a malformed URI.
