@@ -218,10 +218,8 @@ class LiveSession {
   ~LiveSession() { Close(); }
 
   grpc::Status Create(const v1::CreateSessionRequest& request) {
-    CallContext context;
-    interrupts_->Watch(&context);
-    const grpc::Status status = stub_->CreateSession(&context, request, &session_);
-    interrupts_->Watch(nullptr);
+    const grpc::Status status =
+        Interruptible(&v1::CalibrationService::Stub::CreateSession, request, &session_);
     open_ = status.ok();
     return status;
   }
@@ -259,23 +257,15 @@ class LiveSession {
   }
 
   grpc::Status Solve(v1::CalibrationResult* result) {
-    CallContext context;
-    interrupts_->Watch(&context);
     v1::SolveRequest request;
     request.set_session_id(session_.session_id());
-    const grpc::Status status = stub_->Solve(&context, request, result);
-    interrupts_->Watch(nullptr);
-    return status;
+    return Interruptible(&v1::CalibrationService::Stub::Solve, request, result);
   }
 
   grpc::Status Commit(v1::Calibration* calibration) {
-    CallContext context;
-    interrupts_->Watch(&context);
     v1::CommitRequest request;
     request.set_session_id(session_.session_id());
-    const grpc::Status status = stub_->Commit(&context, request, calibration);
-    interrupts_->Watch(nullptr);
-    return status;
+    return Interruptible(&v1::CalibrationService::Stub::Commit, request, calibration);
   }
 
   void Close() {
@@ -295,6 +285,18 @@ class LiveSession {
   const v1::Session& session() const { return session_; }
 
  private:
+  // A unary call that Ctrl-C cancels.
+  template <typename Request, typename Response>
+  grpc::Status Interruptible(grpc::Status (v1::CalibrationService::Stub::*method)(
+                                 grpc::ClientContext*, const Request&, Response*),
+                             const Request& request, Response* response) {
+    CallContext context;
+    interrupts_->Watch(&context);
+    const grpc::Status status = (stub_->*method)(&context, request, response);
+    interrupts_->Watch(nullptr);
+    return status;
+  }
+
   v1::CalibrationService::Stub* stub_;
   InterruptWatcher* interrupts_;
   v1::Session session_;
