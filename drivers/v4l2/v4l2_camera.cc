@@ -470,6 +470,13 @@ const MappedControl* V4l2Camera::Find(std::string_view name) const {
   return nullptr;
 }
 
+absl::StatusOr<const MappedControl*> V4l2Camera::FindOrError(std::string_view name) const {
+  if (const MappedControl* found = Find(name)) return found;
+  std::vector<drivers::ControlInfo> infos;
+  for (const MappedControl& c : controls_) infos.push_back(c.info);
+  return drivers::UnknownControlError(name, infos);
+}
+
 absl::Status V4l2Camera::Start(const drivers::StreamConfig& config) {
   Stop();
   if (absl::Status status = Negotiate(config); !status.ok()) return status;
@@ -701,13 +708,9 @@ absl::StatusOr<double> V4l2Camera::GetControl(std::string_view name) const {
   MappedControl control;
   {
     std::lock_guard lock(mutex_);
-    const MappedControl* found = Find(name);
-    if (found == nullptr) {
-      std::vector<drivers::ControlInfo> infos;
-      for (const MappedControl& c : controls_) infos.push_back(c.info);
-      return drivers::UnknownControlError(name, infos);
-    }
-    control = *found;
+    absl::StatusOr<const MappedControl*> found = FindOrError(name);
+    if (!found.ok()) return found.status();
+    control = **found;
   }
   if (control.kind == Kind::kFrameRate) return ReadFrameRate();
   auto value = ReadDevice(control.cid, name);
@@ -729,13 +732,9 @@ absl::Status V4l2Camera::SetControl(std::string_view name, double value) {
   std::optional<MappedControl> auto_exposure, auto_focus;
   {
     std::lock_guard lock(mutex_);
-    const MappedControl* found = Find(name);
-    if (found == nullptr) {
-      std::vector<drivers::ControlInfo> infos;
-      for (const MappedControl& c : controls_) infos.push_back(c.info);
-      return drivers::UnknownControlError(name, infos);
-    }
-    control = *found;
+    absl::StatusOr<const MappedControl*> found = FindOrError(name);
+    if (!found.ok()) return found.status();
+    control = **found;
     if (const MappedControl* c = Find(controls::kAutoExposure)) auto_exposure = *c;
     if (const MappedControl* c = Find(controls::kAutoFocus)) auto_focus = *c;
   }

@@ -79,6 +79,8 @@ class V4l2Camera : public drivers::FrameSource {
   void ProbeControls();
   void UpdateFrameRateRange(uint32_t fourcc, int width, int height);
   const MappedControl* Find(std::string_view name) const;  // under mutex_
+  // NotFound listing the controls there are (under mutex_).
+  absl::StatusOr<const MappedControl*> FindOrError(std::string_view name) const;
   absl::StatusOr<int32_t> ReadDevice(uint32_t cid, std::string_view name) const;
   absl::Status WriteDevice(uint32_t cid, int32_t value, std::string_view name);
   absl::StatusOr<double> ReadFrameRate() const;
