@@ -141,6 +141,15 @@ TEST(Irisd, ServesTlsToClientsThatTrustItsCertificate) {
   EXPECT_EQ(cli.exit_code, 0) << cli.output;
 }
 
+TEST(Irisd, StreamQueueOutsideOneToSixtyFourFramesIsRefusedAtStart) {
+  for (const char* frames : {"0", "65"}) {
+    const test_support::CommandResult result = test_support::RunCommand(
+        fmt::format("{} --listen 127.0.0.1:0 --stream-queue-frames {}", IRISD_PATH, frames));
+    EXPECT_EQ(result.exit_code, 2) << result.output;
+    EXPECT_THAT(result.output, HasSubstr("expected 1 to 64")) << result.output;
+  }
+}
+
 TEST(Irisd, MakeChannelSaysWhichFileItCannotRead) {
   std::string error;
   EXPECT_EQ(MakeChannel({.token_file = "/nonexistent/token"}, &error), nullptr);
