@@ -13,12 +13,13 @@
 //      with the true lens over the whole image and over the part the views
 //      cover.
 //
-//   iris_calib_bench [--quick]
+//   iris_calib_bench [--quick] [--section N]   (N = 1..4; default all)
 #include <fmt/format.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <map>
 #include <numeric>
@@ -669,10 +670,21 @@ void FromImages(bool quick) {
 
 int main(int argc, char** argv) {
   bool quick = false;
-  for (int i = 1; i < argc; ++i) quick = quick || std::strcmp(argv[i], "--quick") == 0;
-  iris::bench::SolveTime(quick);
-  iris::bench::Accuracy(quick);
-  iris::bench::CramerRao(quick);
-  iris::bench::FromImages(quick);
+  int only_section = 0;  // 0 = all
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--quick") == 0) {
+      quick = true;
+    } else if (std::strcmp(argv[i], "--section") == 0 && i + 1 < argc) {
+      only_section = std::atoi(argv[++i]);
+    } else {
+      fmt::print(stderr, "usage: {} [--quick] [--section 1..4]\n", argv[0]);
+      return 2;
+    }
+  }
+  const auto run = [&](int section) { return only_section == 0 || only_section == section; };
+  if (run(1)) iris::bench::SolveTime(quick);
+  if (run(2)) iris::bench::Accuracy(quick);
+  if (run(3)) iris::bench::CramerRao(quick);
+  if (run(4)) iris::bench::FromImages(quick);
   return 0;
 }
