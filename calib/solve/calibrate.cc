@@ -1,7 +1,6 @@
 #include "iris/calib/calibrate.h"
 
 #include <ceres/ceres.h>
-#include <ceres/rotation.h>
 #include <fmt/format.h>
 
 #include <Eigen/Dense>
@@ -16,48 +15,15 @@
 #include "absl/status/status.h"
 #include "iris/calib/homography.h"
 #include "iris/calib/zhang.h"
+#include "reprojection_cost.h"
 
 namespace iris::calib {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
-constexpr int kPoseSize = 6;  // angle-axis (radians), then translation (metres)
 // Median absolute deviation to sigma for a Gaussian.
 constexpr double kMadToSigma = 1.4826;
-
-// Residual of one corner: the model's projection of the board corner through
-// cam_from_board (angle-axis + translation) minus the detected pixel.
-template <typename Model>
-class ReprojectionError {
- public:
-  ReprojectionError(const Eigen::Vector3d& corner_in_board, const Eigen::Vector2d& observed)
-      : corner_in_board_{corner_in_board.x(), corner_in_board.y(), corner_in_board.z()},
-        observed_{observed.x(), observed.y()} {}
-
-  template <typename T>
-  bool operator()(const T* intrinsics, const T* cam_from_board, T* residual) const {
-    const T corner[3] = {T(corner_in_board_[0]), T(corner_in_board_[1]), T(corner_in_board_[2])};
-    T corner_in_cam[3];
-    ceres::AngleAxisRotatePoint(cam_from_board, corner, corner_in_cam);
-    for (int i = 0; i < 3; ++i) corner_in_cam[i] += cam_from_board[3 + i];
-    T pixel[2];
-    if (!Model::ImgFromCam(intrinsics, corner_in_cam, pixel)) return false;
-    residual[0] = pixel[0] - T(observed_[0]);
-    residual[1] = pixel[1] - T(observed_[1]);
-    return true;
-  }
-
-  static ceres::CostFunction* Create(const Eigen::Vector3d& corner_in_board,
-                                     const Eigen::Vector2d& observed) {
-    return new ceres::AutoDiffCostFunction<ReprojectionError, 2, Model::kNumParams, kPoseSize>(
-        new ReprojectionError(corner_in_board, observed));
-  }
-
- private:
-  double corner_in_board_[3];
-  double observed_[2];
-};
 
 // x + E * delta: free intrinsics move, fixed ones stay, and with a fixed
 // aspect ratio fy moves with fx. ceres::SubsetManifold holds terms fixed but
@@ -125,7 +91,7 @@ geometry::Rigid3 RigidFromPose(const std::array<double, kPoseSize>& pose) {
 
 ceres::CostFunction* MakeCost(geometry::ModelId model, const Corner& corner) {
   return geometry::VisitModel(model, [&](auto m) -> ceres::CostFunction* {
-    return ReprojectionError<decltype(m)>::Create(corner.in_board, corner.pixel);
+    return new CornerReprojectionCost<decltype(m)>(corner.in_board, corner.pixel);
   });
 }
 
@@ -133,11 +99,10 @@ ceres::CostFunction* MakeCost(geometry::ModelId model, const Corner& corner) {
 Eigen::Vector2d Residual(geometry::ModelId model, const double* intrinsics, const View& view,
                          const Corner& corner) {
   return geometry::VisitModel(model, [&](auto m) {
-    const ReprojectionError<decltype(m)> error(corner.in_board, corner.pixel);
+    const CornerReprojectionCost<decltype(m)> cost(corner.in_board, corner.pixel);
+    const double* parameters[2] = {intrinsics, view.cam_from_board.data()};
     Eigen::Vector2d residual;
-    if (!error(intrinsics, view.cam_from_board.data(), residual.data())) {
-      return Eigen::Vector2d(kNaN, kNaN);
-    }
+    if (!cost.Evaluate(parameters, residual.data(), nullptr)) return Eigen::Vector2d(kNaN, kNaN);
     return residual;
   });
 }

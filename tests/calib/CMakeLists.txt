@@ -3,6 +3,11 @@ iris_add_test(NAME zhang_test SRCS zhang_test.cc synthetic_views.cc DEPS iris::c
 iris_add_test(NAME projection_matrix_test SRCS projection_matrix_test.cc DEPS iris::calib)
 iris_add_test(NAME calibrate_test SRCS calibrate_test.cc synthetic_views.cc
   DEPS iris::calib iris::opencv)
+# The solver's cost function is private to calib/; its derivatives are
+# checked here against Ceres's automatic and numeric ones.
+iris_add_test(NAME reprojection_cost_test SRCS reprojection_cost_test.cc
+  DEPS iris::geometry Ceres::ceres)
+target_include_directories(reprojection_cost_test PRIVATE ${PROJECT_SOURCE_DIR}/calib/solve)
 iris_add_test(NAME quality_test SRCS quality_test.cc synthetic_views.cc DEPS iris::calib)
 iris_add_test(NAME export_test SRCS export_test.cc
   DEPS iris::test_support iris::calib iris::opencv yaml-cpp nlohmann_json::nlohmann_json)
