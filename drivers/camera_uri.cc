@@ -152,6 +152,14 @@ absl::StatusOr<int> CameraUri::GetInt(std::string_view key, int fallback) const 
   return value;
 }
 
+absl::StatusOr<int> CameraUri::GetIntInRange(std::string_view key, int fallback, int min, int max,
+                                             std::string_view expected) const {
+  absl::StatusOr<int> value = GetInt(key, fallback);
+  if (!value.ok() || (*value >= min && *value <= max)) return value;
+  return absl::InvalidArgumentError(
+      fmt::format("camera URI key {} = {}: expected {}", key, *value, expected));
+}
+
 absl::StatusOr<std::vector<double>> CameraUri::GetDoubles(std::string_view key) const {
   std::vector<double> values;
   auto it = query.find(std::string(key));

@@ -83,26 +83,15 @@ absl::StatusOr<StreamOptions> ParseStreamOptions(const CameraUri& uri) {
     return status;
   }
   StreamOptions options;
-  absl::StatusOr<int> buffers = uri.GetInt("buffers", options.buffers);
+  absl::StatusOr<int> buffers =
+      uri.GetIntInRange("buffers", options.buffers, 2, 64, "2..64 stream buffers");
   if (!buffers.ok()) return buffers.status();
-  if (*buffers < 2 || *buffers > 64) {
-    return absl::InvalidArgumentError(
-        fmt::format("camera URI key buffers = {}: expected 2..64 stream buffers", *buffers));
-  }
-  absl::StatusOr<int> packet_size = uri.GetInt("packet_size", options.packet_size);
+  absl::StatusOr<int> packet_size =
+      uri.GetIntInRange("packet_size", options.packet_size, 0, 65535,
+                        "0 (the camera's) or a size in bytes up to 65535");
   if (!packet_size.ok()) return packet_size.status();
-  if (*packet_size < 0 || *packet_size > 65535) {
-    return absl::InvalidArgumentError(fmt::format(
-        "camera URI key packet_size = {}: expected 0 (the camera's) or a size in bytes up to "
-        "65535",
-        *packet_size));
-  }
-  absl::StatusOr<int> resend = uri.GetInt("packet_resend", 1);
+  absl::StatusOr<int> resend = uri.GetIntInRange("packet_resend", 1, 0, 1, "0 or 1");
   if (!resend.ok()) return resend.status();
-  if (*resend != 0 && *resend != 1) {
-    return absl::InvalidArgumentError(
-        fmt::format("camera URI key packet_resend = {}: expected 0 or 1", *resend));
-  }
   options.buffers = *buffers;
   options.packet_size = *packet_size;
   options.packet_resend = *resend == 1;

@@ -33,18 +33,11 @@ absl::StatusOr<SourceOptions> ParseSourceOptions(const CameraUri& uri) {
     return absl::InvalidArgumentError(
         fmt::format("camera URI key role = '{}': expected video, viewfinder, still or raw", role));
   }
-  absl::StatusOr<int> buffers = uri.GetInt("buffers", 0);
+  absl::StatusOr<int> buffers =
+      uri.GetIntInRange("buffers", 0, 0, 32, "0 (libcamera's count) to 32");
   if (!buffers.ok()) return buffers.status();
-  if (*buffers < 0 || *buffers > 32) {
-    return absl::InvalidArgumentError(
-        fmt::format("camera URI key buffers = {}: expected 0 (libcamera's count) to 32", *buffers));
-  }
-  absl::StatusOr<int> exact = uri.GetInt("exact", 0);
+  absl::StatusOr<int> exact = uri.GetIntInRange("exact", 0, 0, 1, "0 or 1");
   if (!exact.ok()) return exact.status();
-  if (*exact != 0 && *exact != 1) {
-    return absl::InvalidArgumentError(
-        fmt::format("camera URI key exact = {}: expected 0 or 1", *exact));
-  }
   options.buffers = *buffers;
   options.exact = *exact == 1;
   return options;

@@ -32,7 +32,8 @@ absl::StatusOr<StreamDefaults> DefaultsFromUri(const CameraUri& uri) {
   auto width = uri.GetInt("width", 0);
   auto height = uri.GetInt("height", 0);
   auto fps = uri.GetDouble("fps", 0);
-  auto buffers = uri.GetInt("buffers", defaults.buffers);
+  auto buffers = uri.GetIntInRange("buffers", defaults.buffers, kMinBuffers, kMaxBuffers,
+                                   fmt::format("{} to {} buffers", kMinBuffers, kMaxBuffers));
   for (const absl::Status& status :
        {width.status(), height.status(), fps.status(), buffers.status()}) {
     if (!status.ok()) return status;
@@ -43,10 +44,6 @@ absl::StatusOr<StreamDefaults> DefaultsFromUri(const CameraUri& uri) {
   }
   if (*fps < 0) {
     return absl::InvalidArgumentError(fmt::format("fps={}: expected a positive frame rate", *fps));
-  }
-  if (*buffers < kMinBuffers || *buffers > kMaxBuffers) {
-    return absl::InvalidArgumentError(
-        fmt::format("buffers={}: expected {} to {}", *buffers, kMinBuffers, kMaxBuffers));
   }
   defaults.width = *width;
   defaults.height = *height;

@@ -137,6 +137,17 @@ TEST(CameraUri, GetIntParsesWholeNumbers) {
   EXPECT_EQ(uri.GetInt("huge", 0).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST(CameraUri, GetIntInRangeNamesTheKeyTheValueAndWhatIsAccepted) {
+  const CameraUri uri = Parse("aravis:cam?buffers=70&exact=1&half=3.5");
+  EXPECT_EQ(*uri.GetIntInRange("exact", 0, 0, 1, "0 or 1"), 1);
+  EXPECT_EQ(*uri.GetIntInRange("missing", 5, 2, 64, "2..64"), 5);
+  const absl::StatusOr<int> buffers = uri.GetIntInRange("buffers", 4, 2, 64, "2..64 buffers");
+  ASSERT_EQ(buffers.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(buffers.status().message(), "camera URI key buffers = 70: expected 2..64 buffers");
+  EXPECT_EQ(uri.GetIntInRange("half", 0, 0, 10, "0..10").status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST(CameraUri, GetDoublesParsesCommaSeparatedNumbers) {
   const CameraUri uri = Parse("sim:board?dist=-0.28,0.09,0,0,1e-3&one=5");
   EXPECT_EQ(*uri.GetDoubles("dist"), (std::vector<double>{-0.28, 0.09, 0, 0, 0.001}));

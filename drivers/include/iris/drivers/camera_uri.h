@@ -21,6 +21,10 @@ struct CameraUri {
   std::string Get(std::string_view key, std::string_view fallback = "") const;
   absl::StatusOr<double> GetDouble(std::string_view key, double fallback) const;
   absl::StatusOr<int> GetInt(std::string_view key, int fallback) const;
+  // GetInt, then InvalidArgument "camera URI key <key> = <value>: expected
+  // <expected>" when the value lies outside [min, max].
+  absl::StatusOr<int> GetIntInRange(std::string_view key, int fallback, int min, int max,
+                                    std::string_view expected) const;
   // Comma-separated numbers: "dist=-0.28,0.09,0,0,0".
   absl::StatusOr<std::vector<double>> GetDoubles(std::string_view key) const;
   // Errors for query keys outside `known`, so that typos do not pass silently.
