@@ -125,32 +125,62 @@ int CountMissingInView(const geometry::AprilGridSpec& grid, const TagsById& foun
 // A copy of `grey` with the black squares at the corners of every found tag
 // painted white (each from its own tag's homography, grown by 1.5 px so that
 // no sliver stays touching a neighbour): a neighbour they hid becomes a
-// plain tag on white for the library.
+// plain tag on white for the library. A square that touches no found tag
+// (at a board's corner only one tag touches it) is painted from the found
+// tags one further along the grid.
 cv::Mat PaintCrossingSquaresWhite(const cv::Mat& grey, const geometry::AprilGridSpec& grid,
                                   const TagsById& found) {
   cv::Mat painted = grey.clone();
   const float gap = float(grid.tag_spacing);  // in tag edges
   const std::vector<cv::Point2f> unit = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+  std::map<int, cv::Mat> image_from_tag;
   for (const auto& [id, tag] : found) {
     std::vector<cv::Point2f> quad;
     for (const auto& corner : tag.corners) quad.push_back(ToCv(corner));
-    const cv::Mat image_from_tag = cv::getPerspectiveTransform(unit, quad);
-    for (const cv::Point2f& origin :
-         {cv::Point2f(-gap, -gap), cv::Point2f(1, -gap), cv::Point2f(1, 1), cv::Point2f(-gap, 1)}) {
-      const std::vector<cv::Point2f> square = {origin, origin + cv::Point2f(gap, 0),
-                                               origin + cv::Point2f(gap, gap),
-                                               origin + cv::Point2f(0, gap)};
-      std::vector<cv::Point2f> in_image;
-      cv::perspectiveTransform(square, in_image, image_from_tag);
-      const cv::Point2f centre = (in_image[0] + in_image[1] + in_image[2] + in_image[3]) * 0.25f;
-      std::vector<cv::Point> grown;
-      for (const cv::Point2f& p : in_image) {
-        const cv::Point2f out = p - centre;
-        const float length = std::max(1e-3f, std::hypot(out.x, out.y));
-        const cv::Point2f q = centre + out * ((length + 1.5f) / length);
-        grown.emplace_back(int(std::lround(q.x)), int(std::lround(q.y)));
+    image_from_tag.emplace(id, cv::getPerspectiveTransform(unit, quad));
+  }
+  // Paints the square at gap crossing (crossing_col, crossing_row), the one
+  // before tag (crossing_col, crossing_row) in the board's x and y, from the
+  // homography of tag (tag_col, tag_row); false when that tag was not found.
+  auto paint = [&](int crossing_col, int crossing_row, int tag_col, int tag_row) {
+    const auto it = image_from_tag.find(tag_row * grid.tag_cols + tag_col);
+    if (tag_col < 0 || tag_row < 0 || tag_col >= grid.tag_cols || tag_row >= grid.tag_rows ||
+        it == image_from_tag.end()) {
+      return false;
+    }
+    const cv::Point2f origin =
+        cv::Point2f(float(crossing_col - tag_col), float(crossing_row - tag_row)) * (1 + gap) -
+        cv::Point2f(gap, gap);
+    const std::vector<cv::Point2f> square = {origin, origin + cv::Point2f(gap, 0),
+                                             origin + cv::Point2f(gap, gap),
+                                             origin + cv::Point2f(0, gap)};
+    std::vector<cv::Point2f> in_image;
+    cv::perspectiveTransform(square, in_image, it->second);
+    const cv::Point2f centre = (in_image[0] + in_image[1] + in_image[2] + in_image[3]) * 0.25f;
+    std::vector<cv::Point> grown;
+    for (const cv::Point2f& p : in_image) {
+      const cv::Point2f out = p - centre;
+      const float length = std::max(1e-3f, std::hypot(out.x, out.y));
+      const cv::Point2f q = centre + out * ((length + 1.5f) / length);
+      grown.emplace_back(int(std::lround(q.x)), int(std::lround(q.y)));
+    }
+    cv::fillConvexPoly(painted, grown, cv::Scalar(255));
+    return true;
+  };
+  for (int crossing_row = 0; crossing_row <= grid.tag_rows; ++crossing_row) {
+    for (int crossing_col = 0; crossing_col <= grid.tag_cols; ++crossing_col) {
+      bool touched = false;
+      for (int tag_row = crossing_row - 1; tag_row <= crossing_row; ++tag_row) {
+        for (int tag_col = crossing_col - 1; tag_col <= crossing_col; ++tag_col) {
+          touched = paint(crossing_col, crossing_row, tag_col, tag_row) || touched;
+        }
       }
-      cv::fillConvexPoly(painted, grown, cv::Scalar(255));
+      if (touched) continue;
+      for (int tag_row = crossing_row - 2; tag_row <= crossing_row + 1; ++tag_row) {
+        for (int tag_col = crossing_col - 2; tag_col <= crossing_col + 1; ++tag_col) {
+          paint(crossing_col, crossing_row, tag_col, tag_row);  // the touching tags were not found
+        }
+      }
     }
   }
   return painted;
@@ -424,6 +454,32 @@ std::array<std::optional<Eigen::Vector2d>, 4> CornersFromEdges(
   return fitted;
 }
 
+// Each corner of a tag's quad refined as the X-junction that the crossing
+// squares make there; nullopt where none refines.
+std::array<std::optional<Eigen::Vector2d>, 4> JunctionCorners(
+    const cv::Mat& grey, const geometry::AprilGridSpec& grid,
+    const std::array<Eigen::Vector2d, 4>& quad) {
+  std::array<std::optional<Eigen::Vector2d>, 4> junctions;
+  for (size_t k = 0; k < 4; ++k) {
+    const double window =
+        std::clamp(kWindowPerPure * PureRadiusBits(grid) * BitPx(quad, int(k), grid.border_bits),
+                   kMinHalfWindowPx, kMaxHalfWindowPx);
+    if (const auto junction =
+            RefineSaddlePoint(grey, cv::Point2d(quad[k].x(), quad[k].y()), window)) {
+      junctions[k] = Eigen::Vector2d(junction->pixel.x, junction->pixel.y);
+    }
+  }
+  return junctions;
+}
+
+std::array<Eigen::Vector2d, 4> FittedOrQuad(
+    const std::array<std::optional<Eigen::Vector2d>, 4>& fit,
+    const std::array<Eigen::Vector2d, 4>& quad) {
+  std::array<Eigen::Vector2d, 4> best;
+  for (size_t k = 0; k < 4; ++k) best[k] = fit[k].value_or(quad[k]);
+  return best;
+}
+
 cv::Mat BrightenMidTones(const cv::Mat& grey) {
   cv::Mat table(1, 256, CV_8U);
   for (int i = 0; i < 256; ++i) {
@@ -496,27 +552,57 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
   // them.
   AprilTagOptions again = tag_options;
   again.separate_touching_squares = false;
-  auto look_again = [&](Recovery recovery) -> absl::StatusOr<int> {
+  auto look_again = [&](Recovery recovery) -> absl::Status {
     const cv::Mat image = recovery == Recovery::kPlain ? grey
                           : recovery == Recovery::kBrightened
                               ? BrightenMidTones(grey)
                               : PaintCrossingSquaresWhite(grey, grid, on_board);
     absl::StatusOr<std::vector<AprilTagDetection>> more = DetectAprilTagsInMat(image, again);
     if (!more.ok()) return more.status();
-    int added = 0;
     for (const AprilTagDetection& tag : *more) {
-      if (tag.id < num_tags && on_board.emplace(tag.id, tag).second) ++added;
+      if (tag.id < num_tags) on_board.emplace(tag.id, tag);
     }
-    return added;
+    return absl::OkStatus();
   };
   bool looked_plain = false;
   if (on_board.size() < 2) {
-    if (absl::StatusOr<int> added = look_again(Recovery::kPlain); !added.ok()) {
-      return added.status();
-    }
+    if (absl::Status looked = look_again(Recovery::kPlain); !looked.ok()) return looked;
     looked_plain = true;
   }
   const bool crossing_squares = HasCrossingSquares(grey, grid, on_board);
+  // A crossing square that the dilation did not part can merge into a tag's
+  // quad and pull a corner pixels off, past the junction refinement's reach
+  // (it finds the square's far corner, or nothing); only such a tag's
+  // corners then stray from its border. Set aside, the tag counts as missing
+  // and the recovery passes, which part the squares differently, can find
+  // it again. Without the squares this check would only cost tags whose
+  // bits are too small for its samples to clear the blur (~2 px at 60
+  // degrees of tilt), which the library and the edge fit read right.
+  const bool refine = options.saddle_refinement;
+  std::map<int, std::array<std::optional<Eigen::Vector2d>, 4>> junctions;  // of tags kept
+  std::set<int> misfits;  // found, but only with quads that stray from the tag's border
+  auto set_aside_misfits = [&] {
+    if (!crossing_squares) return;
+    for (auto it = on_board.begin(); it != on_board.end();) {
+      const auto& [id, tag] = *it;
+      if (junctions.count(id) > 0) {
+        ++it;
+        continue;
+      }
+      const auto fit = refine ? JunctionCorners(grey, grid, tag.corners)
+                              : std::array<std::optional<Eigen::Vector2d>, 4>{};
+      if (EdgeSideErrors(grey, FittedOrQuad(fit, tag.corners), grid.border_bits) >
+          kMaxEdgeSideErrors) {
+        misfits.insert(id);
+        it = on_board.erase(it);
+      } else {
+        junctions.emplace(id, fit);
+        misfits.erase(id);
+        ++it;
+      }
+    }
+  };
+  set_aside_misfits();
   bool painted_for_nothing = false;
   for (const Recovery recovery : crossing_squares ? std::span<const Recovery>(kSquaresRecovery)
                                                   : std::span<const Recovery>(kPlainRecovery)) {
@@ -524,18 +610,20 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
         CountMissingInView(grid, on_board, grey.size()) == 0) {
       break;
     }
-    absl::StatusOr<int> added = look_again(recovery);
-    if (!added.ok()) return added.status();
-    painted_for_nothing = recovery == Recovery::kPainted && *added == 0;
+    const size_t kept_before = on_board.size();
+    if (absl::Status looked = look_again(recovery); !looked.ok()) return looked;
+    set_aside_misfits();
+    painted_for_nothing = recovery == Recovery::kPainted && on_board.size() == kept_before;
   }
-  if (int(on_board.size()) < options.min_tags) {
-    std::string seen = on_board.empty() ? "none" : "";
-    for (const auto& [id, tag] : on_board)
-      seen += fmt::format("{}{}", seen.empty() ? "" : ", ", id);
+  std::set<int> found_ids = misfits;
+  for (const auto& [id, tag] : on_board) found_ids.insert(id);
+  if (int(found_ids.size()) < options.min_tags) {
+    const std::string seen =
+        found_ids.empty() ? "none" : fmt::format("{}", fmt::join(found_ids, ", "));
     return absl::NotFoundError(fmt::format(
         "too few tags of the {}x{} aprilgrid ({}-bit border) found: {} ({}), at least {} needed "
         "(DetectOptions::min_tags){}",
-        grid.tag_cols, grid.tag_rows, grid.border_bits, on_board.size(), seen, options.min_tags,
+        grid.tag_cols, grid.tag_rows, grid.border_bits, found_ids.size(), seen, options.min_tags,
         ignored.empty()
             ? ""
             : fmt::format("; tags not on the board were seen: {}", fmt::join(ignored, ", "))));
@@ -577,31 +665,20 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
   }
 
   // With crossing squares, each corner is refined as the X-junction they
-  // make, and one that does not refine is dropped: the library's quad can be
-  // a few pixels off there (a square the dilation did not part). Without
-  // them, each corner is fitted to the tag's edges; where they do not fit,
-  // the library's corner stays if its quad follows the tag's border (near
-  // the image's edge, where the white around a tag is cut, it can be pixels
-  // off). Without refinement every corner is the library's.
-  const bool refine = options.saddle_refinement;
+  // make (above), and one that does not refine is dropped: the library's
+  // quad can be a few pixels off there (a square the dilation did not part).
+  // Without them, each corner is fitted to the tag's edges; where they do
+  // not fit, the library's corner stays if its quad follows the tag's border
+  // (near the image's edge, where the white around a tag is cut, it can be
+  // pixels off). Without refinement every corner is the library's.
   if (refine) detection.method += crossing_squares ? "+saddle" : "+edges";
-  const long num_corners = 4 * long(on_board.size());
+  const long num_corners = 4 * long(found_ids.size());
   long kept = 0, no_junction = 0, no_edges = 0;
-  std::vector<int> unreadable;
   for (const auto& [id, tag] : on_board) {
     std::array<std::optional<Eigen::Vector2d>, 4> fit;
     bool library_corners_follow_border = !refine;
-    if (refine && crossing_squares) {
-      for (size_t k = 0; k < 4; ++k) {
-        const Eigen::Vector2d& corner = tag.corners[k];
-        const double window =
-            std::clamp(kWindowPerPure * pure_bits * BitPx(tag.corners, int(k), grid.border_bits),
-                       kMinHalfWindowPx, kMaxHalfWindowPx);
-        if (const auto junction =
-                RefineSaddlePoint(grey, cv::Point2d(corner.x(), corner.y()), window)) {
-          fit[k] = Eigen::Vector2d(junction->pixel.x, junction->pixel.y);
-        }
-      }
+    if (crossing_squares) {
+      fit = junctions.at(id);
     } else if (refine) {
       const double blur = std::isfinite(detection.edge_blur_px) ? detection.edge_blur_px : 1.0;
       fit = CornersFromEdges(grey, tag.corners, grid.border_bits, blur);
@@ -609,17 +686,7 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
         library_corners_follow_border = EdgeSideErrors(grey, tag.corners, grid.border_bits) == 0;
       }
     }
-    std::array<Eigen::Vector2d, 4> best;
-    for (size_t k = 0; k < 4; ++k) best[k] = fit[k].value_or(tag.corners[k]);
-    // Only a crossing square merged into a tag misleads the library's quad
-    // (and the junction refinement) so far that the edge fit would not
-    // catch it. Without the squares this check would only cost tags whose
-    // bits are too small for its samples to clear the blur (~2 px at 60
-    // degrees of tilt), which the library and the edge fit read right.
-    if (crossing_squares && EdgeSideErrors(grey, best, grid.border_bits) > kMaxEdgeSideErrors) {
-      unreadable.push_back(id);
-      continue;
-    }
+    const std::array<Eigen::Vector2d, 4> best = FittedOrQuad(fit, tag.corners);
     for (size_t k = 0; k < 4; ++k) {
       const int corner_id = 4 * id + int(k);
       if (fit[k] || library_corners_follow_border) {
@@ -648,10 +715,10 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
         "quad does not follow the tag's border (at the image edge, or a misfit quad)",
         no_edges, num_corners));
   }
-  if (!unreadable.empty()) {
+  if (!misfits.empty()) {
     detection.notes.push_back(fmt::format(
         "tag(s) {} dropped: their corners do not follow the tag's border (a misfit quad)",
-        fmt::join(unreadable, ", ")));
+        fmt::join(misfits, ", ")));
   }
   std::set<int> usable;
   for (const CornerObservation& corner : detection.corners) usable.insert(corner.corner_id / 4);
@@ -659,7 +726,7 @@ absl::StatusOr<TargetDetection> DetectAprilGrid(const geometry::AprilGridSpec& g
     return absl::NotFoundError(fmt::format(
         "too few usable tags of the {}x{} aprilgrid: {} of {} found, at least {} needed "
         "(DetectOptions::min_tags): {}",
-        grid.tag_cols, grid.tag_rows, usable.size(), on_board.size(), options.min_tags,
+        grid.tag_cols, grid.tag_rows, usable.size(), found_ids.size(), options.min_tags,
         fmt::join(detection.notes, "; ")));
   }
   return detection;  // std::map kept the ids sorted

@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
@@ -153,6 +154,85 @@ TEST(AprilGridDetect, FindsEveryTagOfKalibrBoardsWithTwoBitBorders) {
   const sim::SimScene scene = SceneOrDie(kKalibrScene);
   ASSERT_EQ(Grid(scene).border_bits, 2);
   ExpectEveryTagFoundAccurately(scene, "aprilgrid, 2-bit border");
+}
+
+// The detection bench's Kalibr board (iris_detect_bench, section 3).
+constexpr char kBenchKalibrScene[] =
+    "sim:aprilgrid?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=45";
+
+// Where the library, as DetectAprilGrid's first pass calls it (squares
+// parted), puts tag `id`'s worst corner: px from the truth, or nullopt when
+// it does not find the tag.
+std::optional<double> FirstPassWorstCornerPx(const sim::SimScene& scene, const cv::Mat& image,
+                                             const sim::FrameTruth& truth, int id) {
+  AprilTagOptions first_pass;
+  first_pass.border_bits = Grid(scene).border_bits;
+  first_pass.separate_touching_squares = true;
+  first_pass.nthreads = 2;
+  const auto tags = DetectAprilTags(Grey(image), first_pass);
+  EXPECT_TRUE(tags.ok()) << tags.status();
+  if (!tags.ok()) return std::nullopt;
+  const auto truth_by_id = TruthById(truth);
+  std::optional<double> worst;
+  for (const AprilTagDetection& tag : *tags) {
+    if (tag.id != id) continue;
+    worst = 0;
+    for (size_t k = 0; k < 4; ++k) {
+      const auto& pixel = truth_by_id.at(4 * id + int(k));
+      worst = std::max(*worst,
+                       std::hypot(tag.corners[k].x() - pixel[0], tag.corners[k].y() - pixel[1]));
+    }
+  }
+  return worst;
+}
+
+// Every tag of the view found, tag `id` with all four corners, each corner
+// at its truth, and nothing to note.
+void ExpectWholeViewFound(const sim::SimScene& scene, const cv::Mat& image,
+                          const sim::FrameTruth& truth, int id) {
+  const auto detection = DetectTarget(scene.target, Grey(image));
+  ASSERT_TRUE(detection.ok()) << detection.status();
+  EXPECT_TRUE(detection->notes.empty()) << detection->notes.front();
+  TagStats stats;
+  ExpectMatchesTruth(scene, truth, *detection, &stats);
+  EXPECT_EQ(stats.tags_found, stats.tags_in_view);
+  EXPECT_EQ(std::count_if(detection->corners.begin(), detection->corners.end(),
+                          [&](const CornerObservation& c) { return c.corner_id / 4 == id; }),
+            4);
+}
+
+// Frame 6 of the bench: the first pass's dilation leaves tag 30 merged with
+// a crossing square, and its quad has a corner pixels off, out of the
+// junction refinement's reach. Dropping the tag lost it; a recovery pass
+// that parts the squares differently finds it right.
+TEST(AprilGridDetect, FindsATagWhoseFirstQuadSwallowedACrossingSquare) {
+  const sim::SimScene scene = SceneOrDie(kBenchKalibrScene);
+  constexpr uint64_t kSequence = 6;
+  constexpr int kTag = 30;
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Mat image = ToMat(renderer->Render(kSequence, {}));
+  const sim::FrameTruth truth = sim::TruthForFrame(scene, kSequence);
+  const std::optional<double> first_pass_px = FirstPassWorstCornerPx(scene, image, truth, kTag);
+  ASSERT_TRUE(first_pass_px.has_value() && *first_pass_px > 2)
+      << "the first pass no longer misreads tag " << kTag;
+  ExpectWholeViewFound(scene, image, truth, kTag);
+}
+
+// Frame 82 of the bench's scene: tag 30, at the board's corner, stays joined
+// to the crossing square outside it, which touches no other tag, so no
+// pass finds it unless that square is painted out from its neighbours.
+TEST(AprilGridDetect, FindsABoardCornerTagJoinedToItsOuterCrossingSquare) {
+  const sim::SimScene scene = SceneOrDie(kBenchKalibrScene);
+  constexpr uint64_t kSequence = 82;
+  constexpr int kTag = 30;
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Mat image = ToMat(renderer->Render(kSequence, {}));
+  const sim::FrameTruth truth = sim::TruthForFrame(scene, kSequence);
+  ASSERT_FALSE(FirstPassWorstCornerPx(scene, image, truth, kTag).has_value())
+      << "the first pass now finds tag " << kTag;
+  ExpectWholeViewFound(scene, image, truth, kTag);
 }
 
 TEST(AprilGridDetect, FindsEveryTagOfOneBitBorderBoards) {
