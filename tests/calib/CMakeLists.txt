@@ -14,5 +14,14 @@ iris_add_test(NAME export_test SRCS export_test.cc
 iris_add_test(NAME undistort_test SRCS undistort_test.cc DEPS iris::calib iris::opencv)
 iris_add_test(NAME checkerboard_detect_test SRCS checkerboard_detect_test.cc detect_test_support.cc
   DEPS iris::calib iris::sim iris::opencv fmt::fmt)
+# pjpeg, the JPEG decoder of AprilTag's own detection test, so that its photos
+# give the pixels it was recorded on. It comes with the library's headers
+# (Debian: libapriltag-dev) but apriltag.pc does not list it.
+find_library(APRILTAG_UTILS_LIBRARY apriltag-utils HINTS ${APRILTAG_LIBRARY_DIRS})
+if(NOT APRILTAG_UTILS_LIBRARY)
+  message(FATAL_ERROR "aprilgrid_detect_test needs libapriltag-utils (AprilTag's pjpeg JPEG "
+    "decoder), which was not found; on Debian install libapriltag-dev "
+    "(deploy/install-deps.sh), or set APRILTAG_UTILS_LIBRARY to its path")
+endif()
 iris_add_test(NAME aprilgrid_detect_test SRCS aprilgrid_detect_test.cc detect_test_support.cc
-  DEPS iris::calib iris::sim iris::opencv PkgConfig::APRILTAG fmt::fmt)
+  DEPS iris::calib iris::sim iris::opencv ${APRILTAG_UTILS_LIBRARY} PkgConfig::APRILTAG fmt::fmt)

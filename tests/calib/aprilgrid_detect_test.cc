@@ -1,6 +1,7 @@
 // AprilTag grids against the simulator's exact corners, and the AprilTag
 // library's own detection test through DetectAprilTags.
 #include <apriltag/apriltag.h>
+#include <apriltag/common/pjpeg.h>
 #include <apriltag/tag36h11.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -10,8 +11,8 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <set>
@@ -459,12 +460,12 @@ double MaxDifference(const ExpectedTag& a, const ExpectedTag& b) {
 }
 
 // Pairs each expected tag with the closest unused found tag of its id (the
-// photos show tag 0 many times); returns the worst difference, or +inf when
-// an expected tag has no partner.
-double WorstPairing(const std::vector<ExpectedTag>& expected,
-                    const std::vector<ExpectedTag>& found) {
+// photos show tag 0 many times); returns each expected tag's difference, +inf
+// when it has no partner.
+std::vector<double> PairedDifferences(const std::vector<ExpectedTag>& expected,
+                                      const std::vector<ExpectedTag>& found) {
   std::vector<bool> used(found.size(), false);
-  double worst = 0;
+  std::vector<double> differences;
   for (const ExpectedTag& e : expected) {
     double best = INFINITY;
     size_t best_index = 0;
@@ -476,21 +477,83 @@ double WorstPairing(const std::vector<ExpectedTag>& expected,
         best_index = i;
       }
     }
-    if (best == INFINITY) return INFINITY;
-    used[best_index] = true;
-    worst = std::max(worst, best);
+    if (best != INFINITY) used[best_index] = true;
+    differences.push_back(best);
   }
-  return worst;
+  return differences;
 }
 
+double Worst(const std::vector<double>& differences) {
+  return differences.empty() ? 0 : *std::max_element(differences.begin(), differences.end());
+}
+
+// A photo decoded as upstream's test decodes it, with pjpeg; null when it
+// cannot, with pjpeg's error in `error`.
+std::unique_ptr<image_u8_t, void (*)(image_u8_t*)> DecodeAsUpstream(const std::string& path,
+                                                                    int* error) {
+  *error = PJPEG_OKAY;
+  const std::unique_ptr<pjpeg_t, void (*)(pjpeg_t*)> jpeg(
+      pjpeg_create_from_file(path.c_str(), 0, error), pjpeg_destroy);
+  image_u8_t* grey =
+      jpeg != nullptr && *error == PJPEG_OKAY ? pjpeg_to_u8_baseline(jpeg.get()) : nullptr;
+  return {grey, image_u8_destroy};
+}
+
+// Upstream's tolerance, and the bound for the tags AprilTag 3.3.0 moves
+// further (see the test).
+constexpr double kUpstreamTolerancePx = 0.1;
+constexpr double kMovedBy330Px = 0.15;
+
+// A tag AprilTag 3.3.0 finds more than kUpstreamTolerancePx from upstream's
+// corners: its photo, id and centre (the mean of its expected corners, within
+// kSameTagPx), which tells the photos' many tag 0s apart.
+struct MovedTag {
+  const char* photo;
+  int id;
+  double centre_x, centre_y;
+};
+constexpr double kSameTagPx = 2;
+constexpr MovedTag kMovedBy330[] = {
+    {"33369213973_9d9bb4cc96_c", 0, 409.3, 350.1},  // 0.1057 px
+    {"34139872896_defdb2f8d9_c", 0, 681.8, 365.3},  // 0.1399 px
+};
+
+std::array<double, 2> Centre(const ExpectedTag& tag) {
+  std::array<double, 2> centre{0, 0};
+  for (const auto& corner : tag.corners) {
+    centre[0] += corner[0] / 4;
+    centre[1] += corner[1] / 4;
+  }
+  return centre;
+}
+
+bool IsMovedTag(const MovedTag& moved, const std::string& photo, const ExpectedTag& tag) {
+  const auto [x, y] = Centre(tag);
+  return moved.photo == photo && moved.id == tag.id &&
+         std::hypot(x - moved.centre_x, y - moved.centre_y) < kSameTagPx;
+}
+
+// AprilTag's own test: its photos decoded by its decoder, its settings, its
+// expected ids and corners. Those were recorded with AprilTag >= 3.4, which
+// has AprilRobotics/apriltag#308 ("Stop adding duplicate points to the
+// clusters"); 3.3.0 keeps duplicate edge points, which then count twice in
+// the quad's line fits, and so moves 2 of the 47 tags by 0.1057 and
+// 0.1399 px (kMovedBy330). 3.3.0 with #308, or 3.4.2, gives every corner
+// within 0.00005 px. The test fails once kMovedBy330 is no longer needed.
 TEST(AprilTags, LibraryTestPhotosGiveUpstreamsIdsAndCorners) {
   double worst_vs_upstream = 0;
+  std::vector<int> moved_seen(std::size(kMovedBy330), 0);
   for (const char* name :
        {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
     SCOPED_TRACE(name);
     const std::string base = fmt::format("../shared/data/apriltag-test/{}", name);
-    const cv::Mat image = cv::imread(base + ".jpg", cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(image.empty()) << "cannot read " << base << ".jpg";
+    int error = 0;
+    const auto decoded = DecodeAsUpstream(base + ".jpg", &error);
+    ASSERT_NE(decoded, nullptr) << "pjpeg cannot decode " << base << ".jpg: error " << error;
+    // cv::imread's decoder differs from pjpeg by up to 1 grey level, enough to
+    // move 3 tags by more than 0.1 px.
+    const cv::Mat image(decoded->height, decoded->width, CV_8U, decoded->buf,
+                        size_t(decoded->stride));
     const std::vector<ExpectedTag> expected = ReadExpected(base + ".txt");
     ASSERT_FALSE(expected.empty());
 
@@ -519,20 +582,38 @@ TEST(AprilTags, LibraryTestPhotosGiveUpstreamsIdsAndCorners) {
 
     // Our path adds nothing to the library: the same corners as calling it
     // directly on the same pixels.
-    EXPECT_LT(WorstPairing(LibraryDirect(image), ours), 1e-9);
+    EXPECT_LT(Worst(PairedDifferences(LibraryDirect(image), ours)), 1e-9);
 
-    // Against upstream's expected corners. They were recorded with AprilTag
-    // >= 3.4 (updated with AprilRobotics/apriltag#346, 2024-09); the
-    // installed 3.3.0, called exactly as upstream's test calls it (and on
-    // upstream's own JPEG decoder's pixels), differs on 2 of the 47 tags by
-    // 0.106 and 0.140 px, so 0.1 px cannot hold for every corner here.
-    const double worst = WorstPairing(expected, ours);
+    const std::vector<double> differences = PairedDifferences(expected, ours);
+    double worst_others = 0;
+    for (size_t i = 0; i < expected.size(); ++i) {
+      const auto [x, y] = Centre(expected[i]);
+      const std::string tag =
+          fmt::format("tag {} centred at ({:.1f} {:.1f})", expected[i].id, x, y);
+      const auto moved =
+          std::find_if(std::begin(kMovedBy330), std::end(kMovedBy330),
+                       [&](const MovedTag& m) { return IsMovedTag(m, name, expected[i]); });
+      if (moved == std::end(kMovedBy330)) {
+        worst_others = std::max(worst_others, differences[i]);
+        EXPECT_LT(differences[i], kUpstreamTolerancePx) << tag;
+        continue;
+      }
+      ++moved_seen[size_t(moved - std::begin(kMovedBy330))];
+      EXPECT_LT(differences[i], kMovedBy330Px) << tag;
+      EXPECT_GT(differences[i], kUpstreamTolerancePx)
+          << tag << " is now within upstream's tolerance: this AprilTag has #308 (>= 3.4); "
+          << "drop the tag from kMovedBy330";
+    }
+    const double worst = Worst(differences);
     std::cout << fmt::format(
-        "{}: {} tags (expected {}), worst corner difference from upstream "
-        "{:.4f} px\n",
-        name, ours.size(), expected.size(), worst);
+        "{}: {} tags (expected {}), worst corner difference from upstream {:.4f} px, "
+        "{:.4f} px for the tags outside kMovedBy330\n",
+        name, ours.size(), expected.size(), worst, worst_others);
     worst_vs_upstream = std::max(worst_vs_upstream, worst);
-    EXPECT_LT(worst, 0.15);
+  }
+  for (size_t i = 0; i < std::size(kMovedBy330); ++i) {
+    EXPECT_EQ(moved_seen[i], 1) << "kMovedBy330[" << i << "] (" << kMovedBy330[i].photo
+                                << ") names no single expected tag";
   }
   RecordProperty("apriltag_test_max_px", fmt::format("{:.4f}", worst_vs_upstream));
 }
