@@ -176,6 +176,8 @@ grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
   // Waits in short slices so that a cancelled call (or a server shutting
   // down) ends within ~0.1 s.
   while (!context->IsCancelled()) {
+    if (context_.ShuttingDown())
+      return Error(grpc::StatusCode::UNAVAILABLE, "irisd is shutting down");
     const session::SessionProgress progress = session->WaitForChange(sent, absl::Milliseconds(100));
     if (progress.revision == sent) continue;
     if (!writer->Write(ToProto(progress))) break;

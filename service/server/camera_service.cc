@@ -43,6 +43,10 @@ class RateCap {
 
 // A closed queue: the camera's stream ended (lost and not reopened, or irisd
 // stopping), or the undistortion cannot go on.
+grpc::Status ShuttingDownStatus() {
+  return grpc::Status(grpc::StatusCode::UNAVAILABLE, "irisd is shutting down");
+}
+
 grpc::Status StreamEnded(const ManagedCamera& camera, const absl::Status& reason) {
   if (absl::IsFailedPrecondition(reason) || absl::IsInternal(reason)) return ToGrpcStatus(reason);
   return grpc::Status(
@@ -168,7 +172,7 @@ grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
   if (!subscription.ok()) return ToGrpcStatus(subscription.status());
 
   const absl::Time deadline = absl::Now() + absl::Seconds(timeout_s);
-  while (!context->IsCancelled()) {
+  while (!context->IsCancelled() && !context_.ShuttingDown()) {
     const absl::Duration left = deadline - absl::Now();
     if (left <= absl::ZeroDuration()) break;
     absl::StatusOr<drivers::Frame> frame =
@@ -182,6 +186,7 @@ grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
     return grpc::Status::OK;
   }
   if (context->IsCancelled()) return grpc::Status::CANCELLED;
+  if (context_.ShuttingDown()) return ShuttingDownStatus();
   const drivers::GrabberStats stats = (*camera)->grabber->Stats();
   if (!stats.connected) {
     return grpc::Status(grpc::StatusCode::UNAVAILABLE,
@@ -223,6 +228,7 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
   uint64_t skipped = 0;           // by the cap or unreadable, since the last message
   v1::Frame message;
   while (!context->IsCancelled()) {
+    if (context_.ShuttingDown()) return ShuttingDownStatus();
     absl::StatusOr<drivers::Frame> frame = subscription->queue().Next(kPollInterval);
     if (absl::IsDeadlineExceeded(frame.status())) continue;  // e.g. reconnecting
     if (!frame.ok()) return StreamEnded(**camera, frame.status());

@@ -159,7 +159,9 @@ int Run(int argc, char** argv) {
     return 2;
   }
   const TokenAuth auth(*token_text);
+  ShutdownFlag shutdown;
   ServiceContext context{manager->get(), &auth};
+  context.shutdown = &shutdown;
   // The intrinsics store: a file it cannot read is skipped (and said), never fatal.
   std::vector<std::string> store_problems;
   auto calibrations = store::CalibrationStore::Open(config.store_dir, &store_problems);
@@ -187,6 +189,7 @@ int Run(int argc, char** argv) {
   server_options.tls_cert_file = config.tls_cert_file;
   server_options.tls_key_file = config.tls_key_file;
   server_options.token = *token_text;
+  server_options.shutdown = &shutdown;
   auto server = IrisServer::Start(server_options, std::move(services));
   if (!server.ok()) {
     std::cerr << "irisd: " << server.status().message() << "\n";

@@ -42,6 +42,7 @@ absl::StatusOr<std::unique_ptr<IrisServer>> IrisServer::Start(
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   auto server = std::unique_ptr<IrisServer>(new IrisServer);
   server->services_ = std::move(services);
+  server->shutdown_ = options.shutdown;
   grpc::ServerBuilder builder;
   builder.AddListeningPort(options.listen, credentials, &server->port_);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
@@ -65,6 +66,7 @@ void IrisServer::Wait() {
 void IrisServer::Shutdown(absl::Duration grace) {
   if (!server_ || shut_down_) return;
   shut_down_ = true;
+  if (shutdown_ != nullptr) shutdown_->Raise();
   server_->GetHealthCheckService()->SetServingStatus(false);
   server_->Shutdown(std::chrono::system_clock::now() + absl::ToChronoNanoseconds(grace));
 }

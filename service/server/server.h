@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/impl/codegen/service_type.h>
 
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -19,6 +20,18 @@
 
 namespace iris::service {
 
+// Raised once, when the server begins to shut down. Handlers that wait in a
+// loop poll it, so that their calls end at once (UNAVAILABLE) instead of at
+// the shutdown deadline. Thread-safe.
+class ShutdownFlag {
+ public:
+  void Raise() { raised_.store(true); }
+  bool raised() const { return raised_.load(); }
+
+ private:
+  std::atomic<bool> raised_{false};
+};
+
 struct ServerOptions {
   std::string listen = "127.0.0.1:50051";  // host:port; port 0 picks a free one
   std::string tls_cert_file;               // PEM; TLS when both are set
@@ -27,6 +40,8 @@ struct ServerOptions {
   // Frames are sent whole, so the message limit is raised from gRPC's 4 MiB
   // default (a 4K BGR frame is 25 MB). Clients must raise theirs likewise.
   int max_message_bytes = 64 << 20;
+  // Raised first by IrisServer::Shutdown; borrowed, outlives the server.
+  ShutdownFlag* shutdown = nullptr;
 };
 
 // The calibration a camera has now (from the intrinsics store, for the
@@ -44,6 +59,10 @@ struct ServiceContext {
   // The intrinsics store (sessions commit to it); null: nothing is stored
   // and Commit is FAILED_PRECONDITION.
   store::CalibrationStore* store = nullptr;
+  // The server's (ServerOptions::shutdown); null: never raised.
+  const ShutdownFlag* shutdown = nullptr;
+
+  bool ShuttingDown() const { return shutdown != nullptr && shutdown->raised(); }
 };
 
 class IrisServer {
@@ -55,13 +74,15 @@ class IrisServer {
 
   int port() const { return port_; }
   void Wait();
-  // Ends every call within `grace` (streams are cancelled) and stops.
+  // Raises ServerOptions::shutdown, so that streams end at once, then ends
+  // every other call within `grace` (they are cancelled) and stops.
   void Shutdown(absl::Duration grace = absl::Seconds(2));
 
  private:
   IrisServer() = default;
   std::vector<std::unique_ptr<grpc::Service>> services_;
   std::unique_ptr<grpc::Server> server_;
+  ShutdownFlag* shutdown_ = nullptr;
   int port_ = 0;
   bool shut_down_ = false;
 };

@@ -63,6 +63,7 @@ geometry::Camera TrueLens(const std::string& uri) {
 struct TestServer {
   std::unique_ptr<CameraManager> cameras;
   TokenAuth auth{""};
+  ShutdownFlag shutdown;
   std::unique_ptr<IrisServer> server;
   std::shared_ptr<grpc::Channel> channel;
   std::unique_ptr<v1::CameraService::Stub> stub;
@@ -79,10 +80,12 @@ struct TestServer {
     if (!cameras.ok()) return nullptr;
     test->cameras = *std::move(cameras);
     ServiceContext context{test->cameras.get(), &test->auth, std::move(calibration)};
+    context.shutdown = &test->shutdown;
     std::vector<std::unique_ptr<grpc::Service>> services;
     services.push_back(std::make_unique<CameraServiceImpl>(context, options));
     ServerOptions server_options;
     server_options.listen = "127.0.0.1:0";
+    server_options.shutdown = &test->shutdown;
     auto server = IrisServer::Start(server_options, std::move(services));
     EXPECT_TRUE(server.ok()) << server.status();
     if (!server.ok()) return nullptr;
@@ -649,6 +652,28 @@ TEST(CameraServiceStreams, TooManyStreamsPerCameraIsResourceExhausted) {
   EXPECT_TRUE(streamed);
   contexts[1]->TryCancel();
   readers[1]->Finish();
+}
+
+TEST(CameraServiceStreams, ShuttingDownEndsOpenStreamsAtOnceAsUnavailable) {
+  auto server = TestServer::Start({CameraUris()[0]});
+  ASSERT_NE(server, nullptr);
+  v1::StreamFramesRequest request;
+  request.set_camera_id("cam0");
+  auto context = Context(60);
+  auto reader = server->stub->StreamFrames(context.get(), request);
+  v1::Frame frame;
+  ASSERT_TRUE(reader->Read(&frame));
+  const auto start = Clock::now();
+  constexpr double kGraceS = 30;
+  std::thread stopper([&] { server->server->Shutdown(absl::Seconds(kGraceS)); });
+  while (reader->Read(&frame)) {
+  }
+  const grpc::Status status = reader->Finish();
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  stopper.join();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("shutting down"));
+  EXPECT_LT(seconds, kGraceS / 2) << "the stream lasted until the shutdown deadline";
 }
 
 // Frames that arrive at once after the client paused for 1.5 s on a 10 fps
