@@ -52,6 +52,18 @@ json ValidityJson(const QualityReport& quality) {
           {"hfov_deg", quality.hfov_deg}};
 }
 
+json CameraFields(const geometry::Camera& camera) {
+  const auto params = camera.Params();
+  return {{"model", std::string(geometry::ModelName(camera.model))},
+          {"width", camera.width},
+          {"height", camera.height},
+          {"fx", params[0]},
+          {"fy", params[1]},
+          {"cx", params[2]},
+          {"cy", params[3]},
+          {"distortion", std::vector<double>(params.begin() + 4, params.end())}};
+}
+
 absl::Status Bad(std::string message) { return absl::InvalidArgumentError(std::move(message)); }
 
 absl::StatusOr<double> NumberAt(const json& object, const char* key) {
@@ -163,17 +175,10 @@ absl::StatusOr<CalibrationRecord> RecordFromJson(const json& root) {
 std::string ToJson(const CalibrationRecord& record) {
   const geometry::Camera& camera = record.camera;
   const auto params = camera.Params();
-  json root = {{"model", std::string(geometry::ModelName(camera.model))},
-               {"width", camera.width},
-               {"height", camera.height},
-               {"fx", params[0]},
-               {"fy", params[1]},
-               {"cx", params[2]},
-               {"cy", params[3]},
-               {"distortion", std::vector<double>(params.begin() + 4, params.end())},
-               {"rms_px", Number(record.rms_px)},
-               {"calibration_time", record.calibration_time},
-               {"camera_name", record.camera_name}};
+  json root = CameraFields(camera);
+  root["rms_px"] = Number(record.rms_px);
+  root["calibration_time"] = record.calibration_time;
+  root["camera_name"] = record.camera_name;
   if (record.param_std.size() == params.size()) {
     json distortion = json::array();
     for (size_t i = 4; i < params.size(); ++i) distortion.push_back(Number(record.param_std[i]));
@@ -203,6 +208,10 @@ std::string ToJson(const CalibrationRecord& record) {
     root["validity"] = ValidityJson(*record.quality);
   }
   return root.dump(2) + "\n";
+}
+
+std::string CameraToJson(const geometry::Camera& camera) {
+  return CameraFields(camera).dump(2) + "\n";
 }
 
 absl::StatusOr<CalibrationRecord> ParseJson(std::string_view text) {

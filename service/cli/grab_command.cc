@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "commands.h"
+#include "iris/calib/export.h"
 #include "iris/drivers/backends.h"
 #include "iris/drivers/convert.h"
 #include "iris/drivers/grabber.h"
@@ -47,18 +48,6 @@ absl::Status SavePng(const drivers::Frame& frame, const std::string& path) {
   return absl::OkStatus();
 }
 
-nlohmann::json CameraJson(const geometry::Camera& camera) {
-  const auto params = camera.Params();
-  return {{"model", std::string(geometry::ModelName(camera.model))},
-          {"width", camera.width},
-          {"height", camera.height},
-          {"fx", params[0]},
-          {"fy", params[1]},
-          {"cx", params[2]},
-          {"cy", params[3]},
-          {"distortion", std::vector<double>(params.begin() + 4, params.end())}};
-}
-
 nlohmann::json TruthJson(const sim::FrameTruth& truth) {
   nlohmann::json corners = nlohmann::json::array();
   for (const auto& corner : truth.corners) {
@@ -72,9 +61,9 @@ nlohmann::json TruthJson(const sim::FrameTruth& truth) {
           {"corners", corners}};
 }
 
-absl::Status WriteJson(const nlohmann::json& json, const std::string& path) {
+absl::Status WriteText(const std::string& text, const std::string& path) {
   std::ofstream out(path);
-  out << json.dump(2) << "\n";
+  out << text;
   if (!out) return absl::InternalError(fmt::format("could not write {}", path));
   return absl::OkStatus();
 }
@@ -116,7 +105,8 @@ int RunGrab(const GrabOptions& options) {
   auto queue = (*grabber)->Subscribe({drivers::QueuePolicy::kDropOldest, 16});
 
   if (scene) {
-    if (auto s = WriteJson(CameraJson(scene->camera), options.out_dir + "/camera.json"); !s.ok())
+    if (auto s = WriteText(calib::CameraToJson(scene->camera), options.out_dir + "/camera.json");
+        !s.ok())
       return Fail("camera.json", s, 1);
     std::ofstream(options.out_dir + "/target.yaml") << geometry::TargetToYaml(scene->target);
   }
@@ -133,8 +123,8 @@ int RunGrab(const GrabOptions& options) {
     const std::string stem = fmt::format("{}/frame_{:06d}", options.out_dir, saved);
     if (auto s = SavePng(*frame, stem + ".png"); !s.ok()) return Fail(stem, s, 1);
     if (scene) {
-      if (auto s =
-              WriteJson(TruthJson(sim::TruthForFrame(*scene, frame->sequence)), stem + ".json");
+      if (auto s = WriteText(TruthJson(sim::TruthForFrame(*scene, frame->sequence)).dump(2) + "\n",
+                             stem + ".json");
           !s.ok())
         return Fail(stem, s, 1);
     }

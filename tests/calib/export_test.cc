@@ -255,6 +255,17 @@ TEST(Json, RoundTrips) {
   EXPECT_EQ(back->warnings[0].code, "view_rms_high");
 }
 
+TEST(Json, CameraAloneIsTheExportsLeadingFieldsAndLoadsBack) {
+  const CalibrationRecord record = RadTan5Record();
+  const nlohmann::json camera = nlohmann::json::parse(CameraToJson(record.camera));
+  const nlohmann::json full = nlohmann::json::parse(ToJson(record));
+  EXPECT_EQ(camera.size(), 8u);
+  for (const auto& [key, value] : camera.items()) EXPECT_EQ(full.at(key), value) << key;
+  absl::StatusOr<CalibrationRecord> back = ParseJson(CameraToJson(record.camera));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->camera.params, record.camera.params);
+}
+
 TEST(Json, ErrorsNameTheBadField) {
   EXPECT_THAT(std::string(ParseJson("{\"model\": \"radtan5\"}").status().message()),
               HasSubstr("'width'"));

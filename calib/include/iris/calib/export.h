@@ -87,6 +87,10 @@ std::string_view RosDistortionModel(geometry::ModelId model);
 std::string ToOpenCvYaml(const CalibrationRecord& record);
 std::string ToRosYaml(const CalibrationRecord& record);
 std::string ToJson(const CalibrationRecord& record);
+// The camera alone: the JSON export's leading fields (model, width, height,
+// fx, fy, cx, cy, distortion), as `iris grab` writes a simulated camera's
+// truth to camera.json.
+std::string CameraToJson(const geometry::Camera& camera);
 
 // Back from calib.yaml (ours, or OpenCV's sample's: without
 // distortion_model, 4 or 5 terms are radtan5 and 8 are radtan8) and from our
