@@ -15,6 +15,7 @@
 #include "absl/status/status.h"
 #include "iris/calib/homography.h"
 #include "iris/calib/zhang.h"
+#include "rational_prior.h"
 #include "reprojection_cost.h"
 
 namespace iris::calib {
@@ -248,6 +249,10 @@ std::unique_ptr<ceres::Problem> BuildProblem(geometry::ModelId model, double* in
     ordering->AddElementToGroup(view.cam_from_board.data(), 0);
   }
   if (!loss_used) delete loss;
+  // Plain least squares: a prior, not an observation that could be an outlier.
+  if (ceres::CostFunction* prior = MakeUniquenessPrior(model)) {
+    problem->AddResidualBlock(prior, nullptr, intrinsics);
+  }
   return problem;
 }
 

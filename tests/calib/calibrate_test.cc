@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "iris/calib/quality.h"
 #include "synthetic_views.h"
 
 namespace iris::calib {
@@ -93,6 +94,58 @@ TEST(Calibrate, RecoversKannalaBrandt4Intrinsics) {
     EXPECT_LT(std::abs(result->camera.params[size_t(i)] - data.truth.params[size_t(i)]),
               3 * result->param_std[size_t(i)])
         << "distortion term " << i - 4;
+  }
+}
+
+TEST(Calibrate, RadTan8GivesALensOfLowerRationalDegreeItsOwnTerms) {
+  // The truth's numerator and denominator are quadratics in r^2: times any
+  // common (1 + a r^2) they project alike, so the corners alone leave a
+  // curve of equally good radtan8 cameras. The solve must still settle on
+  // one, and on the truth's own: k3 = k6 = 0, k1 - k4 as the truth has it
+  // (the same along the curve), the focal length unmoved. Corner noise as
+  // Iris's detector leaves it on rendered images.
+  const geometry::Camera truth = testing::RadTan8Truth();
+  const CalibrationOptions options = OptionsFor(truth);
+  for (uint32_t seed = 1; seed <= 8; ++seed) {
+    const Dataset data = MakeDataset(truth, 15, seed, 200 + seed, 0.02);
+    absl::StatusOr<CalibrationResult> result = CalibrateDataset(data, options);
+    ASSERT_TRUE(result.ok()) << result.status();
+    const std::array<double, 16>& params = result->camera.params;
+    EXPECT_LT(result->iterations, options.max_iterations) << "seed " << seed;
+    EXPECT_NEAR(params[8], 0, 0.02) << "k3, seed " << seed;
+    EXPECT_NEAR(params[11], 0, 0.02) << "k6, seed " << seed;
+    EXPECT_NEAR(params[4] - params[9], truth.params[4] - truth.params[9], 0.01)
+        << "k1 - k4, seed " << seed;
+    for (const size_t i : {4, 5, 9, 10}) {
+      EXPECT_LT(std::abs(params[i]), 0.5) << "term " << i << ", seed " << seed;
+    }
+    EXPECT_NEAR(params[0], truth.params[0], 0.3) << "fx, seed " << seed;
+    EXPECT_NEAR(params[1], truth.params[1], 0.3) << "fy, seed " << seed;
+    EXPECT_LT(result->param_std[4], 1) << "k1's std, seed " << seed;
+  }
+}
+
+TEST(Calibrate, RadTan8FitsAWideRationalLensWhereTheCornersAre) {
+  // Cubic over cubic, no common factor, 600 px focal length: what pins the
+  // terms of lower-degree lenses must not bend a lens that needs them all.
+  // Noise-free corners, so any error left is that pull's.
+  const std::array<double, 8> distortion{2.5, 0.8, 0.0008, -0.0005, 0.02, 2.9, 1.6, 0.15};
+  const geometry::Camera truth = *geometry::Camera::Create(geometry::ModelId::kRadTan8, 1280, 960,
+                                                           600, 600, 640, 480, distortion);
+  for (uint32_t seed = 1; seed <= 3; ++seed) {
+    const Dataset data = MakeDataset(truth, 15, seed, 300 + seed, 0.0);
+    absl::StatusOr<CalibrationResult> result = CalibrateDataset(data, OptionsFor(truth));
+    ASSERT_TRUE(result.ok()) << result.status();
+    EXPECT_LT(result->rms_px, 0.01) << "seed " << seed;
+    std::vector<Eigen::Vector2d> corners;
+    for (const ViewObservations& view : data.views) {
+      for (const CornerObservation& corner : view.corners) corners.push_back(corner.pixel);
+    }
+    const absl::StatusOr<ModelDifference> difference =
+        CompareModels(truth, result->camera, SupportedRegionOf(corners, truth));
+    ASSERT_TRUE(difference.ok()) << difference.status();
+    EXPECT_LT(difference->inside_rms_px, 0.02) << "seed " << seed;
+    EXPECT_NEAR(result->camera.params[0], truth.params[0], 0.1) << "fx, seed " << seed;
   }
 }
 

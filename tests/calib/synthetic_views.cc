@@ -61,6 +61,11 @@ geometry::Camera RadTan5Truth() {
                     {-0.28, 0.09, 0.0008, -0.0005, 0.0});
 }
 
+geometry::Camera RadTan8Truth() {
+  return MakeCamera(geometry::ModelId::kRadTan8, 900, 905, 652.3, 471.8,
+                    {-0.28, 0.09, 0.0008, -0.0005, 0.0, 0.05, 0.01, 0.0});
+}
+
 geometry::Camera KannalaBrandt4Truth() {
   return MakeCamera(geometry::ModelId::kKannalaBrandt4, 600, 601, 645.1, 483.7,
                     {0.02, -0.01, 0.003, -0.001});

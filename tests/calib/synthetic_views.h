@@ -22,6 +22,10 @@ geometry::TargetSpec Checkerboard9x6();
 geometry::Camera PinholeTruth();
 geometry::Camera RadTan5Truth();  // k1..k3 = -0.28, 0.09, 0.0008, -0.0005, 0
 geometry::Camera KannalaBrandt4Truth();
+// k1 k2 p1 p2 k3 k4 k5 k6 = -0.28, 0.09, 0.0008, -0.0005, 0, 0.05, 0.01, 0:
+// numerator and denominator of degree 2 in r^2, so the cubics that radtan8
+// fits can share any factor (1 + a r^2) with no change to the projection.
+geometry::Camera RadTan8Truth();
 
 struct PoseRange {
   double min_tilt_deg = 20;  // board normal vs optical axis

@@ -14,7 +14,9 @@
 //      0 (kb4 starts from the same pinhole K);
 //   3. one nonlinear least-squares problem over the intrinsics and all poses,
 //      Huber-robustified, Levenberg-Marquardt with the poses eliminated
-//      (Schur complement);
+//      (Schur complement); for radtan8 also a weak pull of k1..k6 towards 0,
+//      since its numerator and denominator can share any factor without
+//      changing a projection (see solve/rational_prior.h);
 //   4. `outlier_rounds` times: flag corners whose residual exceeds
 //      `outlier_sigma` robust sigmas and solve again without them;
 //   5. the covariance of the intrinsics from the Jacobian at the solution.
@@ -99,7 +101,9 @@ struct CalibrationResult {
   // compute_covariance is false.
   std::vector<double> param_std;
   // Covariance of the camera parameters, in the same order, scaled by the
-  // residual variance sigma^2 = SSR / (2 N - free parameters).
+  // residual variance sigma^2 = SSR / (2 N - free parameters). For radtan8
+  // the prior of step 3 bounds the variance of whatever combination of k1..k6
+  // the corners leave free.
   Eigen::MatrixXd param_covariance;
   double rms_px;     // root mean square of the used corners' residual lengths
   int corners_used;  // over all views, excluding outliers
