@@ -255,39 +255,76 @@ const std::vector<Lens>& Lenses() {
   return lenses;
 }
 
+// How far an estimated lens is from the true one: the intrinsics, and the
+// projection error (CompareModels) over the region the views cover and over
+// the whole image.
+struct LensError {
+  std::array<double, 4> intrinsics{};  // |fx - fx_true|, |fy - ..|, |cx - ..|, |cy - ..|
+  double covered_rms_px = 0;
+  double whole_rms_px = 0;
+};
+
+LensError CompareWithTruth(const Camera& truth, const Camera& estimate,
+                           const calib::SupportedRegion& covered) {
+  const absl::StatusOr<calib::ModelDifference> d = calib::CompareModels(truth, estimate, covered);
+  if (!d.ok()) {
+    fmt::print(stderr, "CompareModels: {}\n", std::string(d.status().message()));
+    std::exit(1);
+  }
+  LensError error;
+  for (int i = 0; i < 4; ++i) error.intrinsics[i] = std::abs(estimate.params[i] - truth.params[i]);
+  error.covered_rms_px = d->inside_rms_px;
+  const double n = d->samples_inside + d->samples_outside;
+  error.whole_rms_px = std::sqrt((d->inside_rms_px * d->inside_rms_px * d->samples_inside +
+                                  d->outside_rms_px * d->outside_rms_px * d->samples_outside) /
+                                 std::max(n, 1.0));
+  return error;
+}
+
 void Accuracy(bool quick) {
   fmt::print(
       "\n== 2. Accuracy per model, 25 views, truth corners + N(0, 0.3^2) px, mean over trials "
       "==\n");
   const int trials = quick ? 3 : 10;
-  fmt::print("{:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>12} {:>12}\n", "model", "solver", "|dfx|",
-             "|dfy|", "|dcx|", "|dcy|", "proj rms px", "proj max px");
+  fmt::print("{:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>11} {:>12} {:>12}\n", "model", "solver",
+             "|dfx|", "|dfy|", "|dcx|", "|dcy|", "covered px", "proj rms px", "proj max px");
   for (size_t l = 0; l < Lenses().size(); ++l) {
     const Lens& c = Lenses()[l];
     const sim::SimScene scene = Scene(fmt::format("{}&seed={}", c.uri, 21 + l));
     std::mt19937 rng(7);
-    std::array<double, 6> iris{}, opencv{};
+    std::array<double, 7> iris{}, opencv{};
     for (int t = 0; t < trials; ++t) {
       const Views views = MakeViews(scene, 25, 0.3, &rng);
+      std::vector<Eigen::Vector2d> corners_seen;
+      for (const sim::FrameTruth& truth : views.truth) {
+        for (const auto& corner : truth.corners) {
+          corners_seen.emplace_back(corner.pixel[0], corner.pixel[1]);
+        }
+      }
+      const calib::SupportedRegion covered = calib::SupportedRegionOf(corners_seen, scene.camera);
       const Camera ours = IrisCalibrate(scene, views.observed, c.model, false).camera;
       const Camera theirs = OpenCvCalibrate(scene, views.observed, c.model).camera;
       for (auto [camera, sums] : {std::pair{&ours, &iris}, std::pair{&theirs, &opencv}}) {
         for (int i = 0; i < 4; ++i)
           (*sums)[i] += std::abs(camera->params[i] - scene.camera.params[i]);
+        (*sums)[4] += CompareWithTruth(scene.camera, *camera, covered).covered_rms_px;
         const ProjectionError e = ImageProjectionError(scene.camera, *camera);
-        (*sums)[4] += e.rms;
-        (*sums)[5] += e.max;
+        (*sums)[5] += e.rms;
+        (*sums)[6] += e.max;
       }
     }
     for (auto [name, sums] : {std::pair{"Iris", &iris}, std::pair{"OpenCV", &opencv}}) {
-      fmt::print("{:>8} {:>7} {:>9.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>12.4f} {:>12.4f}\n",
+      fmt::print("{:>8} {:>7} {:>9.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>11.4f} {:>12.4f} {:>12.4f}\n",
                  geometry::ModelName(c.model), name, (*sums)[0] / trials, (*sums)[1] / trials,
-                 (*sums)[2] / trials, (*sums)[3] / trials, (*sums)[4] / trials,
-                 (*sums)[5] / trials);
+                 (*sums)[2] / trials, (*sums)[3] / trials, (*sums)[4] / trials, (*sums)[5] / trials,
+                 (*sums)[6] / trials);
     }
-    fmt::print("{:>8} {:>7} projection rms ratio Iris/OpenCV {:.3f}\n", "", "",
-               iris[4] / opencv[4]);
+    fmt::print("{:>8} {:>7} ratio Iris/OpenCV: covered {:.3f}, whole image {:.3f}\n", "", "",
+               iris[4] / opencv[4], iris[5] / opencv[5]);
   }
+  fmt::print(
+      "covered = projection error over the hull of the corners (CompareModels); proj = over a "
+      "21x21 grid of the whole image\n");
 }
 
 // Jacobian of every corner's pixel with respect to [intrinsics | poses] at
@@ -370,32 +407,6 @@ void CramerRao(bool quick) {
       "ratio = empirical / bound: 1 means efficient; the sampling error of a std over {} "
       "draws is about {:.0f}%\n",
       trials, 100.0 / std::sqrt(2.0 * (trials - 1)));
-}
-
-// How far an estimated lens is from the true one: the intrinsics, and the
-// projection error (CompareModels) over the region the views cover and over
-// the whole image.
-struct LensError {
-  std::array<double, 4> intrinsics{};  // |fx - fx_true|, |fy - ..|, |cx - ..|, |cy - ..|
-  double covered_rms_px = 0;
-  double whole_rms_px = 0;
-};
-
-LensError CompareWithTruth(const Camera& truth, const Camera& estimate,
-                           const calib::SupportedRegion& covered) {
-  const absl::StatusOr<calib::ModelDifference> d = calib::CompareModels(truth, estimate, covered);
-  if (!d.ok()) {
-    fmt::print(stderr, "CompareModels: {}\n", std::string(d.status().message()));
-    std::exit(1);
-  }
-  LensError error;
-  for (int i = 0; i < 4; ++i) error.intrinsics[i] = std::abs(estimate.params[i] - truth.params[i]);
-  error.covered_rms_px = d->inside_rms_px;
-  const double n = d->samples_inside + d->samples_outside;
-  error.whole_rms_px = std::sqrt((d->inside_rms_px * d->inside_rms_px * d->samples_inside +
-                                  d->outside_rms_px * d->outside_rms_px * d->samples_outside) /
-                                 std::max(n, 1.0));
-  return error;
 }
 
 // Detected minus true corner positions. A corner more than a pixel off is a
