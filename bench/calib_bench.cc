@@ -104,6 +104,7 @@ void ToOpenCv(const sim::SimScene& scene, const std::vector<calib::ViewObservati
 
 struct OpenCvResult {
   Camera camera;
+  double rms_px = 0;  // OpenCV's reprojection RMS of its solution
   double seconds = 0;
 };
 
@@ -129,7 +130,7 @@ OpenCvResult OpenCvCalibrate(const sim::SimScene& scene,
     }
     cv::Matx33d k;
     cv::Vec4d d;
-    cv::fisheye::calibrate(
+    result.rms_px = cv::fisheye::calibrate(
         object_d, image_d, size, k, d, rvecs, tvecs,
         cv::fisheye::CALIB_RECOMPUTE_EXTRINSIC | cv::fisheye::CALIB_FIX_SKEW,
         cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-10));
@@ -142,7 +143,7 @@ OpenCvResult OpenCvCalibrate(const sim::SimScene& scene,
     } else if (model == ModelId::kRadTan8) {
       flags = cv::CALIB_RATIONAL_MODEL;
     }
-    cv::calibrateCamera(object, image, size, K, D, rvecs, tvecs, flags);
+    result.rms_px = cv::calibrateCamera(object, image, size, K, D, rvecs, tvecs, flags);
     const int n = geometry::NumParams(model) - 4;
     for (int i = 0; i < n; ++i) distortion.push_back(D.at<double>(i));
   }
@@ -286,13 +287,14 @@ void Accuracy(bool quick) {
       "\n== 2. Accuracy per model, 25 views, truth corners + N(0, 0.3^2) px, mean over trials "
       "==\n");
   const int trials = quick ? 3 : 10;
-  fmt::print("{:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>11} {:>12} {:>12}\n", "model", "solver",
-             "|dfx|", "|dfy|", "|dcx|", "|dcy|", "covered px", "proj rms px", "proj max px");
+  fmt::print("{:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>8} {:>11} {:>12} {:>12}\n", "model", "solver",
+             "|dfx|", "|dfy|", "|dcx|", "|dcy|", "fit rms", "covered px", "proj rms px",
+             "proj max px");
   for (size_t l = 0; l < Lenses().size(); ++l) {
     const Lens& c = Lenses()[l];
     const sim::SimScene scene = Scene(fmt::format("{}&seed={}", c.uri, 21 + l));
     std::mt19937 rng(7);
-    std::array<double, 7> iris{}, opencv{};
+    std::array<double, 8> iris{}, opencv{};
     for (int t = 0; t < trials; ++t) {
       const Views views = MakeViews(scene, 25, 0.3, &rng);
       std::vector<Eigen::Vector2d> corners_seen;
@@ -302,8 +304,13 @@ void Accuracy(bool quick) {
         }
       }
       const calib::SupportedRegion covered = calib::SupportedRegionOf(corners_seen, scene.camera);
-      const Camera ours = IrisCalibrate(scene, views.observed, c.model, false).camera;
-      const Camera theirs = OpenCvCalibrate(scene, views.observed, c.model).camera;
+      const calib::CalibrationResult our_result =
+          IrisCalibrate(scene, views.observed, c.model, false);
+      const OpenCvResult their_result = OpenCvCalibrate(scene, views.observed, c.model);
+      iris[7] += our_result.rms_px;
+      opencv[7] += their_result.rms_px;
+      const Camera& ours = our_result.camera;
+      const Camera& theirs = their_result.camera;
       for (auto [camera, sums] : {std::pair{&ours, &iris}, std::pair{&theirs, &opencv}}) {
         for (int i = 0; i < 4; ++i)
           (*sums)[i] += std::abs(camera->params[i] - scene.camera.params[i]);
@@ -314,17 +321,20 @@ void Accuracy(bool quick) {
       }
     }
     for (auto [name, sums] : {std::pair{"Iris", &iris}, std::pair{"OpenCV", &opencv}}) {
-      fmt::print("{:>8} {:>7} {:>9.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>11.4f} {:>12.4f} {:>12.4f}\n",
-                 geometry::ModelName(c.model), name, (*sums)[0] / trials, (*sums)[1] / trials,
-                 (*sums)[2] / trials, (*sums)[3] / trials, (*sums)[4] / trials, (*sums)[5] / trials,
-                 (*sums)[6] / trials);
+      fmt::print(
+          "{:>8} {:>7} {:>9.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>8.5f} {:>11.4f} {:>12.4f} "
+          "{:>12.4f}\n",
+          geometry::ModelName(c.model), name, (*sums)[0] / trials, (*sums)[1] / trials,
+          (*sums)[2] / trials, (*sums)[3] / trials, (*sums)[7] / trials, (*sums)[4] / trials,
+          (*sums)[5] / trials, (*sums)[6] / trials);
     }
     fmt::print("{:>8} {:>7} ratio Iris/OpenCV: covered {:.3f}, whole image {:.3f}\n", "", "",
                iris[4] / opencv[4], iris[5] / opencv[5]);
   }
   fmt::print(
-      "covered = projection error over the hull of the corners (CompareModels); proj = over a "
-      "21x21 grid of the whole image\n");
+      "fit rms = each solver's reprojection RMS on the corners (lower = nearer the least-squares "
+      "optimum); covered = projection error over the hull of the corners (CompareModels); proj = "
+      "over a 21x21 grid of the whole image\n");
 }
 
 // Jacobian of every corner's pixel with respect to [intrinsics | poses] at
