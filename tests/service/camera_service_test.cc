@@ -106,6 +106,18 @@ std::unique_ptr<grpc::ClientContext> Context(double seconds = 10) {
   return context;
 }
 
+// A client whose receive window stays at 64 KiB (no BDP probing), so that
+// gRPC holds at most a frame or two in flight.
+std::unique_ptr<v1::CameraService::Stub> SmallWindowStub(const TestServer& server) {
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  arguments.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 << 10);
+  arguments.SetMaxReceiveMessageSize(64 << 20);
+  return v1::CameraService::NewStub(
+      grpc::CreateCustomChannel(fmt::format("127.0.0.1:{}", server.server->port()),
+                                grpc::InsecureChannelCredentials(), arguments));
+}
+
 cv::Mat RawImage(const v1::Frame& frame) {
   EXPECT_EQ(frame.encoding(), v1::ENCODING_RAW);
   const int type = frame.pixel_format() == v1::PIXEL_FORMAT_BGR8 ? CV_8UC3 : CV_8UC1;
@@ -408,7 +420,10 @@ TEST_F(CameraServiceTest, ASlowClientDropsFramesWhileAFastOneKeepsTheFullRate) {
     v1::StreamFramesRequest request;
     request.set_camera_id("cam0");
     auto context = Context();
-    auto reader = stub().StreamFrames(context.get(), request);
+    // A small receive window: otherwise gRPC buffers a dozen frames (sent
+    // before irisd had to skip any) ahead of a client this slow.
+    auto slow_stub = SmallWindowStub(*server_);
+    auto reader = slow_stub->StreamFrames(context.get(), request);
     v1::Frame frame;
     while (!stop && reader->Read(&frame)) {
       ++slow_frames;
@@ -676,22 +691,18 @@ TEST(CameraServiceStreams, ShuttingDownEndsOpenStreamsAtOnceAsUnavailable) {
   EXPECT_LT(seconds, kGraceS / 2) << "the stream lasted until the shutdown deadline";
 }
 
-// Frames that arrive at once after the client paused for 1.5 s on a 10 fps
-// camera: those the stream held, plus what gRPC had in flight.
+// Frames a 10 fps camera captured while the client paused for 1.5 s that
+// still reach it afterwards: those the stream held, plus what gRPC had in
+// flight. Counted by capture time, so a slow machine does not blur them with
+// the live frames that follow.
 int FramesHeldThroughAPause(int stream_queue_frames) {
   const std::string uri =
       fmt::format("sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=10&{}", kStill);
   auto server = TestServer::Start({uri}, {.stream_queue_frames = stream_queue_frames});
   if (server == nullptr) return -1;
   // A small receive window, so that gRPC itself holds little: what arrives
-  // at once is then the stream's queue.
-  grpc::ChannelArguments arguments;
-  arguments.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
-  arguments.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 << 10);
-  arguments.SetMaxReceiveMessageSize(64 << 20);
-  auto stub = v1::CameraService::NewStub(
-      grpc::CreateCustomChannel(fmt::format("127.0.0.1:{}", server->server->port()),
-                                grpc::InsecureChannelCredentials(), arguments));
+  // is then the stream's queue.
+  auto stub = SmallWindowStub(*server);
   v1::StreamFramesRequest request;
   request.set_camera_id("cam0");
   auto context = Context();
@@ -699,21 +710,19 @@ int FramesHeldThroughAPause(int stream_queue_frames) {
   v1::Frame frame;
   EXPECT_TRUE(reader->Read(&frame));
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-  EXPECT_TRUE(reader->Read(&frame));
-  const auto first = Clock::now();
-  int at_once = 1;
-  // Live frames come 100 ms apart; held ones back to back.
-  while (reader->Read(&frame) && Clock::now() - first < std::chrono::milliseconds(60)) ++at_once;
+  const int64_t resumed_ns = drivers::MonotonicNowNs();
+  int held = 0;
+  while (reader->Read(&frame) && frame.host_timestamp_ns() < resumed_ns) ++held;
   context->TryCancel();
   reader->Finish();
-  return at_once;
+  return held;
 }
 
 TEST(CameraServiceStreams, AStreamHoldsAsManyFramesAsItsQueueAllows) {
   const int newest_only = FramesHeldThroughAPause(1);
   const int eight = FramesHeldThroughAPause(8);
   std::cout << fmt::format(
-      "after a 1.5 s pause: {} frame(s) at once with a 1-frame queue, {} "
+      "after a 1.5 s pause: {} frame(s) held with a 1-frame queue, {} "
       "with an 8-frame queue\n",
       newest_only, eight);
   EXPECT_LE(newest_only, 3);
