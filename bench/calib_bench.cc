@@ -11,7 +11,8 @@
 //      fisheye::calibrate) and the noise floor (Iris's solver on the true
 //      corners plus noise at Iris's measured detector accuracy), compared
 //      with the true lens over the whole image and over the part the views
-//      cover.
+//      cover; and, from the same draws at OpenCV's corner accuracy, the
+//      chance per set that Iris comes out worse than OpenCV.
 //
 //   iris_calib_bench [--quick] [--section N]   (N = 1..4; default all)
 #include <fmt/format.h>
@@ -504,8 +505,8 @@ struct NoiseFloor {
 NoiseFloor CalibrateAtTheNoiseFloor(const sim::SimScene& scene, ModelId model,
                                     const std::vector<calib::ViewObservations>& views,
                                     const std::vector<TruthById>& truth, double sigma, int draws,
-                                    const calib::SupportedRegion& covered) {
-  std::mt19937 rng(17);
+                                    const calib::SupportedRegion& covered, uint32_t seed) {
+  std::mt19937 rng(seed);
   std::normal_distribution<double> noise(0.0, sigma);
   NoiseFloor floor;
   for (int d = 0; d < draws; ++d) {
@@ -526,7 +527,9 @@ NoiseFloor CalibrateAtTheNoiseFloor(const sim::SimScene& scene, ModelId model,
 }
 
 // One rendered image set: every view detected by Iris and by OpenCV, each
-// calibrated, and the noise floor of the views Iris used.
+// calibrated, and the noise floor of the views Iris used; also the same at
+// OpenCV's corner accuracy (on OpenCV's views), which shows how widely a
+// calibration from corners that noisy scatters.
 struct ImageSet {
   int iris_views = 0;
   int opencv_views = 0;
@@ -534,6 +537,7 @@ struct ImageSet {
   double covered_fraction = 0;
   LensError iris, opencv;
   NoiseFloor floor;
+  NoiseFloor opencv_noise;
 };
 
 ImageSet CalibrateImageSet(const Lens& lens, uint64_t seed, int num_views, int draws) {
@@ -546,7 +550,7 @@ ImageSet CalibrateImageSet(const Lens& lens, uint64_t seed, int num_views, int d
   const auto& board = std::get<geometry::CheckerboardSpec>(scene.target.board);
   ImageSet set;
   std::vector<calib::ViewObservations> iris_views, opencv_views;
-  std::vector<TruthById> iris_truth;  // per Iris view
+  std::vector<TruthById> iris_truth, opencv_truth;  // per view of each
   for (int v = 0; v < num_views; ++v) {
     const TruthById truth = ById(sim::TruthForFrame(scene, uint64_t(v)));
     const drivers::Frame frame =
@@ -565,6 +569,7 @@ ImageSet CalibrateImageSet(const Lens& lens, uint64_t seed, int num_views, int d
       }
       found->name = fmt::format("view_{}", v);
       opencv_views.push_back(*std::move(found));
+      opencv_truth.push_back(truth);
     }
   }
   set.iris_views = int(iris_views.size());
@@ -585,7 +590,10 @@ ImageSet CalibrateImageSet(const Lens& lens, uint64_t seed, int num_views, int d
   set.opencv = CompareWithTruth(scene.camera,
                                 OpenCvCalibrate(scene, opencv_views, lens.model).camera, covered);
   set.floor = CalibrateAtTheNoiseFloor(scene, lens.model, iris_views, iris_truth,
-                                       set.iris_corners.Rms() / std::sqrt(2.0), draws, covered);
+                                       set.iris_corners.Rms() / std::sqrt(2.0), draws, covered, 17);
+  set.opencv_noise =
+      CalibrateAtTheNoiseFloor(scene, lens.model, opencv_views, opencv_truth,
+                               set.opencv_corners.Rms() / std::sqrt(2.0), draws, covered, 23);
   return set;
 }
 
@@ -625,6 +633,10 @@ void FromImages(bool quick) {
     std::vector<double> to_floor, to_opencv, whole_to_opencv;
     int floor_draws_above = 0;
     double floor_cv = 0;
+    // Per set: the chance that a calibration at Iris's corner noise comes out
+    // worse than one at OpenCV's (over pairs of floor draws), and the share
+    // of draws at OpenCV's noise that do as well as OpenCV did.
+    std::vector<double> chance_iris_worse, opencv_luck;
     for (int s = 0; s < num_sets; ++s) {
       const ImageSet set = CalibrateImageSet(lens, 41 + l + 10 * s, num_views, draws);
       AddTo(set.iris, 1.0 / num_sets, &iris);
@@ -645,6 +657,13 @@ void FromImages(bool quick) {
         sum_squared += (e - mean) * (e - mean);
       }
       floor_cv += std::sqrt(sum_squared / std::max(draws - 1, 1)) / mean / num_sets;
+      int worse_pairs = 0, as_good = 0;
+      for (double theirs : set.opencv_noise.covered_rms_px) {
+        for (double ours : set.floor.covered_rms_px) worse_pairs += ours > theirs;
+        as_good += theirs <= set.opencv.covered_rms_px;
+      }
+      chance_iris_worse.push_back(double(worse_pairs) / (draws * draws));
+      opencv_luck.push_back(double(as_good) / draws);
     }
     const std::string model(geometry::ModelName(lens.model));
     for (const auto& [name, views, corners, e] :
@@ -672,6 +691,13 @@ void FromImages(bool quick) {
                Ratios(to_opencv), worse(to_opencv), num_sets);
     fmt::print("{:>8} per set, whole Iris/OpenCV:  {}  (Iris worse in {} of {})\n", "",
                Ratios(whole_to_opencv), worse(whole_to_opencv), num_sets);
+    fmt::print(
+        "{:>8} per set, chance Iris worse (floor draws at each one's corner noise):{}  "
+        "(expected sets Iris worse: {:.1f} of {})\n",
+        "", Ratios(chance_iris_worse),
+        std::accumulate(chance_iris_worse.begin(), chance_iris_worse.end(), 0.0), num_sets);
+    fmt::print("{:>8} per set, share of draws at OpenCV's corner noise as good as OpenCV:{}\n", "",
+               Ratios(opencv_luck));
     fmt::print("{:>8} floor draws: covered error CV {:.2f}, {} of {} above 1.2x their set's mean\n",
                "", floor_cv, floor_draws_above, num_sets * draws);
     fmt::print(
