@@ -133,6 +133,40 @@ void SmoothPatch(const cv::Mat& grey, const cv::Rect& rect, Workspace* work) {
   }
 }
 
+// The rows that the samples c + (u, v) and c - (u, v) of one disc row read,
+// for c in pixel (x0, y0): y0 + v and y0 + v + 1 on the plus side, y0 - v
+// and y0 - v + 1 on the minus side, each from column x0.
+struct MirroredRows {
+  MirroredRows(const cv::Mat& patch, int x0, int y0, int v)
+      : plus0(patch.ptr<float>(y0 + v) + x0),
+        plus1(patch.ptr<float>(y0 + v + 1) + x0),
+        minus0(patch.ptr<float>(y0 - v) + x0),
+        minus1(patch.ptr<float>(y0 - v + 1) + x0) {}
+  const float *plus0, *plus1, *minus0, *minus1;
+};
+
+// I(c + v) - I(c - v) at each of the four bilinear neighbours, and the
+// gradient dr/dc of the interpolated difference r they give.
+template <typename T>
+struct PairDifferences {
+  T d00, d01, d10, d11;
+  T Jx(T fy, T one_fy) const { return one_fy * (d01 - d00) + fy * (d11 - d10); }
+  T Jy(T fx, T one_fx) const { return one_fx * (d10 - d00) + fx * (d11 - d01); }
+};
+
+// Offsets u .. u + 3 of the row: the minus side runs backwards.
+PairDifferences<cv::v_float32x4> DifferencesAt4(const MirroredRows& rows, int u) {
+  return {cv::v_load(rows.plus0 + u) - cv::v_reverse(cv::v_load(rows.minus0 - u - 3)),
+          cv::v_load(rows.plus0 + u + 1) - cv::v_reverse(cv::v_load(rows.minus0 - u - 2)),
+          cv::v_load(rows.plus1 + u) - cv::v_reverse(cv::v_load(rows.minus1 - u - 3)),
+          cv::v_load(rows.plus1 + u + 1) - cv::v_reverse(cv::v_load(rows.minus1 - u - 2))};
+}
+
+PairDifferences<float> DifferencesAt(const MirroredRows& rows, int u) {
+  return {rows.plus0[u] - rows.minus0[-u], rows.plus0[u + 1] - rows.minus0[1 - u],
+          rows.plus1[u] - rows.minus1[-u], rows.plus1[u + 1] - rows.minus1[1 - u]};
+}
+
 // The bilinear interpolant's weights at a fractional position (fx, fy): every
 // sample c + v and c - v of one estimate c shares them.
 struct BilinearWeights {
@@ -159,22 +193,15 @@ void NormalEquations(const cv::Mat& patch, const HalfDisc& disc, const cv::Point
   const v_float32x4 one_fx = cv::v_setall_f32(1 - w.fx), one_fy = cv::v_setall_f32(1 - w.fy);
   const float* weight = disc.weights.data();
   for (const DiscRow& row : disc.rows) {
-    const float* plus0 = patch.ptr<float>(y0 + row.v) + x0;
-    const float* plus1 = patch.ptr<float>(y0 + row.v + 1) + x0;
-    const float* minus0 = patch.ptr<float>(y0 - row.v) + x0;
-    const float* minus1 = patch.ptr<float>(y0 - row.v + 1) + x0;
+    const MirroredRows rows(patch, x0, y0, row.v);
     // This row's share of h00 .. g1.
     v_float32x4 s00 = cv::v_setzero_f32(), s01 = s00, s11 = s00, t0 = s00, t1 = s00;
     int u = row.u_begin;
     for (; u + kLanes - 1 <= row.u_end; u += kLanes, weight += kLanes) {
-      // Offsets u .. u + 3: the minus side runs backwards.
-      const v_float32x4 d00 = cv::v_load(plus0 + u) - cv::v_reverse(cv::v_load(minus0 - u - 3));
-      const v_float32x4 d01 = cv::v_load(plus0 + u + 1) - cv::v_reverse(cv::v_load(minus0 - u - 2));
-      const v_float32x4 d10 = cv::v_load(plus1 + u) - cv::v_reverse(cv::v_load(minus1 - u - 3));
-      const v_float32x4 d11 = cv::v_load(plus1 + u + 1) - cv::v_reverse(cv::v_load(minus1 - u - 2));
-      const v_float32x4 r = w00 * d00 + w01 * d01 + w10 * d10 + w11 * d11;
-      const v_float32x4 jx = one_fy * (d01 - d00) + fy * (d11 - d10);
-      const v_float32x4 jy = one_fx * (d10 - d00) + fx * (d11 - d01);
+      const PairDifferences<v_float32x4> d = DifferencesAt4(rows, u);
+      const v_float32x4 r = w00 * d.d00 + w01 * d.d01 + w10 * d.d10 + w11 * d.d11;
+      const v_float32x4 jx = d.Jx(fy, one_fy);
+      const v_float32x4 jy = d.Jy(fx, one_fx);
       const v_float32x4 wt = cv::v_load(weight);
       const v_float32x4 wjx = wt * jx, wjy = wt * jy;
       s00 = cv::v_muladd(wjx, jx, s00);
@@ -185,11 +212,10 @@ void NormalEquations(const cv::Mat& patch, const HalfDisc& disc, const cv::Point
     }
     float e00 = 0, e01 = 0, e11 = 0, f0 = 0, f1 = 0;  // the offsets left over
     for (; u <= row.u_end; ++u, ++weight) {
-      const float d00 = plus0[u] - minus0[-u], d01 = plus0[u + 1] - minus0[1 - u];
-      const float d10 = plus1[u] - minus1[-u], d11 = plus1[u + 1] - minus1[1 - u];
-      const float r = w.w00 * d00 + w.w01 * d01 + w.w10 * d10 + w.w11 * d11;
-      const float jx = (1 - w.fy) * (d01 - d00) + w.fy * (d11 - d10);
-      const float jy = (1 - w.fx) * (d10 - d00) + w.fx * (d11 - d01);
+      const PairDifferences<float> d = DifferencesAt(rows, u);
+      const float r = w.w00 * d.d00 + w.w01 * d.d01 + w.w10 * d.d10 + w.w11 * d.d11;
+      const float jx = d.Jx(w.fy, 1 - w.fy);
+      const float jy = d.Jy(w.fx, 1 - w.fx);
       const float wjx = *weight * jx, wjy = *weight * jy;
       e00 += wjx * jx;
       e01 += wjx * jy;
@@ -229,22 +255,16 @@ void BendMoments(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2d& 
       weight += row.u_end - row.u_begin + 1;
       continue;
     }
-    const float* plus0 = patch.ptr<float>(y0 + row.v) + x0;
-    const float* plus1 = patch.ptr<float>(y0 + row.v + 1) + x0;
-    const float* minus0 = patch.ptr<float>(y0 - row.v) + x0;
-    const float* minus1 = patch.ptr<float>(y0 - row.v + 1) + x0;
+    const MirroredRows rows(patch, x0, y0, row.v);
     // This row's sum w J J^T times 1, x and x^2 (y is the row's).
     std::array<v_float32x4, 3> s0, s1, s2;
     for (size_t i = 0; i < 3; ++i) s0[i] = s1[i] = s2[i] = cv::v_setzero_f32();
     std::array<double, 3> e0{}, e1{}, e2{};  // the offsets left over
     int u = row.u_begin;
     for (; u + kLanes - 1 <= row.u_end; u += kLanes, weight += kLanes) {
-      const v_float32x4 d00 = cv::v_load(plus0 + u) - cv::v_reverse(cv::v_load(minus0 - u - 3));
-      const v_float32x4 d01 = cv::v_load(plus0 + u + 1) - cv::v_reverse(cv::v_load(minus0 - u - 2));
-      const v_float32x4 d10 = cv::v_load(plus1 + u) - cv::v_reverse(cv::v_load(minus1 - u - 3));
-      const v_float32x4 d11 = cv::v_load(plus1 + u + 1) - cv::v_reverse(cv::v_load(minus1 - u - 2));
-      const v_float32x4 jx = one_fy * (d01 - d00) + fy * (d11 - d10);
-      const v_float32x4 jy = one_fx * (d10 - d00) + fx * (d11 - d01);
+      const PairDifferences<v_float32x4> d = DifferencesAt4(rows, u);
+      const v_float32x4 jx = d.Jx(fy, one_fy);
+      const v_float32x4 jy = d.Jy(fx, one_fx);
       const v_float32x4 x = cv::v_setall_f32(float(u)) + lane_offsets;
       const v_float32x4 wt = cv::v_load(weight);
       const std::array<v_float32x4, 3> jj = {wt * jx * jx, wt * jx * jy, wt * jy * jy};
@@ -256,10 +276,9 @@ void BendMoments(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2d& 
       }
     }
     for (; u <= row.u_end; ++u, ++weight) {
-      const float d00 = plus0[u] - minus0[-u], d01 = plus0[u + 1] - minus0[1 - u];
-      const float d10 = plus1[u] - minus1[-u], d11 = plus1[u + 1] - minus1[1 - u];
-      const double jx = (1 - w.fy) * (d01 - d00) + w.fy * (d11 - d10);
-      const double jy = (1 - w.fx) * (d10 - d00) + w.fx * (d11 - d01);
+      const PairDifferences<float> d = DifferencesAt(rows, u);
+      const double jx = d.Jx(w.fy, 1 - w.fy);
+      const double jy = d.Jy(w.fx, 1 - w.fx);
       const std::array<double, 3> jj = {*weight * jx * jx, *weight * jx * jy, *weight * jy * jy};
       for (size_t i = 0; i < 3; ++i) {
         e0[i] += jj[i];
@@ -298,19 +317,18 @@ Moments PairMoments(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2
   double sum_w = 0, sum_a = 0, sum_b = 0, sum_aa = 0, sum_bb = 0, sum_ab = 0;
   const float* weight = disc.weights.data();
   for (const DiscRow& row : disc.rows) {
-    const float* plus0 = patch.ptr<float>(y0 + row.v) + x0;
-    const float* plus1 = patch.ptr<float>(y0 + row.v + 1) + x0;
-    const float* minus0 = patch.ptr<float>(y0 - row.v) + x0;
-    const float* minus1 = patch.ptr<float>(y0 - row.v + 1) + x0;
+    const MirroredRows rows(patch, x0, y0, row.v);
     v_float32x4 sw = cv::v_setzero_f32(), sa = sw, sb = sw, saa = sw, sbb = sw, sab = sw;
     int u = row.u_begin;
     for (; u + kLanes - 1 <= row.u_end; u += kLanes, weight += kLanes) {
-      const v_float32x4 a = w00 * cv::v_load(plus0 + u) + w01 * cv::v_load(plus0 + u + 1) +
-                            w10 * cv::v_load(plus1 + u) + w11 * cv::v_load(plus1 + u + 1) - ref;
-      const v_float32x4 b =
-          cv::v_reverse(w00 * cv::v_load(minus0 - u - 3) + w01 * cv::v_load(minus0 - u - 2) +
-                        w10 * cv::v_load(minus1 - u - 3) + w11 * cv::v_load(minus1 - u - 2)) -
-          ref;
+      const v_float32x4 a =
+          w00 * cv::v_load(rows.plus0 + u) + w01 * cv::v_load(rows.plus0 + u + 1) +
+          w10 * cv::v_load(rows.plus1 + u) + w11 * cv::v_load(rows.plus1 + u + 1) - ref;
+      const v_float32x4 b = cv::v_reverse(w00 * cv::v_load(rows.minus0 - u - 3) +
+                                          w01 * cv::v_load(rows.minus0 - u - 2) +
+                                          w10 * cv::v_load(rows.minus1 - u - 3) +
+                                          w11 * cv::v_load(rows.minus1 - u - 2)) -
+                            ref;
       const v_float32x4 wt = cv::v_load(weight);
       const v_float32x4 wa = wt * a, wb = wt * b;
       sw += wt;
@@ -321,10 +339,10 @@ Moments PairMoments(const cv::Mat& patch, const HalfDisc& disc, const cv::Point2
       sab = cv::v_muladd(wa, b, sab);
     }
     for (; u <= row.u_end; ++u, ++weight) {
-      const double a = w.w00 * plus0[u] + w.w01 * plus0[u + 1] + w.w10 * plus1[u] +
-                       w.w11 * plus1[u + 1] - reference;
-      const double b = w.w00 * minus0[-u] + w.w01 * minus0[1 - u] + w.w10 * minus1[-u] +
-                       w.w11 * minus1[1 - u] - reference;
+      const double a = w.w00 * rows.plus0[u] + w.w01 * rows.plus0[u + 1] + w.w10 * rows.plus1[u] +
+                       w.w11 * rows.plus1[u + 1] - reference;
+      const double b = w.w00 * rows.minus0[-u] + w.w01 * rows.minus0[1 - u] +
+                       w.w10 * rows.minus1[-u] + w.w11 * rows.minus1[1 - u] - reference;
       sum_w += *weight;
       sum_a += *weight * a;
       sum_b += *weight * b;
