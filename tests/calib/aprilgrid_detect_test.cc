@@ -187,6 +187,24 @@ std::optional<double> FirstPassWorstCornerPx(const sim::SimScene& scene, const c
   return worst;
 }
 
+// Frame `sequence` of the bench's Kalibr board, rendered, with its truth;
+// an empty image when the scene cannot be rendered (a test failure is
+// recorded).
+struct BenchView {
+  sim::SimScene scene;
+  cv::Mat image;
+  sim::FrameTruth truth;
+};
+
+BenchView RenderBenchView(uint64_t sequence) {
+  BenchView view{SceneOrDie(kBenchKalibrScene), {}, {}};
+  if (auto renderer = RendererOrDie(view.scene)) {
+    view.image = ToMat(renderer->Render(sequence, {}));
+    view.truth = sim::TruthForFrame(view.scene, sequence);
+  }
+  return view;
+}
+
 // Every tag of the view found, tag `id` with all four corners, each corner
 // at its truth, and nothing to note.
 void ExpectWholeViewFound(const sim::SimScene& scene, const cv::Mat& image,
@@ -207,33 +225,26 @@ void ExpectWholeViewFound(const sim::SimScene& scene, const cv::Mat& image,
 // junction refinement's reach. Dropping the tag lost it; a recovery pass
 // that parts the squares differently finds it right.
 TEST(AprilGridDetect, FindsATagWhoseFirstQuadSwallowedACrossingSquare) {
-  const sim::SimScene scene = SceneOrDie(kBenchKalibrScene);
-  constexpr uint64_t kSequence = 6;
   constexpr int kTag = 30;
-  auto renderer = RendererOrDie(scene);
-  ASSERT_NE(renderer, nullptr);
-  const cv::Mat image = ToMat(renderer->Render(kSequence, {}));
-  const sim::FrameTruth truth = sim::TruthForFrame(scene, kSequence);
-  const std::optional<double> first_pass_px = FirstPassWorstCornerPx(scene, image, truth, kTag);
+  const BenchView view = RenderBenchView(6);
+  ASSERT_FALSE(view.image.empty());
+  const std::optional<double> first_pass_px =
+      FirstPassWorstCornerPx(view.scene, view.image, view.truth, kTag);
   ASSERT_TRUE(first_pass_px.has_value() && *first_pass_px > 2)
       << "the first pass no longer misreads tag " << kTag;
-  ExpectWholeViewFound(scene, image, truth, kTag);
+  ExpectWholeViewFound(view.scene, view.image, view.truth, kTag);
 }
 
 // Frame 82 of the bench's scene: tag 30, at the board's corner, stays joined
 // to the crossing square outside it, which touches no other tag, so no
 // pass finds it unless that square is painted out from its neighbours.
 TEST(AprilGridDetect, FindsABoardCornerTagJoinedToItsOuterCrossingSquare) {
-  const sim::SimScene scene = SceneOrDie(kBenchKalibrScene);
-  constexpr uint64_t kSequence = 82;
   constexpr int kTag = 30;
-  auto renderer = RendererOrDie(scene);
-  ASSERT_NE(renderer, nullptr);
-  const cv::Mat image = ToMat(renderer->Render(kSequence, {}));
-  const sim::FrameTruth truth = sim::TruthForFrame(scene, kSequence);
-  ASSERT_FALSE(FirstPassWorstCornerPx(scene, image, truth, kTag).has_value())
+  const BenchView view = RenderBenchView(82);
+  ASSERT_FALSE(view.image.empty());
+  ASSERT_FALSE(FirstPassWorstCornerPx(view.scene, view.image, view.truth, kTag).has_value())
       << "the first pass now finds tag " << kTag;
-  ExpectWholeViewFound(scene, image, truth, kTag);
+  ExpectWholeViewFound(view.scene, view.image, view.truth, kTag);
 }
 
 TEST(AprilGridDetect, FindsEveryTagOfOneBitBorderBoards) {
