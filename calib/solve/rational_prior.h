@@ -20,7 +20,7 @@
 // what the corners say about any term they do determine.
 #pragma once
 
-#include <ceres/ceres.h>
+#include <ceres/sized_cost_function.h>
 
 #include <algorithm>
 #include <array>
