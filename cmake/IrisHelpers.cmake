@@ -38,7 +38,7 @@ function(iris_add_executable)
 endfunction()
 
 # iris_add_test(NAME foo_test SRCS foo_test.cc DEPS ... [LABELS ...])
-# Tests run from the project root so that ../shared/data resolves as in CI.
+# Tests run from the project root; they find their data through IRIS_SOURCE_DIR.
 function(iris_add_test)
   cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
   add_executable(${ARG_NAME} ${ARG_SRCS})

@@ -557,7 +557,7 @@ TEST(AprilTags, LibraryTestPhotosGiveUpstreamsIdsAndCorners) {
   for (const char* name :
        {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
     SCOPED_TRACE(name);
-    const std::string base = fmt::format("../shared/data/apriltag-test/{}", name);
+    const std::string base = fmt::format("{}/tests/data/apriltag-test/{}", IRIS_SOURCE_DIR, name);
     int error = 0;
     const auto decoded = DecodeAsUpstream(base + ".jpg", &error);
     ASSERT_NE(decoded, nullptr) << "pjpeg cannot decode " << base << ".jpg: error " << error;

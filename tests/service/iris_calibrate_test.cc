@@ -41,7 +41,7 @@ namespace sim = iris::sim;
 using iris::test_support::CommandResult;
 using iris::test_support::TempDir;
 
-constexpr char kRealImages[] = "../shared/data/opencv-chessboard-left";
+constexpr char kRealImages[] = IRIS_SOURCE_DIR "/tests/data/opencv-chessboard-left";
 
 CommandResult RunIris(const std::string& args) {
   return iris::test_support::RunCommand(std::string(IRIS_CLI_PATH) + " " + args);
@@ -83,7 +83,7 @@ TEST(IrisCalibrate, CalibratesOpenCvsSampleImagesLikeOpenCv) {
     EXPECT_FALSE(view["rejected"].get<bool>()) << view.dump();
     EXPECT_EQ(view["corners"].get<int>() + view["outliers"].get<int>(), 54) << view.dump();
   }
-  // OpenCV 4.6 on the same images (../shared/data/README.md): fx 536.07,
+  // OpenCV 4.6 on the same images (tests/data/README.md): fx 536.07,
   // fy 536.02, RMS 0.4087 with its classic detector and cornerSubPix. The
   // saddle-point refinement of our corners fits better (0.16 px measured):
   // no worse than OpenCV, and not implausibly small.
