@@ -171,6 +171,7 @@ absl::Status CheckGridConsistent(const Grid& grid, int cols, int rows) {
 // mirror images and the square colours the half turn, unless the board looks
 // the same turned (cols + rows even): then the reading with the board's x axis
 // nearest the image's +x wins, and a board rolled near the tie is rejected.
+// Either colouring is accepted (a white or a black first square).
 absl::StatusOr<std::vector<cv::Point2f>> OrderAsTarget(const cv::Mat& grey,
                                                        const std::vector<cv::Point2f>& found,
                                                        int cols, int rows) {
@@ -193,8 +194,20 @@ absl::StatusOr<std::vector<cv::Point2f>> OrderAsTarget(const cv::Mat& grey,
         "checkerboard corners came out mirrored in every reading (a mis-ordered detection, or "
         "the board seen from its back); view rejected");
   }
-  double best_colour = 0;
-  for (const Reading& r : readings) best_colour = std::max(best_colour, r.colour);
+  // Boards are printed both ways round. When cols + rows is odd, the other
+  // colouring is the half-turned board and some reading scores positive;
+  // when it is even, every reading of the other colouring scores negative,
+  // and the colours say nothing of the orientation: the roll decides, as it
+  // does for such a board printed the usual way.
+  double best_colour = 0, best_inverted = 0;
+  for (const Reading& r : readings) {
+    best_colour = std::max(best_colour, r.colour);
+    best_inverted = std::max(best_inverted, -r.colour);
+  }
+  if (best_inverted > best_colour) {
+    for (Reading& r : readings) r.colour = -r.colour;
+    best_colour = best_inverted;
+  }
   constexpr double kMinColourContrast = 10;  // grey levels between white and black squares
   if (best_colour < kMinColourContrast) {
     return absl::NotFoundError(fmt::format(

@@ -163,13 +163,75 @@ TEST(CheckerboardDetect, BoardThatLooksTheSameTurnedIsRejectedNearAQuarterTurn) 
   }
 }
 
+// Boards are printed with either colouring. A 7x5 board (8x6 squares, cols +
+// rows even) printed with white corner squares, at low contrast (35% and 65%
+// grey, as a cheap print under dim light): the colours cannot say which way
+// up it is, so its ids follow the roll, exactly as for the usual colouring.
+TEST(CheckerboardDetect, FindsABoardPrintedWithEitherColouringAtLowContrast) {
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  scene.target = geometry::TargetSpec{geometry::CheckerboardSpec{7, 5, 0.03, 0.03}};
+  const std::vector<std::pair<double, double>> roll_tilt = {{15, 10}, {-30, 25}, {170, -15}};
+  for (const auto& [roll, tilt] : roll_tilt) {
+    scene.scripted_cam_from_board.push_back(RolledPose(scene.target, roll, tilt));
+  }
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const int n = scene.target.NumCorners();
+  for (uint64_t sequence = 0; sequence < roll_tilt.size(); ++sequence) {
+    SCOPED_TRACE(fmt::format("roll {} deg", roll_tilt[sequence].first));
+    const cv::Mat image = ToMat(renderer->Render(sequence, {}));
+    cv::Mat inverted, faint, faint_inverted;
+    cv::subtract(cv::Scalar(255), image, inverted);
+    image.convertTo(faint, CV_8U, 0.3, 0.35 * 255);  // black 35% grey, white 65%
+    inverted.convertTo(faint_inverted, CV_8U, 0.3, 0.35 * 255);
+    // The half-turned board reads upright: ids then count from the other end.
+    const bool turned = std::abs(roll_tilt[sequence].first) > 90;
+    const auto truth = TruthById(sim::TruthForFrame(scene, sequence));
+    for (const auto& [name, print] : {std::pair{"black corners", image},
+                                      {"white corners", inverted},
+                                      {"black corners, low contrast", faint},
+                                      {"white corners, low contrast", faint_inverted}}) {
+      const auto found = DetectTarget(scene.target, Grey(print));
+      ASSERT_TRUE(found.ok()) << name << ": " << found.status();
+      ASSERT_EQ(int(found->corners.size()), n) << name;
+      for (const CornerObservation& corner : found->corners) {
+        const auto& pixel = truth.at(turned ? n - 1 - corner.corner_id : corner.corner_id);
+        EXPECT_LT(std::hypot(corner.pixel.x() - pixel[0], corner.pixel.y() - pixel[1]),
+                  kSameCornerPx)
+            << name << ", corner " << corner.corner_id;
+      }
+    }
+  }
+}
+
+// A 9x6 board (cols + rows odd) printed the other way round is the usual
+// board turned by half: found, with the corner of the black square as id 0.
+TEST(CheckerboardDetect, BoardWithOddCornerSumPrintedInvertedIsFoundHalfTurned) {
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  scene.scripted_cam_from_board = {RolledPose(scene.target, 10, 10)};
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  cv::Mat inverted;
+  cv::subtract(cv::Scalar(255), ToMat(renderer->Render(0, {})), inverted);
+  const auto found = DetectTarget(scene.target, Grey(inverted));
+  ASSERT_TRUE(found.ok()) << found.status();
+  const int n = scene.target.NumCorners();
+  ASSERT_EQ(int(found->corners.size()), n);
+  const auto truth = TruthById(sim::TruthForFrame(scene, 0));
+  for (const CornerObservation& corner : found->corners) {
+    const auto& pixel = truth.at(n - 1 - corner.corner_id);
+    EXPECT_LT(std::hypot(corner.pixel.x() - pixel[0], corner.pixel.y() - pixel[1]), kSameCornerPx)
+        << "corner " << corner.corner_id;
+  }
+}
+
 TEST(CheckerboardDetect, FindsAllThirteenOpenCvSampleViews) {
   // OpenCV's left01..left14 (no left10): 640x480, 9x6 inner corners.
   const geometry::TargetSpec target{geometry::CheckerboardSpec{9, 6, 0.025, 0.025}};
   int found = 0;
   for (const int index : {1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14}) {
     const std::string path =
-        fmt::format("../shared/data/opencv-chessboard-left/left{:02d}.jpg", index);
+        fmt::format("{}/tests/data/opencv-chessboard-left/left{:02d}.jpg", IRIS_SOURCE_DIR, index);
     const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
     ASSERT_FALSE(image.empty()) << "cannot read " << path;
     const auto detection = DetectTarget(target, Grey(image));
@@ -228,7 +290,8 @@ double RmsOffSmoothLines(const std::vector<Eigen::Vector2d>& grid, int cols, int
 // least as well as OpenCV's classic detector + cornerSubPix (11x11) puts
 // them on the same image.
 TEST(CheckerboardDetect, FindsKalibrsTestBoardInOrderAndOnSmootherLinesThanCornerSubPix) {
-  const std::string path = "../shared/data/kalibr-test-images/testImageCheckerboard.jpg";
+  const std::string path =
+      std::string(IRIS_SOURCE_DIR) + "/tests/data/kalibr-test-images/testImageCheckerboard.jpg";
   const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
   ASSERT_FALSE(image.empty()) << "cannot read " << path;
   constexpr int kCols = 8, kRows = 9;
