@@ -8,6 +8,7 @@
 
 #include <CLI/CLI.hpp>
 #include <cctype>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -61,12 +62,43 @@ bool ReadFile(const std::string& path, std::string* text) {
 }  // namespace
 
 void AddClientOptions(CLI::App* command, ClientOptions* options) {
-  command->add_option("--server", options->server, "irisd address, host:port")
-      ->capture_default_str();
-  command->add_option("--token-file", options->token_file,
-                      "File holding the bearer token irisd requires");
-  command->add_option("--tls-ca", options->tls_ca_file,
-                      "PEM CA certificate of irisd's TLS certificate (enables TLS)");
+  if (const char* server = std::getenv(kServerEnvironmentVariable);
+      server != nullptr && *server != '\0') {
+    options->server = server;
+  }
+  const std::string server_help =
+      fmt::format("irisd address, host:port (default: ${}, else {})", kServerEnvironmentVariable,
+                  options->server);
+  struct Flag {
+    const char* name;
+    std::string help;
+    std::string* value;
+  };
+  const std::vector<Flag> flags = {
+      {"--server", server_help, &options->server},
+      {"--token-file", "File holding the bearer token irisd requires", &options->token_file},
+      {"--tls-ca", "PEM CA certificate of irisd's TLS certificate (enables TLS)",
+       &options->tls_ca_file},
+  };
+  // The same flags before the subcommand (`iris --server H:P cameras`, as
+  // git and kubectl take them): registered once on the parent, they count
+  // where the subcommand's own are not given.
+  CLI::App* parent = command->get_parent();
+  for (const Flag& flag : flags) {
+    command->add_option(flag.name, *flag.value, flag.help);
+    if (parent != nullptr && parent->get_option_no_throw(flag.name) == nullptr) {
+      parent->add_option(flag.name, flag.help + " (also accepted after the subcommand)");
+    }
+  }
+  command->parse_complete_callback([command, parent, flags] {
+    for (const Flag& flag : flags) {
+      if (command->get_option(flag.name)->count() > 0) {
+        *flag.value = command->get_option(flag.name)->as<std::string>();
+      } else if (parent != nullptr && parent->get_option(flag.name)->count() > 0) {
+        *flag.value = parent->get_option(flag.name)->as<std::string>();
+      }
+    }
+  });
 }
 
 std::shared_ptr<grpc::Channel> MakeChannel(const ClientOptions& options, std::string* error) {

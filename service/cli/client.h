@@ -36,7 +36,13 @@ struct ClientOptions {
 // whole frames up to 64 MiB (a 4K BGR frame is 25 MB) get through.
 inline constexpr int kMaxMessageBytes = 64 << 20;
 
-// Adds --server, --token-file and --tls-ca to `command`, filling `*options`.
+// The environment variable that names the default irisd address.
+inline constexpr char kServerEnvironmentVariable[] = "IRIS_SERVER";
+
+// Adds --server, --token-file and --tls-ca to the subcommand `command`,
+// filling `*options` once it is parsed. The same flags are accepted before
+// the subcommand (`iris --server H:P cameras`); given in both places, the
+// subcommand's win. $IRIS_SERVER, when set, replaces the default server.
 void AddClientOptions(CLI::App* command, ClientOptions* options);
 
 // A channel to `options.server`; connecting is lazy (the first call fails

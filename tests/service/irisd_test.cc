@@ -201,5 +201,41 @@ TEST(IrisCli, CamerasAndStreamTalkToIrisd) {
   EXPECT_THAT(result.output, HasSubstr("UNAUTHENTICATED"));
 }
 
+// As git and kubectl take them: connection flags before the subcommand, or
+// the server from $IRIS_SERVER; flags after the subcommand win.
+TEST(IrisCli, ConnectionFlagsWorkBeforeTheSubcommandAndFromTheEnvironment) {
+  TempDir dir;
+  const std::string token = dir.File("token", "cli-token\n");
+  auto irisd = StartIrisd({"--token-file", token});
+  ASSERT_NE(irisd, nullptr);
+
+  test_support::CommandResult result =
+      RunIris(fmt::format("--server {} --token-file {} cameras", irisd->address(), token));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("cam0"));
+
+  result = RunIris(fmt::format("--server {} stream cam0 --count 2 --token-file {}",
+                               irisd->address(), token));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("frames   2"));
+
+  result = test_support::RunCommand(fmt::format("IRIS_SERVER={} {} cameras --token-file {}",
+                                                irisd->address(), IRIS_CLI_PATH, token));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("camera(s) on " + irisd->address()));
+
+  // The subcommand's --server beats the one before it and the environment.
+  result = test_support::RunCommand(
+      fmt::format("IRIS_SERVER=127.0.0.1:1 {} --server 127.0.0.1:2 cameras --server {} "
+                  "--token-file {}",
+                  IRIS_CLI_PATH, irisd->address(), token));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+
+  result = test_support::RunCommand(
+      fmt::format("IRIS_SERVER=127.0.0.1:1 {} cameras --token-file {}", IRIS_CLI_PATH, token));
+  EXPECT_EQ(result.exit_code, 1) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("127.0.0.1:1"));
+}
+
 }  // namespace
 }  // namespace iris::cli
