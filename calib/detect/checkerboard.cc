@@ -204,7 +204,10 @@ absl::StatusOr<std::vector<cv::Point2f>> OrderAsTarget(const cv::Mat& grey,
     best_colour = std::max(best_colour, r.colour);
     best_inverted = std::max(best_inverted, -r.colour);
   }
-  if (best_inverted > best_colour) {
+  // (When cols + rows is odd the two are equal but for rounding: the half
+  // turn's score is exactly the negated upright one. Only a clear win
+  // counts as the other colouring.)
+  if (best_inverted > 2 * best_colour) {
     for (Reading& r : readings) r.colour = -r.colour;
     best_colour = best_inverted;
   }
