@@ -200,8 +200,9 @@ ProjectionError ImageProjectionError(const Camera& truth, const Camera& estimate
 
 void SolveTime(bool quick) {
   fmt::print("\n== 1. Solve time on identical corners (radtan5, sigma 0.2 px) ==\n");
-  const sim::SimScene scene =
-      Scene("sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=11&max_tilt=45");
+  const sim::SimScene scene = Scene(
+      "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=11&max_"
+      "tilt=45");
   std::mt19937 rng(1);
   fmt::print("{:>6} {:>8} {:>14} {:>14} {:>14} {:>10} {:>11}\n", "views", "corners", "Iris ms",
              "Iris+cov ms", "OpenCV ms", "ratio", "iterations");
@@ -247,12 +248,14 @@ struct Lens {
 
 const std::vector<Lens>& Lenses() {
   static const std::vector<Lens> lenses = {
-      {ModelId::kPinhole, "sim:checkerboard?model=pinhole"},
-      {ModelId::kRadTan5, "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0"},
+      {ModelId::kPinhole, "sim:checkerboard?motion=jump&model=pinhole"},
+      {ModelId::kRadTan5,
+       "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0"},
       {ModelId::kRadTan8,
-       "sim:checkerboard?model=radtan8&dist=-0.28,0.09,0.0008,-0.0005,0,0.05,0.01,0"},
+       "sim:checkerboard?motion=jump&model=radtan8&dist=-0.28,0.09,0.0008,-0.0005,0,0.05,0.01,0"},
       {ModelId::kKannalaBrandt4,
-       "sim:checkerboard?model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&max_tilt=50"},
+       "sim:checkerboard?motion=jump&model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&max_tilt="
+       "50"},
   };
   return lenses;
 }
@@ -389,8 +392,9 @@ void CramerRao(bool quick) {
       "\n== 3. Spread over {} noise draws vs the Cramer-Rao bound (radtan5, 25 views, sigma {} px) "
       "==\n",
       trials, sigma);
-  const sim::SimScene scene =
-      Scene("sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=31&max_tilt=45");
+  const sim::SimScene scene = Scene(
+      "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=31&max_"
+      "tilt=45");
   std::mt19937 rng(3);
   const Views base = MakeViews(scene, 25, 0.0, &rng);
   const Eigen::MatrixXd jacobian = JacobianAtTruth(scene, base);

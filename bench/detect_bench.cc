@@ -413,7 +413,7 @@ void Checkerboard(const Plan& plan, Summary* summary) {
   fmt::print("\n== 1. Checkerboard 9x6, {} views, blur 0.7 px, noise 2: corners vs truth ==\n",
              views);
   const sim::SimScene scene =
-      Scene(fmt::format("sim:checkerboard?{}&blur=0.7&noise=2&seed=41", kLens));
+      Scene(fmt::format("sim:checkerboard?motion=jump&{}&blur=0.7&noise=2&seed=41", kLens));
   const Frames frames = Render(scene, views);
   const cv::Size pattern(9, 6);
   const std::vector<Detector> detectors = {
@@ -467,7 +467,7 @@ void BlurSweep(const Plan& plan, Summary* summary) {
   std::string ratios;
   for (const double blur : {0.5, 1.0, 1.5, 2.0}) {
     const sim::SimScene scene =
-        Scene(fmt::format("sim:checkerboard?{}&blur={}&noise=2&seed=43", kLens, blur));
+        Scene(fmt::format("sim:checkerboard?motion=jump&{}&blur={}&noise=2&seed=43", kLens, blur));
     const Frames frames = Render(scene, views);
     const Stats iris = Run(IrisCheckerboard(scene.target, false), frames);
     const Stats classic = Run(OpenCvClassic(pattern, 11), frames);
@@ -498,11 +498,13 @@ void AprilGrids(const Plan& plan, Summary* summary) {
   };
   const std::vector<Board> boards = {
       {"Kalibr print: 2-bit border, crossing squares",
-       fmt::format("sim:aprilgrid?{}&blur=0.7&noise=2&seed=45", kLens), 2, true},
+       fmt::format("sim:aprilgrid?motion=jump&{}&blur=0.7&noise=2&seed=45", kLens), 2, true},
       {"2-bit border, no crossing squares (corner_squares=0)",
-       fmt::format("sim:aprilgrid?{}&blur=0.7&noise=2&seed=45&corner_squares=0", kLens), 2, false},
+       fmt::format("sim:aprilgrid?motion=jump&{}&blur=0.7&noise=2&seed=45&corner_squares=0", kLens),
+       2, false},
       {"1-bit border (stock tag36h11), no crossing squares",
-       fmt::format("sim:aprilgrid?{}&blur=0.7&noise=2&seed=45&corner_squares=0", kLens), 1, false},
+       fmt::format("sim:aprilgrid?motion=jump&{}&blur=0.7&noise=2&seed=45&corner_squares=0", kLens),
+       1, false},
   };
   StockAprilTag stock;
   for (const Board& board : boards) {

@@ -11,10 +11,10 @@ bin=${IRIS_BUILD_DIR:-build}/service
 out=${1:-out}
 rm -rf "$out" && mkdir -p "$out"
 
-# A 1280x960 radtan5 lens; each random pose is held for 3 frames so that the
-# session sees still views.
+# A 1280x960 radtan5 lens; the board moves as a hand would (the simulator's
+# default), pausing at each pose, so the session sees still views.
 camera="sim:checkerboard?width=1280&height=960&fx=900&fy=905&cx=642&cy=478&model=radtan5"
-camera+="&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&fps=30&hold=3&seed=7"
+camera+="&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&fps=30&seed=7"
 cat >"$out/target.yaml" <<'EOF'
 target_type: checkerboard
 targetCols: 9

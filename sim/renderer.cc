@@ -255,7 +255,21 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
   std::vector<float>& albedo = albedo_scratch;
   std::vector<float>& blurred_rows = rows_scratch;
   albedo.resize(size_t(w) * size_t(h));
-  RenderAlbedoInto(CamFromBoardForFrame(scene_, sequence), albedo.data());
+  // A board moving during the exposure leaves the average of where it was.
+  const std::vector<geometry::Rigid3> poses =
+      internal::PosesDuringExposure(scene_, sequence, exposure.exposure_us * 1e-6);
+  RenderAlbedoInto(poses.front(), albedo.data());
+  if (poses.size() > 1) {
+    thread_local std::vector<float> sample_scratch;
+    std::vector<float>& sample = sample_scratch;
+    sample.resize(albedo.size());
+    for (size_t i = 1; i < poses.size(); ++i) {
+      RenderAlbedoInto(poses[i], sample.data());
+      for (size_t k = 0; k < albedo.size(); ++k) albedo[k] += sample[k];
+    }
+    const float weight = 1.0f / float(poses.size());
+    for (float& a : albedo) a *= weight;
+  }
 
   // Separable Gaussian blur: rows here, columns fused into the sensor pass.
   const std::vector<float> taps = GaussianTaps(scene_.blur_sigma_px);

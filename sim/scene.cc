@@ -45,6 +45,9 @@ const std::vector<std::string_view>& KnownKeys() {
       "background",
       "seed",
       "hold",
+      "motion",
+      "pause",
+      "move",
       "supersample",
       "max_tilt",
       "max_roll",
@@ -264,6 +267,21 @@ absl::StatusOr<SimScene> BuildScene(const SceneSource& source) {
   IRIS_RETURN_IF_ERROR(keys.Uint64("seed", &scene.seed));
   IRIS_RETURN_IF_ERROR(
       keys.Int("hold", 1, 1 << 30, "a whole number of frames >= 1", &scene.hold_frames));
+  if (keys.Has("motion")) {
+    const std::string motion = keys.Raw("motion");
+    if (motion == "smooth") {
+      scene.motion = SimScene::Motion::kSmooth;
+    } else if (motion == "jump") {
+      scene.motion = SimScene::Motion::kJump;
+    } else {
+      return keys.Error("motion", "smooth or jump");
+    }
+  } else if (keys.Has("hold")) {
+    scene.motion = SimScene::Motion::kJump;  // `hold` counts frames of jumping views
+  }
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("pause", 0.001, 3600, "a pause of 0.001..3600 s", &scene.pause_s));
+  IRIS_RETURN_IF_ERROR(keys.Double("move", 0, 3600, "a move of 0..3600 s", &scene.move_s));
   IRIS_RETURN_IF_ERROR(
       keys.Int("supersample", 1, 16, "1..16 samples per pixel edge", &scene.supersample));
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <variant>
 
@@ -165,9 +166,87 @@ std::optional<std::array<double, 2>> ProjectChecked(const geometry::Camera& came
 
 }  // namespace internal
 
+namespace internal {
+namespace {
+
+// Where the board is `s` of the way (0..1) from `from` to `to`: its centre on
+// the straight line between, its attitude turning about one fixed axis.
+geometry::Rigid3 Between(const geometry::Rigid3& from, const geometry::Rigid3& to, double s,
+                         const std::array<double, 3>& centre_in_board) {
+  const geometry::Rigid3 turn = from.Inverse() * to;  // rotation part only matters
+  std::array<double, 3> angle_axis = geometry::Rigid3{turn.rotation, {0, 0, 0}}.AngleAxis();
+  for (double& a : angle_axis) a *= s;
+  geometry::Rigid3 pose = from * geometry::Rigid3::FromAngleAxis(angle_axis, {0, 0, 0});
+  pose.translation = {0, 0, 0};
+  const auto a = from.Apply(centre_in_board), b = to.Apply(centre_in_board);
+  const auto rotated_centre = pose.Apply(centre_in_board);
+  for (int i = 0; i < 3; ++i) pose.translation[i] = a[i] + s * (b[i] - a[i]) - rotated_centre[i];
+  return pose;
+}
+
+// Smooth motion: view k is held from k * cycle for pause_s, then glides to
+// view k + 1, easing in and out (a hand starts and stops gently).
+geometry::Rigid3 SmoothPoseAt(const SimScene& scene, const ViewSampler& sampler, double t_s) {
+  const double cycle = scene.pause_s + scene.move_s;
+  const double k = std::floor(std::max(t_s, 0.0) / cycle);
+  const double into_move = std::max(t_s, 0.0) - k * cycle - scene.pause_s;
+  const geometry::Rigid3 from = sampler.Draw(uint64_t(k));
+  if (into_move <= 0 || scene.move_s <= 0) return from;
+  const double s = std::min(into_move / scene.move_s, 1.0);
+  const auto extent = scene.target.PatternExtent();
+  return Between(from, sampler.Draw(uint64_t(k) + 1), s * s * (3 - 2 * s),
+                 {(extent[0] + extent[2]) / 2, (extent[1] + extent[3]) / 2, 0});
+}
+
+// The largest distance a pattern corner travels in the image between two
+// poses, in pixels, from the pinhole part of the lens (enough to choose how
+// finely to sample a motion).
+double ImageTravelPx(const SimScene& scene, const geometry::Rigid3& a, const geometry::Rigid3& b) {
+  const auto extent = scene.target.PatternExtent();
+  const double fx = scene.camera.params[0], fy = scene.camera.params[1];
+  double travel = 0;
+  for (const double x : {extent[0], extent[2]}) {
+    for (const double y : {extent[1], extent[3]}) {
+      const auto p = a.Apply({x, y, 0}), q = b.Apply({x, y, 0});
+      if (!(p[2] > 0 && q[2] > 0)) return std::numeric_limits<double>::infinity();
+      travel = std::max(
+          travel, std::hypot(fx * (p[0] / p[2] - q[0] / q[2]), fy * (p[1] / p[2] - q[1] / q[2])));
+    }
+  }
+  return travel;
+}
+
+}  // namespace
+
+std::vector<geometry::Rigid3> PosesDuringExposure(const SimScene& scene, uint64_t sequence,
+                                                  double exposure_s) {
+  if (!scene.scripted_cam_from_board.empty() || scene.motion != SimScene::Motion::kSmooth) {
+    return {CamFromBoardForFrame(scene, sequence)};
+  }
+  const ViewSampler sampler(scene);
+  const double t = double(sequence) / scene.fps;
+  const double start = t - exposure_s / 2, end = t + exposure_s / 2;
+  const geometry::Rigid3 first = SmoothPoseAt(scene, sampler, start);
+  const double travel = ImageTravelPx(scene, first, SmoothPoseAt(scene, sampler, end));
+  const int samples =
+      int(std::clamp(std::ceil(travel / kMotionSampleStepPx), 1.0, double(kMaxMotionSamples)));
+  if (samples == 1) return {SmoothPoseAt(scene, sampler, t)};
+  std::vector<geometry::Rigid3> poses;
+  for (int i = 0; i < samples; ++i) {
+    poses.push_back(SmoothPoseAt(scene, sampler, start + exposure_s * (i + 0.5) / samples));
+  }
+  return poses;
+}
+
+}  // namespace internal
+
 geometry::Rigid3 CamFromBoardForFrame(const SimScene& scene, uint64_t sequence) {
   const auto& scripted = scene.scripted_cam_from_board;
   if (!scripted.empty()) return scripted[sequence % scripted.size()];
+  if (scene.motion == SimScene::Motion::kSmooth) {
+    return internal::SmoothPoseAt(scene, internal::ViewSampler(scene),
+                                  double(sequence) / scene.fps);
+  }
   const uint64_t view = sequence / uint64_t(std::max(scene.hold_frames, 1));
   return internal::ViewSampler(scene).Draw(view);
 }

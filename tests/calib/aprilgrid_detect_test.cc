@@ -34,7 +34,7 @@ using testing::TruthById;
 
 // The built-in board: 6x6 tags of 0.04 m, spacing 0.3, 2-bit border, black
 // squares at the gap crossings: Kalibr's print.
-constexpr char kKalibrScene[] = "sim:aprilgrid?blur=0.7&noise=2&seed=3";
+constexpr char kKalibrScene[] = "sim:aprilgrid?motion=jump&blur=0.7&noise=2&seed=3";
 constexpr int kFrames = 4;
 constexpr double kSameCornerPx = 0.5;
 // Tags this far inside the image must be found; nearer its edge the white
@@ -159,7 +159,8 @@ TEST(AprilGridDetect, FindsEveryTagOfKalibrBoardsWithTwoBitBorders) {
 
 // The detection bench's Kalibr board (iris_detect_bench, section 3).
 constexpr char kBenchKalibrScene[] =
-    "sim:aprilgrid?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=45";
+    "sim:aprilgrid?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&"
+    "seed=45";
 
 // Where the library, as DetectAprilGrid's first pass calls it (squares
 // parted), puts tag `id`'s worst corner: px from the truth, or nullopt when
@@ -260,8 +261,9 @@ TEST(AprilGridDetect, FindsEveryTagOfOneBitBorderBoards) {
 // fit of the tags' edges gives 0.043 on the whole boards, 0.094 against 0.033
 // on the partial views (on the bench's stronger lens, 0.09 against 0.04).
 TEST(AprilGridDetect, FindsEveryTagOfBoardsWithoutCrossingSquaresMoreAccuratelyThanTheLibrary) {
-  for (const char* uri : {"sim:aprilgrid?corner_squares=0&blur=0.7&noise=2&seed=3",
-                          "sim:aprilgrid?corner_squares=0&full_board=0&blur=0.7&noise=2&seed=5"}) {
+  for (const char* uri :
+       {"sim:aprilgrid?motion=jump&corner_squares=0&blur=0.7&noise=2&seed=3",
+        "sim:aprilgrid?motion=jump&corner_squares=0&full_board=0&blur=0.7&noise=2&seed=5"}) {
     for (const int border_bits : {1, 2}) {
       SCOPED_TRACE(fmt::format("{}, {}-bit border", uri, border_bits));
       sim::SimScene scene = SceneOrDie(uri);
@@ -320,7 +322,8 @@ TEST(AprilGridDetect, FindsEveryTagOfBoardsWithoutCrossingSquaresMoreAccuratelyT
 }
 
 TEST(AprilGridDetect, PartialViewsUseTheTagsInView) {
-  const sim::SimScene scene = SceneOrDie("sim:aprilgrid?full_board=0&blur=0.7&noise=2&seed=5");
+  const sim::SimScene scene =
+      SceneOrDie("sim:aprilgrid?motion=jump&full_board=0&blur=0.7&noise=2&seed=5");
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
   const int n = scene.target.NumCorners();

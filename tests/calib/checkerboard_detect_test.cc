@@ -28,7 +28,8 @@ using testing::TruthById;
 
 // The lens: strong barrel distortion, blur 0.7 px, read noise 2.
 constexpr char kRadTan5Scene[] =
-    "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=11";
+    "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&"
+    "seed=11";
 constexpr int kFrames = 6;
 constexpr double kSameCornerPx = 0.5;  // a detected corner this near the truth has its id
 
@@ -105,7 +106,7 @@ geometry::Rigid3 RolledPose(const geometry::TargetSpec& target, double roll_deg,
 }
 
 TEST(CheckerboardDetect, IdsFollowTheBoardWhateverItsRollInTheImage) {
-  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&blur=0.7&noise=2");
   const std::vector<std::pair<double, double>> roll_tilt = {{0, 0},     {180, 0}, {165, 25},
                                                             {200, -20}, {90, 15}, {-100, 0}};
   for (const auto& [roll, tilt] : roll_tilt) {
@@ -130,7 +131,7 @@ TEST(CheckerboardDetect, IdsFollowTheBoardWhateverItsRollInTheImage) {
 // follow the roll nearest upright, and near a quarter turn the view is
 // rejected rather than given ids that may flip from one view to the next.
 TEST(CheckerboardDetect, BoardThatLooksTheSameTurnedIsRejectedNearAQuarterTurn) {
-  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&blur=0.7&noise=2");
   scene.target = geometry::TargetSpec{geometry::CheckerboardSpec{8, 6, 0.03, 0.03}};
   scene.scripted_cam_from_board = {RolledPose(scene.target, 20, 10),
                                    RolledPose(scene.target, 88, 10),
@@ -168,7 +169,7 @@ TEST(CheckerboardDetect, BoardThatLooksTheSameTurnedIsRejectedNearAQuarterTurn) 
 // grey, as a cheap print under dim light): the colours cannot say which way
 // up it is, so its ids follow the roll, exactly as for the usual colouring.
 TEST(CheckerboardDetect, FindsABoardPrintedWithEitherColouringAtLowContrast) {
-  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&blur=0.7&noise=2");
   scene.target = geometry::TargetSpec{geometry::CheckerboardSpec{7, 5, 0.03, 0.03}};
   const std::vector<std::pair<double, double>> roll_tilt = {{15, 10}, {-30, 25}, {170, -15}};
   for (const auto& [roll, tilt] : roll_tilt) {
@@ -207,7 +208,7 @@ TEST(CheckerboardDetect, FindsABoardPrintedWithEitherColouringAtLowContrast) {
 // A 9x6 board (cols + rows odd) printed the other way round is the usual
 // board turned by half: found, with the corner of the black square as id 0.
 TEST(CheckerboardDetect, BoardWithOddCornerSumPrintedInvertedIsFoundHalfTurned) {
-  sim::SimScene scene = SceneOrDie("sim:checkerboard?blur=0.7&noise=2");
+  sim::SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&blur=0.7&noise=2");
   scene.scripted_cam_from_board = {RolledPose(scene.target, 10, 10)};
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
@@ -356,7 +357,8 @@ TEST(CheckerboardDetect, FindsKalibrsTestBoardInOrderAndOnSmootherLinesThanCorne
 
 TEST(CheckerboardDetect, RejectsABlurredBoardAndSaysWhy) {
   const sim::SimScene scene = SceneOrDie(
-      "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=4&noise=2&seed=11");
+      "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=4&noise=2&"
+      "seed=11");
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
   for (uint64_t sequence = 0; sequence < 2; ++sequence) {
@@ -383,7 +385,8 @@ TEST(CheckerboardDetect, ImageWithoutABoardIsNotFoundWithAReason) {
 }
 
 TEST(CheckerboardDetect, BoardPartlyOutOfViewIsNotFound) {
-  const sim::SimScene scene = SceneOrDie("sim:checkerboard?full_board=0&blur=0.7&noise=2&seed=9");
+  const sim::SimScene scene =
+      SceneOrDie("sim:checkerboard?motion=jump&full_board=0&blur=0.7&noise=2&seed=9");
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
   const int n = scene.target.NumCorners();
@@ -406,7 +409,8 @@ TEST(CheckerboardDetect, BoardPartlyOutOfViewIsNotFound) {
 // board is so foreshortened near the image's edge that the classic detector
 // misses it and the sector-based one finds it with corners 2-11 px off.
 constexpr char kFisheyeScene[] =
-    "sim:checkerboard?model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&max_tilt=50&blur=0.7&"
+    "sim:checkerboard?motion=jump&model=kb4&fx=500&fy=500&dist=0.05,-0.02,0.004,-0.001&max_tilt=50&"
+    "blur=0.7&"
     "noise=2";
 struct SeedView {
   uint64_t seed, view;

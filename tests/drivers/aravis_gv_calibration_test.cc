@@ -35,7 +35,7 @@ uint64_t FrameIdOf(uint64_t sequence) { return (sequence - 1) % 65535 + 1; }
 
 TEST(AravisGvCalibration, CalibratesTheSyntheticLensFromFramesSentOverGigEVision) {
   absl::StatusOr<CameraUri> scene_uri = ParseCameraUri(
-      "sim:checkerboard?width=640&height=480&fx=520&fy=520&seed=7&noise=1&max_tilt=35");
+      "sim:checkerboard?motion=jump&width=640&height=480&fx=520&fy=520&seed=7&noise=1&max_tilt=35");
   ASSERT_TRUE(scene_uri.ok()) << scene_uri.status();
   absl::StatusOr<sim::SimScene> scene = sim::SceneFromUri(*scene_uri);
   ASSERT_TRUE(scene.ok()) << scene.status();

@@ -114,7 +114,7 @@ class IrisCalibrateSim : public ::testing::Test {
   static void SetUpTestSuite() {
     frames_ = new TempDir;
     grab_ = new CommandResult(
-        RunIris("grab 'sim:checkerboard?blur=0.7&noise=2&seed=5&fps=10' --count 20 "
+        RunIris("grab 'sim:checkerboard?motion=jump&blur=0.7&noise=2&seed=5&fps=10' --count 20 "
                 "--out " +
                 frames_->path()));
   }
@@ -328,7 +328,7 @@ void CompareWithTheFloor(uint64_t seed, int num_frames, int draws, FloorComparis
   // Half the size and focal length of the fixture's camera (the same field
   // of view and distortion): a quarter of the pixels to render and detect.
   const std::string uri =
-      "sim:checkerboard?width=640&height=480&fx=450&fy=450&blur=0.7&noise=2&seed=" +
+      "sim:checkerboard?motion=jump&width=640&height=480&fx=450&fy=450&blur=0.7&noise=2&seed=" +
       std::to_string(seed);
   TempDir dir("iris_calibrate_floor");
   ImageSet set;

@@ -40,7 +40,8 @@ TEST(IrisList, JsonIsParseableAndNamesBackends) {
 TEST(IrisGrab, SavesFramesAndGroundTruthFromTheSimulator) {
   TempDir dir;
   const CommandResult result = RunIris(
-      "grab 'sim:checkerboard?width=640&height=480&fx=500&fy=500&fps=60&seed=3' --count 3 --out " +
+      "grab 'sim:checkerboard?motion=jump&width=640&height=480&fx=500&fy=500&fps=60&seed=3' "
+      "--count 3 --out " +
       dir.path());
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_NE(result.output.find("saved   3 frame(s)"), std::string::npos) << result.output;

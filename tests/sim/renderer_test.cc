@@ -130,13 +130,15 @@ void ExpectCheckerboardViewsMatchOpenCv(const std::string& uri, const char* prop
 
 TEST(Renderer, OpenCvFindsCheckerboardCornersAtTruthThroughRadTan5) {
   ExpectCheckerboardViewsMatchOpenCv(
-      "sim:checkerboard?model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=11",
+      "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise="
+      "2&seed=11",
       "opencv_rms_px_radtan5");
 }
 
 TEST(Renderer, OpenCvFindsCheckerboardCornersAtTruthThroughKb4) {
   ExpectCheckerboardViewsMatchOpenCv(
-      "sim:checkerboard?model=kb4&fx=700&fy=700&dist=0.03,-0.01,0.004,-0.001&blur=0.7&noise=2"
+      "sim:checkerboard?motion=jump&model=kb4&fx=700&fy=700&dist=0.03,-0.01,0.004,-0.001&blur=0.7&"
+      "noise=2"
       "&seed=5",
       "opencv_rms_px_kb4");
 }
@@ -243,7 +245,8 @@ void ExpectAprilGridViewsMatchAprilTag(SimScene scene, int border_bits, apriltag
 // boards leave the crossings white. The default radtan5 lens: the library
 // fits straight lines to whole tag edges, so strong distortion (k1 = -0.28)
 // biases its corners by itself (measured 0.09 px RMS there).
-constexpr const char* kAprilGridUri = "sim:aprilgrid?corner_squares=0&blur=0.7&noise=2&seed=3";
+constexpr const char* kAprilGridUri =
+    "sim:aprilgrid?motion=jump&corner_squares=0&blur=0.7&noise=2&seed=3";
 
 TEST(Renderer, AprilTagFindsKalibrTwoBitBorderTagsAtTruth) {
   KalibrTag36h11 kalibr;
@@ -269,7 +272,7 @@ float AlbedoAt(const Renderer& renderer, const geometry::Rigid3& cam_from_board,
 }
 
 TEST(Renderer, PrintsThePatternsAsDocumented) {
-  const SimScene checkerboard = SceneOrDie("sim:checkerboard");
+  const SimScene checkerboard = SceneOrDie("sim:checkerboard?motion=jump");
   auto renderer = RendererOrDie(checkerboard);
   const float black = float(checkerboard.black / checkerboard.white);
   // Face-on and upright: identity rotation.
@@ -287,18 +290,18 @@ TEST(Renderer, PrintsThePatternsAsDocumented) {
   const std::array<double, 3> crossing{0.04 + 0.006, 0.04 + 0.006, 0};  // between tags 0, 1, 6, 7
   const std::array<double, 3> outer_crossing{-0.006, -0.006, 0};
   const std::array<double, 3> border{0.002, 0.002, 0};  // inside tag 0's black border
-  auto kalibr = RendererOrDie(SceneOrDie("sim:aprilgrid"));
+  auto kalibr = RendererOrDie(SceneOrDie("sim:aprilgrid?motion=jump"));
   EXPECT_FLOAT_EQ(AlbedoAt(*kalibr, upright, crossing), black);
   EXPECT_FLOAT_EQ(AlbedoAt(*kalibr, upright, outer_crossing), black);
   EXPECT_FLOAT_EQ(AlbedoAt(*kalibr, upright, border), black);
   EXPECT_FLOAT_EQ(AlbedoAt(*kalibr, upright, {0.046, 0.02, 0}), 1.0f) << "the gap between tags";
-  auto plain = RendererOrDie(SceneOrDie("sim:aprilgrid?corner_squares=0"));
+  auto plain = RendererOrDie(SceneOrDie("sim:aprilgrid?motion=jump&corner_squares=0"));
   EXPECT_FLOAT_EQ(AlbedoAt(*plain, upright, crossing), 1.0f);
   EXPECT_FLOAT_EQ(AlbedoAt(*plain, upright, border), black);
 }
 
 TEST(Renderer, SameSeedAndSequenceGiveIdenticalBytes) {
-  const SimScene scene = SceneOrDie("sim:checkerboard?seed=42&noise=3");
+  const SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&seed=42&noise=3");
   auto renderer = RendererOrDie(scene);
   auto again = RendererOrDie(scene);
   const drivers::Frame a = renderer->Render(7, {});
@@ -306,7 +309,7 @@ TEST(Renderer, SameSeedAndSequenceGiveIdenticalBytes) {
   ASSERT_EQ(a.size_bytes, b.size_bytes);
   EXPECT_EQ(std::memcmp(a.data.get(), b.data.get(), a.size_bytes), 0);
 
-  const SimScene other = SceneOrDie("sim:checkerboard?seed=43&noise=3");
+  const SimScene other = SceneOrDie("sim:checkerboard?motion=jump&seed=43&noise=3");
   const drivers::Frame c = RendererOrDie(other)->Render(7, {});
   EXPECT_NE(std::memcmp(a.data.get(), c.data.get(), a.size_bytes), 0);
   const drivers::Frame next = renderer->Render(8, {});
@@ -314,7 +317,7 @@ TEST(Renderer, SameSeedAndSequenceGiveIdenticalBytes) {
 }
 
 TEST(Renderer, LongerExposureRaisesMeanBrightness) {
-  const SimScene scene = SceneOrDie("sim:checkerboard?noise=0&shot_noise=0");
+  const SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&noise=0&shot_noise=0");
   auto renderer = RendererOrDie(scene);
   const double dim = cv::mean(ToMat(renderer->Render(0, {.exposure_us = 4000})))[0];
   const double bright = cv::mean(ToMat(renderer->Render(0, {.exposure_us = 8000})))[0];
@@ -351,9 +354,9 @@ double StdDev(const cv::Mat& image) {
 
 TEST(Renderer, MoreReadNoiseRaisesStdDevInAFlatRegion) {
   const SimScene quiet_scene =
-      SceneOrDie("sim:checkerboard?noise=0.5&shot_noise=0&blur=0&vignetting=0");
+      SceneOrDie("sim:checkerboard?motion=jump&noise=0.5&shot_noise=0&blur=0&vignetting=0");
   const SimScene noisy_scene =
-      SceneOrDie("sim:checkerboard?noise=4&shot_noise=0&blur=0&vignetting=0");
+      SceneOrDie("sim:checkerboard?motion=jump&noise=4&shot_noise=0&blur=0&vignetting=0");
   auto quiet = RendererOrDie(quiet_scene);
   auto noisy = RendererOrDie(noisy_scene);
   const cv::Rect window = FlatWindow(*quiet);
@@ -364,8 +367,8 @@ TEST(Renderer, MoreReadNoiseRaisesStdDevInAFlatRegion) {
   EXPECT_NEAR(noisy_std, 4.0, 0.4);  // rounding adds 1/12 grey level^2
 
   // Shot noise: variance grows with the signal, gain amplifies it.
-  const SimScene shot_scene =
-      SceneOrDie("sim:checkerboard?noise=0&shot_noise=1&full_well=1000&blur=0&vignetting=0");
+  const SimScene shot_scene = SceneOrDie(
+      "sim:checkerboard?motion=jump&noise=0&shot_noise=1&full_well=1000&blur=0&vignetting=0");
   auto shot = RendererOrDie(shot_scene);
   const cv::Mat patch = ToMat(shot->Render(0, {}))(window);
   const double level = cv::mean(patch)[0];
@@ -375,9 +378,9 @@ TEST(Renderer, MoreReadNoiseRaisesStdDevInAFlatRegion) {
 }
 
 TEST(Renderer, TruthCornersAreInsideTheImageAndAreTheForwardProjection) {
-  for (const char* uri :
-       {"sim:checkerboard?dist=-0.28,0.09,0.0008,-0.0005,0", "sim:aprilgrid?model=kb4",
-        "sim:checkerboard?full_board=0&seed=9&max_tilt=60"}) {
+  for (const char* uri : {"sim:checkerboard?motion=jump&dist=-0.28,0.09,0.0008,-0.0005,0",
+                          "sim:aprilgrid?motion=jump&model=kb4",
+                          "sim:checkerboard?motion=jump&full_board=0&seed=9&max_tilt=60"}) {
     const SimScene scene = SceneOrDie(uri);
     const geometry::Camera& camera = scene.camera;
     for (uint64_t sequence = 0; sequence < 20; ++sequence) {
@@ -416,8 +419,68 @@ TEST(Renderer, ViewsAreHeldForHoldFramesAndFaceTheCamera) {
   }
 }
 
+// As a hand moves a board: still for `pause` s at each view, then gliding
+// to the next over `move` s, starting and stopping gently; every frame of
+// the glide a small step from the last.
+TEST(Renderer, DefaultMotionPausesAtEachViewAndGlidesBetweenThem) {
+  const SimScene scene = SceneOrDie("sim:checkerboard?seed=4");
+  ASSERT_EQ(scene.fps, 30);
+  const auto corner = [&](uint64_t n) {
+    const FrameTruth truth = TruthForFrame(scene, n);
+    EXPECT_FALSE(truth.corners.empty()) << "frame " << n;
+    return truth.corners.empty() ? std::array<double, 2>{0, 0} : truth.corners.front().pixel;
+  };
+  const auto pose = [&](uint64_t n) { return CamFromBoardForFrame(scene, n).translation; };
+  // Frames 0..29 are the first second: the pause.
+  EXPECT_EQ(pose(0), pose(29));
+  EXPECT_NE(pose(29), pose(31));
+  EXPECT_EQ(pose(60), pose(89));  // the second view's pause
+  EXPECT_NE(pose(0), pose(60));
+  double first_step = 0, largest_step = 0;
+  for (uint64_t n = 30; n < 60; ++n) {
+    const auto a = corner(n), b = corner(n + 1);
+    const double step = std::hypot(b[0] - a[0], b[1] - a[1]);
+    if (n == 30) first_step = step;
+    largest_step = std::max(largest_step, step);
+  }
+  EXPECT_GT(largest_step, 0);
+  EXPECT_LT(first_step, 0.2 * largest_step) << "the glide eases in";
+  const auto start = corner(30), end = corner(60);
+  const double travel = std::hypot(end[0] - start[0], end[1] - start[1]);
+  EXPECT_LT(largest_step, 0.1 * travel) << "no jump within the glide";
+}
+
+// A board moving during the exposure is smeared along its path: the frame
+// in the middle of a glide has softer edges than a still frame at the very
+// same pose, and a paused frame is exactly the still one.
+TEST(Renderer, MovingBoardIsBlurredOverTheExposure) {
+  const SimScene moving = SceneOrDie("sim:checkerboard?seed=4&noise=0&shot_noise=0&blur=0.3");
+  const uint64_t mid_glide = 45, paused = 10;
+  SimScene still = moving;
+  still.scripted_cam_from_board = {CamFromBoardForFrame(moving, mid_glide),
+                                   CamFromBoardForFrame(moving, paused)};
+  auto moving_renderer = RendererOrDie(moving);
+  auto still_renderer = RendererOrDie(still);
+  const auto sharpness = [](const cv::Mat& image) {
+    cv::Mat laplacian;
+    cv::Laplacian(image, laplacian, CV_64F);
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(laplacian, mean, stddev);
+    return stddev[0] * stddev[0];
+  };
+  const double smeared = sharpness(ToMat(moving_renderer->Render(mid_glide, {})));
+  const double sharp = sharpness(ToMat(still_renderer->Render(0, {})));
+  EXPECT_LT(smeared, 0.8 * sharp) << "Laplacian variance, moving vs still";
+  const double short_exposure = sharpness(ToMat(moving_renderer->Render(mid_glide, {1000, 20})));
+  EXPECT_GT(short_exposure, smeared)
+      << "a 1 ms exposure (20 dB gain, as bright) all but freezes the motion";
+  EXPECT_EQ(cv::norm(ToMat(moving_renderer->Render(paused, {})),
+                     ToMat(still_renderer->Render(1, {})), cv::NORM_INF),
+            0);
+}
+
 TEST(Renderer, ABoardSeenFromBehindHasNoCorners) {
-  SimScene scene = SceneOrDie("sim:checkerboard");
+  SimScene scene = SceneOrDie("sim:checkerboard?motion=jump");
   // Identity faces the camera; a half turn about y shows the back.
   scene.scripted_cam_from_board = {
       geometry::Rigid3::FromAngleAxis({0, 0, 0}, {-0.12, -0.075, 0.5}),
@@ -427,7 +490,7 @@ TEST(Renderer, ABoardSeenFromBehindHasNoCorners) {
 }
 
 TEST(Renderer, CreateRejectsALensThatCannotBeInvertedOverTheImage) {
-  const SimScene scene = SceneOrDie("sim:checkerboard?dist=-1.5,0,0,0,0");
+  const SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&dist=-1.5,0,0,0,0");
   auto renderer = Renderer::Create(scene);
   ASSERT_FALSE(renderer.ok());
   EXPECT_EQ(renderer.status().code(), absl::StatusCode::kInvalidArgument);
@@ -436,7 +499,7 @@ TEST(Renderer, CreateRejectsALensThatCannotBeInvertedOverTheImage) {
 }
 
 TEST(Renderer, RendersA1280x960FrameQuickly) {
-  for (const char* uri : {"sim:checkerboard", "sim:aprilgrid"}) {
+  for (const char* uri : {"sim:checkerboard?motion=jump", "sim:aprilgrid?motion=jump"}) {
     const SimScene scene = SceneOrDie(uri);
     auto renderer = RendererOrDie(scene);
     auto pool = drivers::BufferPool::Create();

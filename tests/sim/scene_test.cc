@@ -159,6 +159,27 @@ TEST(SceneFromUri, ParsesEveryKey) {
   EXPECT_FALSE(scene->corner_squares);
 }
 
+TEST(SceneFromUri, BoardMovesSmoothlyByDefaultAndHoldMeansJumping) {
+  const auto smooth = Scene("sim:checkerboard");
+  ASSERT_TRUE(smooth.ok()) << smooth.status();
+  EXPECT_EQ(smooth->motion, SimScene::Motion::kSmooth);
+  EXPECT_EQ(smooth->pause_s, 1);
+  EXPECT_EQ(smooth->move_s, 1);
+  const auto held = Scene("sim:checkerboard?hold=3");
+  ASSERT_TRUE(held.ok()) << held.status();
+  EXPECT_EQ(held->motion, SimScene::Motion::kJump);
+  EXPECT_EQ(held->hold_frames, 3);
+  const auto jump = Scene("sim:checkerboard?motion=jump");
+  ASSERT_TRUE(jump.ok()) << jump.status();
+  EXPECT_EQ(jump->motion, SimScene::Motion::kJump);
+  EXPECT_EQ(jump->hold_frames, 1);
+  const auto slow = Scene("sim:checkerboard?motion=smooth&pause=2.5&move=0.5");
+  ASSERT_TRUE(slow.ok()) << slow.status();
+  EXPECT_EQ(slow->motion, SimScene::Motion::kSmooth);
+  EXPECT_EQ(slow->pause_s, 2.5);
+  EXPECT_EQ(slow->move_s, 0.5);
+}
+
 TEST(SceneFromUri, UnknownKeyListsTheKnownOnes) {
   const std::string message = InvalidArgumentMessage("sim:checkerboard?fxx=900");
   EXPECT_THAT(message, HasSubstr("fxx"));
@@ -196,6 +217,9 @@ TEST(SceneFromUri, BadValuesNameTheKeyTheValueAndWhatIsExpected) {
            {"min_distance=2&max_distance=1", "at least min_distance"},
            {"black=240", "darker than white"},
            {"disconnect_after=-2", "'disconnect_after=-2'"},
+           {"motion=wave", "'motion=wave': expected smooth or jump"},
+           {"pause=0", "'pause=0': expected a pause of 0.001..3600 s"},
+           {"move=-1", "'move=-1'"},
        }) {
     const std::string message = InvalidArgumentMessage(std::string("sim:checkerboard?") + c.query);
     EXPECT_THAT(message, HasSubstr(c.mentions)) << c.query;

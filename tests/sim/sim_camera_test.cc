@@ -17,7 +17,7 @@ using ::testing::HasSubstr;
 namespace controls = drivers::controls;
 
 // Small frames keep the tests fast where the size does not matter.
-constexpr const char* kSmall = "sim:checkerboard?width=640&height=480&fx=450&fy=450";
+constexpr const char* kSmall = "sim:checkerboard?motion=jump&width=640&height=480&fx=450&fy=450";
 
 std::unique_ptr<drivers::FrameSource> OpenOrDie(const std::string& uri_text) {
   auto uri = drivers::ParseCameraUri(uri_text);
@@ -75,7 +75,7 @@ TEST(SimBackend, OpenRejectsABadSceneWithTheBackendsError) {
 }
 
 TEST(SimCamera, GrabsMono8FramesOfTheSceneSizeWithIncreasingSequence) {
-  auto camera = OpenOrDie("sim:checkerboard?fps=60");
+  auto camera = OpenOrDie("sim:checkerboard?motion=jump&fps=60");
   ASSERT_NE(camera, nullptr);
   ASSERT_TRUE(camera->Start({}).ok());
   const drivers::StreamConfig active = camera->ActiveConfig();

@@ -18,7 +18,7 @@
 namespace iris::drivers::v4l2 {
 namespace {
 
-constexpr char kScene[] = "sim:checkerboard?width=640&height=480&fx=450&fy=450&seed=7";
+constexpr char kScene[] = "sim:checkerboard?motion=jump&width=640&height=480&fx=450&fy=450&seed=7";
 constexpr int kViews = 16;
 
 class V4l2EndToEnd : public ::testing::Test {

@@ -30,12 +30,20 @@
 //   white [230], black [25]         grey levels of paper and ink at 10 ms, 0 dB
 //   background [0.45]               albedo around the target, 0..1
 //   seed [1]                        random views and noise (unsigned 64-bit)
-//   hold [1]                        frames each random view is held still. With
+//   motion [smooth]                 how the board goes from one random view to the
+//                                   next: `smooth` as a hand moves it (held still
+//                                   `pause` s, then gliding for `move` s, eased in
+//                                   and out, with motion blur over the exposure),
+//                                   or `jump`: a new view every `hold` frames.
+//                                   Time is frame n at n / fps (the scene's fps).
+//   pause [1], move [1]             seconds; smooth motion only (pause > 0)
+//   hold [1]                        frames each random view is held still; giving
+//                                   it without `motion` means motion=jump. With
 //                                   noise=0 and shot_noise=0 a held frame with
 //                                   unchanged exposure and gain is the previous
 //                                   one again: the camera reuses its pixels
-//                                   instead of rendering (~12 ms at 1280x960),
-//                                   so it can feed 240 fps (e.g. for benchmarks).
+//                                   instead of rendering them (bench/ has the
+//                                   render times), so it can feed 240 fps.
 //   supersample [4]                 samples per pixel edge where an edge crosses a pixel
 //   max_tilt [40], max_roll [20]    degrees; see ViewRange
 //   full_board [1]                  0 | 1: every corner of the target in view
@@ -108,10 +116,15 @@ struct SimScene {
   bool corner_squares = true;  // aprilgrid: black squares at the gap crossings (Kalibr)
 
   uint64_t seed = 1;
-  int hold_frames = 1;  // frames each random view is held still
+  // How the board moves between random views (scene key `motion`).
+  enum class Motion { kSmooth, kJump };
+  Motion motion = Motion::kSmooth;
+  double pause_s = 1;   // smooth: seconds each view is held still
+  double move_s = 1;    // smooth: seconds to glide to the next view
+  int hold_frames = 1;  // jump: frames each random view is held still
   ViewRange views;
   // Scripted trajectory; when non-empty it replaces the random views and
-  // frame n shows poses[n % size] (`hold_frames` does not apply).
+  // frame n shows poses[n % size] (the motion keys do not apply).
   std::vector<geometry::Rigid3> scripted_cam_from_board;
 
   // Simulated unplug: Grab fails with Unavailable after this many frames of
