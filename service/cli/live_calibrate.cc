@@ -11,6 +11,7 @@
 #include <ctime>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -95,9 +96,13 @@ int ExitCodeOf(const grpc::Status& status) {
   }
 }
 
+// "duplicate 20, moving 188": in name order, so that the line stays put
+// (a protobuf map has no order).
 std::string Rejections(const v1::SessionProgress& progress) {
+  const std::map<std::string, int32_t> sorted(progress.rejections().begin(),
+                                              progress.rejections().end());
   std::string text;
-  for (const auto& [code, count] : progress.rejections()) {
+  for (const auto& [code, count] : sorted) {
     text += fmt::format("{}{} {}", text.empty() ? "" : ", ", code, count);
   }
   return text;
@@ -236,12 +241,28 @@ class LiveSession {
     auto reader = stub_->WatchSession(&context, request);
     const bool tty = isatty(STDERR_FILENO) != 0;
     int shown_views = -1;
+    std::string shown_hint;
+    // A log (not a terminal) gets a line for every new view or hint, and
+    // otherwise the progress at most every kLogEvery.
+    constexpr auto kLogEvery = std::chrono::milliseconds(500);
+    auto logged_at = std::chrono::steady_clock::now();
     bool enough = false;
     while (reader->Read(progress)) {
+      // A new hint gets a line of its own above the progress line, which a
+      // terminal rewrites in place (a log gets it when the views change).
+      const bool new_hint = !progress->hint().empty() && progress->hint() != shown_hint;
+      if (new_hint) {
+        std::cerr << (tty ? "\r\x1b[K" : "")
+                  << fmt::format("hint: {} ({:.0f} s without a view)\n", progress->hint(),
+                                 progress->seconds_without_view());
+      }
+      shown_hint = progress->hint();
       if (tty) {
         std::cerr << "\r" << ProgressLine(*progress) << "\x1b[K" << std::flush;
-      } else if (progress->views_accepted() != shown_views) {
+      } else if (progress->views_accepted() != shown_views || new_hint ||
+                 std::chrono::steady_clock::now() - logged_at >= kLogEvery) {
         std::cerr << ProgressLine(*progress) << "\n";
+        logged_at = std::chrono::steady_clock::now();
       }
       shown_views = progress->views_accepted();
       if (progress->enough_views()) {

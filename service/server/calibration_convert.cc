@@ -124,6 +124,11 @@ v1::SessionProgress ToProto(const session::SessionProgress& progress) {
   out.set_min_views(progress.min_views);
   out.set_frames_offered(int64_t(progress.frames_offered));
   out.set_revision(progress.revision);
+  for (const auto& [code, count] : progress.rejections_since_view) {
+    (*out.mutable_rejections_since_view())[code] = count;
+  }
+  out.set_seconds_without_view(progress.seconds_without_view);
+  out.set_hint(progress.hint);
   return out;
 }
 

@@ -74,6 +74,37 @@ ViewEvent Rejected(std::string name, std::string code, std::string message, int 
 
 }  // namespace
 
+std::string HintFor(const std::map<std::string, int>& rejections) {
+  int total = 0;
+  const std::pair<const std::string, int>* commonest = nullptr;
+  for (const auto& entry : rejections) {
+    total += entry.second;
+    if (commonest == nullptr || entry.second > commonest->second) commonest = &entry;
+  }
+  if (commonest == nullptr) return "";
+  const std::string& code = commonest->first;
+  // Words rather than counts: the hint stays put while the counts (shown
+  // beside it) grow frame by frame.
+  const std::string share = commonest->second == total      ? "every frame"
+                            : 2 * commonest->second > total ? "most frames"
+                                                            : "many frames";
+  if (code == "moving") return share + " moving: hold the board still for half a second";
+  if (code == "not_found") {
+    return "board not found in " + share +
+           ": is it in view and in focus? (a checkerboard needs every inner corner inside the "
+           "image)";
+  }
+  if (code == "blurred") return share + " blurred: more light or a shorter exposure, or focus";
+  if (code == "duplicate") {
+    return share +
+           " repeat views already taken: move the board to a new place, distance or tilt (the "
+           "image corners and steeper tilts help most)";
+  }
+  if (code == "wrong_size") return share + " of another size than the session's first view";
+  if (code == "too_many_views") return "the session holds its maximum of views: solve now";
+  return share + " rejected (" + code + ")";
+}
+
 std::string_view SessionStateName(SessionState state) {
   switch (state) {
     case SessionState::kCollecting:
@@ -295,6 +326,9 @@ void CalibrationSession::Record(const ViewEvent& event) {
   if (!event.accepted) {
     ++rejected_;
     ++rejections_[event.code];
+  } else {
+    rejections_since_view_.clear();
+    since_view_start_ns_.reset();
   }
   last_event_ = event;
   ++revision_;
@@ -321,6 +355,8 @@ std::optional<ViewEvent> CalibrationSession::OfferFrame(const drivers::Frame& fr
     return std::nullopt;
   }
   ++frames_offered_;
+  latest_frame_ns_ = frame.host_timestamp_ns;
+  if (!since_view_start_ns_) since_view_start_ns_ = frame.host_timestamp_ns;
   if (!mono.ok()) {
     event = Rejected(event.name, "not_found",
                      fmt::format("undecodable frame: {}", std::string(mono.status().message())));
@@ -333,6 +369,7 @@ std::optional<ViewEvent> CalibrationSession::OfferFrame(const drivers::Frame& fr
   }
   if (!detected) {
     previous_corners_.clear();
+    ++rejections_since_view_[event.code];
     Record(event);
     return event;
   }
@@ -376,6 +413,7 @@ std::optional<ViewEvent> CalibrationSession::OfferFrame(const drivers::Frame& fr
   } else {
     Accept(std::move(detected->view), &event);
   }
+  if (!event.accepted) ++rejections_since_view_[event.code];
   Record(event);
   return event;
 }
@@ -482,6 +520,13 @@ SessionProgress CalibrationSession::ProgressLocked() const {
   progress.coverage.covered_fraction = double(covered) / double(cell_counts_.size());
   for (const AcceptedView& view : accepted_) progress.tilt_deg.push_back(view.tilt_deg);
   progress.last_event = last_event_;
+  progress.rejections_since_view = rejections_since_view_;
+  if (since_view_start_ns_) {
+    progress.seconds_without_view = double(latest_frame_ns_ - *since_view_start_ns_) * 1e-9;
+  }
+  if (progress.seconds_without_view >= kHintAfterSeconds) {
+    progress.hint = HintFor(rejections_since_view_);
+  }
   return progress;
 }
 

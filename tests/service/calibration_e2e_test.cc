@@ -489,5 +489,28 @@ TEST(IrisCli, CalibratesLiveOverGrpcAndPrintsTheStoredIntrinsics) {
   EXPECT_TRUE(irisd->Serving());
 }
 
+// A board that never holds still (a new pose every frame, as when it is
+// waved about): the live command does not sit silent, it counts the
+// rejections and says what to do.
+TEST(IrisCli, LiveCalibrationSaysWhatToDoWhenNoViewComes) {
+  TempDir store;
+  TempDir files;
+  auto irisd = test_support::IrisdProcess::Start(
+      IRISD_PATH,
+      {"--camera", "sim:checkerboard?width=640&height=480&fx=500&fy=500&motion=jump&fps=30",
+       "--store", store.path()});
+  ASSERT_NE(irisd, nullptr);
+  const std::string target = files.path() + "/target.yaml";
+  std::ofstream(target) << "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
+                           "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n";
+  const CommandResult waved = RunIris(fmt::format(
+      "--server {} calibrate --camera cam0 --target {} --timeout 6", irisd->address(), target));
+  EXPECT_NE(waved.exit_code, 0) << waved.output;
+  EXPECT_NE(waved.output.find("hint: every frame moving: hold the board still for half a second"),
+            std::string::npos)
+      << waved.output;
+  EXPECT_NE(waved.output.find("(moving "), std::string::npos) << waved.output;
+}
+
 }  // namespace
 }  // namespace iris

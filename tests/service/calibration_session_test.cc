@@ -7,7 +7,9 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
+#include <iostream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
@@ -100,6 +102,87 @@ TEST(CalibrationSession, AutoCaptureTakesStillNewViewsAndSaysWhyItRejectsOthers)
   EXPECT_EQ(corners, 2 * 54);
 }
 
+// A frame as the camera feed hands it on: arrived at its device time (the
+// session's clock is the frames' host timestamps).
+drivers::Frame ArrivedAtDeviceTime(drivers::Frame frame) {
+  frame.host_timestamp_ns = frame.device_timestamp_ns;
+  return frame;
+}
+
+// The board jumping to a new pose every frame (a person waving it): every
+// frame is rejected as moving, and after a few seconds the progress says
+// so, with what to do, rather than nothing.
+TEST(CalibrationSession, SaysWhatToDoWhenEveryFrameIsRejected) {
+  const Sim sim = MakeSim(
+      "sim:checkerboard?width=640&height=480&fx=500&fy=500&motion=jump&blur=0.5&noise=1&seed=3");
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok()) << session.status();
+  const int frames = int(std::ceil(kHintAfterSeconds * sim.scene.fps)) + 2;
+  for (int sequence = 0; sequence < frames; ++sequence) {
+    (*session)->OfferFrame(ArrivedAtDeviceTime(sim.Render(uint64_t(sequence))));
+    const SessionProgress progress = (*session)->Progress();
+    EXPECT_EQ(progress.views_rejected, sequence + 1);
+    EXPECT_EQ(progress.rejections_since_view.at("moving"), sequence + 1);
+    EXPECT_NEAR(progress.seconds_without_view, sequence / sim.scene.fps, 1e-6);
+    if (progress.seconds_without_view < kHintAfterSeconds) {
+      EXPECT_EQ(progress.hint, "") << "frame " << sequence;
+    }
+  }
+  const SessionProgress progress = (*session)->Progress();
+  EXPECT_EQ(progress.views_accepted, 0);
+  EXPECT_EQ(progress.hint, "every frame moving: hold the board still for half a second");
+}
+
+TEST(CalibrationSession, HintNamesTheCommonestRejection) {
+  EXPECT_EQ(HintFor({}), "");
+  EXPECT_EQ(HintFor({{"not_found", 7}, {"moving", 2}}),
+            "board not found in most frames: is it in view and in focus? (a checkerboard needs "
+            "every inner corner inside the image)");
+  EXPECT_EQ(HintFor({{"blurred", 4}}),
+            "every frame blurred: more light or a shorter exposure, or focus");
+  EXPECT_NE(HintFor({{"duplicate", 5}, {"moving", 1}}).find("move the board to a new place"),
+            std::string::npos);
+}
+
+// The default simulated camera moves the board as a hand does: from pose to
+// pose, pausing at each. Auto capture takes 15 views from it within a minute
+// of the camera's time, offered as a live feed keeps up with it (every
+// third frame of 30 fps: detection takes a while), and after each accepted
+// view the count of rejections since restarts.
+TEST(CalibrationSession, DefaultSimulatedCameraGivesFifteenViewsWithinAMinute) {
+  const Sim sim = MakeSim("sim:checkerboard");
+  ASSERT_EQ(sim.scene.motion, sim::SimScene::Motion::kSmooth);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok()) << session.status();
+  const uint64_t minute = uint64_t(60 * sim.scene.fps);
+  uint64_t sequence = 0;
+  int accepted = 0;
+  for (; sequence < minute && accepted < 15; sequence += 3) {
+    const auto event = (*session)->OfferFrame(ArrivedAtDeviceTime(sim.Render(sequence)));
+    ASSERT_TRUE(event.has_value());
+    if (event->accepted) {
+      ++accepted;
+      EXPECT_TRUE((*session)->Progress().rejections_since_view.empty());
+    }
+  }
+  const SessionProgress progress = (*session)->Progress();
+  EXPECT_EQ(progress.views_accepted, 15)
+      << "after " << sequence / sim.scene.fps << " s; rejections: moving "
+      << progress.rejections.count("moving") << ", " << progress.views_rejected << " in all";
+  EXPECT_TRUE(progress.enough_views);
+  std::cout << fmt::format("15 views after {:.1f} s of camera time; {} frames rejected ({})\n",
+                           double(sequence) / sim.scene.fps, progress.views_rejected, [&] {
+                             std::string text;
+                             for (const auto& [code, count] : progress.rejections)
+                               text += fmt::format("{} {} ", code, count);
+                             return text;
+                           }());
+  // A session that stops at 15 views solves to the truth.
+  const auto solved = (*session)->Solve();
+  ASSERT_TRUE(solved.ok()) << solved.status();
+  EXPECT_NEAR(solved->result.camera.params[0], sim.scene.camera.params[0], 2.0);
+}
+
 TEST(CalibrationSession, RejectsFramesWithoutTheTargetOrOfAnotherSize) {
   const Sim sim = MakeSim(kHeld);
   auto session = CalibrationSession::Create(OptionsFor(sim));
@@ -111,7 +194,8 @@ TEST(CalibrationSession, RejectsFramesWithoutTheTargetOrOfAnotherSize) {
   ASSERT_TRUE(event.has_value());
   EXPECT_EQ(event->code, "not_found");
 
-  const Sim large = MakeSim("sim:checkerboard?width=800&height=600&fx=600&fy=600&seed=2");
+  const Sim large =
+      MakeSim("sim:checkerboard?motion=jump&width=800&height=600&fx=600&fy=600&seed=2");
   auto wrong = (*session)->OfferFrame(large.Render(0));
   ASSERT_TRUE(wrong.has_value());
   EXPECT_EQ(wrong->code, "wrong_size") << wrong->message;

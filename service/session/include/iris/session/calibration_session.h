@@ -115,7 +115,24 @@ struct SessionProgress {
   calib::CoverageGrid coverage;
   std::vector<double> tilt_deg;
   std::optional<ViewEvent> last_event;
+  // Camera frames since the last accepted view (or the first frame): the
+  // rejections among them by code, and the time they span on the frames'
+  // host clock (Frame::host_timestamp_ns).
+  std::map<std::string, int> rejections_since_view;
+  double seconds_without_view = 0;
+  // What to do, for a person, once kHintAfterSeconds pass without a view;
+  // "" before (see HintFor).
+  std::string hint;
 };
+
+// Seconds without an accepted view after which SessionProgress::hint says
+// what keeps the views from coming.
+inline constexpr double kHintAfterSeconds = 3;
+
+// The advice for the commonest rejection in `rejections` (by code), e.g.
+// "every frame moving: hold the board still for half a second". "" when
+// there are none.
+std::string HintFor(const std::map<std::string, int>& rejections);
 
 struct SolveOutput {
   std::vector<calib::ViewObservations> views;  // what was solved
@@ -209,6 +226,10 @@ class CalibrationSession {
   uint64_t frames_offered_ = 0;
   std::vector<int> cell_counts_;
   std::optional<ViewEvent> last_event_;
+  // Camera frames since the last accepted view, for the hint.
+  std::map<std::string, int> rejections_since_view_;
+  std::optional<int64_t> since_view_start_ns_;  // host time of the first such frame
+  int64_t latest_frame_ns_ = 0;
   // The previous offered frame's corners (by id), for the stillness test.
   std::map<int, Eigen::Vector2d> previous_corners_;
   std::optional<SolveOutput> solved_;
