@@ -105,14 +105,15 @@ absl::StatusOr<FrameSubscription> FrameStreams::SubscribeUndistorted(
   if (subscription.feed_ == nullptr) {
     auto map = MapFor(key, request);
     if (!map.ok()) return map.status();
-    auto feed = std::make_shared<UndistortedFeed>(camera.grabber.get(), *std::move(map),
-                                                  request.format, camera.id);
     std::lock_guard lock(mutex_);
-    // Another first subscriber may have won the race while the map was made.
+    // Another first subscriber may have won the race while the map was made;
+    // the feed (a thread and a subscription) is started by the winner only.
     std::weak_ptr<UndistortedFeed>& entry = cameras_[&camera].feeds[key];
     if (auto existing = entry.lock()) {
       subscription.feed_ = std::move(existing);
     } else {
+      auto feed = std::make_shared<UndistortedFeed>(camera.grabber.get(), *std::move(map),
+                                                    request.format, camera.id);
       entry = feed;
       subscription.feed_ = std::move(feed);
     }

@@ -20,6 +20,8 @@ CameraFeed::~CameraFeed() { Stop(); }
 
 void CameraFeed::Stop() {
   stopping_ = true;
+  // Wakes the thread from its frame wait at once.
+  queue_->Close(absl::CancelledError("the calibration feed stopped"));
   if (thread_.joinable()) thread_.join();
 }
 
@@ -30,7 +32,7 @@ void CameraFeed::Run() {
       session_->OfferFrame(*frame);
       continue;
     }
-    if (absl::IsDeadlineExceeded(frame.status())) continue;
+    if (absl::IsDeadlineExceeded(frame.status()) || stopping_) continue;
     // The stream ended (the camera was lost for good, or the grabber stopped).
     std::lock_guard lock(status_mutex_);
     status_ = frame.status();

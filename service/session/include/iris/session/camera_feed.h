@@ -24,7 +24,8 @@ class CameraFeed {
                                            drivers::Grabber* grabber);
   ~CameraFeed();  // Stop()
 
-  // Ends the thread; idempotent. Returns within one frame wait (~0.2 s).
+  // Ends the thread; idempotent. Returns once the frame being offered (if
+  // any) is done.
   void Stop();
 
   // The camera's next frame, taken as a view whatever the auto-capture
