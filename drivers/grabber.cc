@@ -14,67 +14,7 @@ namespace {
 constexpr absl::Duration kErrorBackoff = absl::Milliseconds(10);
 constexpr int64_t kFpsWindowNs = 1'000'000'000;
 
-// Waits on `cv` until `done()` or `timeout`; true when done.
-template <typename Predicate>
-bool WaitFor(std::condition_variable& cv, std::unique_lock<std::mutex>& lock,
-             absl::Duration timeout, Predicate done) {
-  if (timeout == absl::InfiniteDuration()) {
-    cv.wait(lock, done);
-    return true;
-  }
-  return cv.wait_for(lock, absl::ToChronoNanoseconds(std::max(timeout, absl::ZeroDuration())),
-                     done);
-}
-
 }  // namespace
-
-FrameQueue::FrameQueue(SubscriptionOptions options) : options_(options) {}
-
-absl::StatusOr<Frame> FrameQueue::Next(absl::Duration timeout) {
-  std::unique_lock lock(mutex_);
-  WaitFor(ready_, lock, timeout, [this] { return !frames_.empty() || is_closed_; });
-  if (!frames_.empty()) {
-    Frame frame = std::move(frames_.front());
-    frames_.pop_front();
-    ++delivered_;
-    return frame;
-  }
-  if (is_closed_) return closed_;
-  return absl::DeadlineExceededError(
-      fmt::format("no frame within {}", absl::FormatDuration(timeout)));
-}
-
-size_t FrameQueue::size() const {
-  std::lock_guard lock(mutex_);
-  return frames_.size();
-}
-
-void FrameQueue::Push(Frame frame) {
-  const size_t capacity =
-      options_.policy == QueuePolicy::kLatestFrame ? 1 : std::max<size_t>(options_.capacity, 1);
-  {
-    std::lock_guard lock(mutex_);
-    if (is_closed_) return;
-    while (frames_.size() >= capacity) {
-      frames_.pop_front();
-      ++dropped_;
-    }
-    frames_.push_back(std::move(frame));
-  }
-  ready_.notify_one();
-}
-
-void FrameQueue::Close(absl::Status reason) {
-  {
-    std::lock_guard lock(mutex_);
-    // The first reason is the one consumers need (a lost camera, not the
-    // Stop that followed).
-    if (is_closed_) return;
-    is_closed_ = true;
-    closed_ = reason.ok() ? absl::CancelledError("the frame queue was closed") : std::move(reason);
-  }
-  ready_.notify_all();
-}
 
 absl::StatusOr<std::unique_ptr<Grabber>> Grabber::Start(std::unique_ptr<FrameSource> source,
                                                         GrabberOptions options) {
@@ -105,20 +45,10 @@ Grabber::Grabber(std::unique_ptr<FrameSource> source, GrabberOptions options)
 Grabber::~Grabber() { Stop(); }
 
 std::shared_ptr<FrameQueue> Grabber::Subscribe(SubscriptionOptions options) {
-  auto queue = std::make_shared<FrameQueue>(options);
-  std::lock_guard lock(subscribers_mutex_);
-  if (ended_) {
-    queue->Close(end_status_);
-  } else {
-    subscribers_.push_back(queue);
-  }
-  return queue;
+  return fanout_.Subscribe(options);
 }
 
-size_t Grabber::SubscriberCount() const {
-  std::lock_guard lock(subscribers_mutex_);
-  return subscribers_.size();
-}
+size_t Grabber::SubscriberCount() const { return fanout_.SubscriberCount(); }
 
 GrabberStats Grabber::Stats() const {
   // Read before taking stats_mutex_: a source may take its time to answer.
@@ -177,7 +107,8 @@ void Grabber::Stop() {
     }
     stop_cv_.notify_all();
     if (thread_.joinable()) thread_.join();
-    CloseAll(absl::CancelledError(fmt::format("the grabber of camera '{}' stopped", info_.uri)));
+    fanout_.CloseAll(
+        absl::CancelledError(fmt::format("the grabber of camera '{}' stopped", info_.uri)));
     std::lock_guard lock(stats_mutex_);
     stats_.connected = false;
   });
@@ -185,7 +116,8 @@ void Grabber::Stop() {
 
 bool Grabber::WaitForStop(absl::Duration timeout) {
   std::unique_lock lock(stop_mutex_);
-  return WaitFor(stop_cv_, lock, timeout, [this] { return stopping_.load(); });
+  return stop_cv_.wait_for(lock, absl::ToChronoNanoseconds(std::max(timeout, absl::ZeroDuration())),
+                           [this] { return stopping_.load(); });
 }
 
 void Grabber::Run() {
@@ -200,7 +132,7 @@ void Grabber::Run() {
     absl::StatusOr<Frame> frame = source->Grab(options_.grab_timeout);
     if (frame.ok()) {
       Record(*frame);
-      Publish(*frame);
+      fanout_.Publish(*frame);
       continue;
     }
     switch (frame.status().code()) {
@@ -219,7 +151,7 @@ void Grabber::Run() {
         source.reset();
         lost = frame.status();
         if (!options_.reopen) {
-          CloseAll(lost);
+          fanout_.CloseAll(lost);
           return;
         }
         break;
@@ -235,7 +167,7 @@ void Grabber::Run() {
     }
   }
   // Stopped while reconnecting: the lost camera is what ended the stream.
-  if (!lost.ok()) CloseAll(lost);
+  if (!lost.ok()) fanout_.CloseAll(lost);
   // Stop belongs to this thread, like Start and Grab (FrameSource's contract).
   std::shared_ptr<FrameSource> source;
   {
@@ -275,28 +207,6 @@ void Grabber::Record(const Frame& frame) {
   have_sequence_ = true;
   recent_host_ns_.push_back(now);
   while (recent_host_ns_.front() < now - kFpsWindowNs) recent_host_ns_.pop_front();
-}
-
-void Grabber::Publish(const Frame& frame) {
-  std::lock_guard lock(subscribers_mutex_);
-  std::erase_if(subscribers_, [&frame](const std::weak_ptr<FrameQueue>& subscriber) {
-    std::shared_ptr<FrameQueue> queue = subscriber.lock();
-    if (queue == nullptr) return true;
-    queue->Push(frame);
-    return false;
-  });
-}
-
-void Grabber::CloseAll(const absl::Status& reason) {
-  std::lock_guard lock(subscribers_mutex_);
-  if (!ended_) {
-    ended_ = true;
-    end_status_ = reason;
-  }
-  for (const std::weak_ptr<FrameQueue>& subscriber : subscribers_) {
-    if (std::shared_ptr<FrameQueue> queue = subscriber.lock()) queue->Close(end_status_);
-  }
-  subscribers_.clear();
 }
 
 }  // namespace iris::drivers

@@ -39,19 +39,13 @@ UndistortedFeed::~UndistortedFeed() {
   stopping_ = true;
   input_->Close(absl::OkStatus());  // wakes the thread's Next at once
   thread_.join();
-  CloseAll(absl::CancelledError(fmt::format("the undistortion of camera {} stopped", camera_id_)));
+  fanout_.CloseAll(
+      absl::CancelledError(fmt::format("the undistortion of camera {} stopped", camera_id_)));
 }
 
 std::shared_ptr<drivers::FrameQueue> UndistortedFeed::Subscribe(
     drivers::SubscriptionOptions options) {
-  auto queue = std::make_shared<drivers::FrameQueue>(options);
-  std::lock_guard lock(mutex_);
-  if (ended_) {
-    queue->Close(end_status_);
-  } else {
-    subscribers_.push_back(queue);
-  }
-  return queue;
+  return fanout_.Subscribe(options);
 }
 
 void UndistortedFeed::Run() {
@@ -61,11 +55,11 @@ void UndistortedFeed::Run() {
     absl::StatusOr<drivers::Frame> frame = input_->Next(kPollInterval);
     if (absl::IsDeadlineExceeded(frame.status())) continue;
     if (!frame.ok()) {
-      if (!stopping_) CloseAll(frame.status());  // the camera's stream ended
+      if (!stopping_) fanout_.CloseAll(frame.status());  // the camera's stream ended
       return;
     }
     if (frame->width != source.width || frame->height != source.height) {
-      CloseAll(absl::FailedPreconditionError(fmt::format(
+      fanout_.CloseAll(absl::FailedPreconditionError(fmt::format(
           "camera {} streams {}x{} but its calibration is for {}x{}; calibrate it at this size",
           camera_id_, frame->width, frame->height, source.width, source.height)));
       return;
@@ -77,34 +71,12 @@ void UndistortedFeed::Run() {
     if (!converted.ok()) continue;  // a corrupt frame (e.g. MJPEG): skip it, as the camera did
     absl::StatusOr<drivers::Frame> undistorted = map_->Apply(*converted, apply);
     if (!undistorted.ok()) {
-      CloseAll(absl::InternalError(fmt::format("undistorting camera {}: {}", camera_id_,
-                                               std::string(undistorted.status().message()))));
+      fanout_.CloseAll(absl::InternalError(fmt::format(
+          "undistorting camera {}: {}", camera_id_, std::string(undistorted.status().message()))));
       return;
     }
-    Publish(*undistorted);
+    fanout_.Publish(*undistorted);
   }
-}
-
-void UndistortedFeed::Publish(const drivers::Frame& frame) {
-  std::lock_guard lock(mutex_);
-  std::erase_if(subscribers_, [&frame](const std::weak_ptr<drivers::FrameQueue>& subscriber) {
-    std::shared_ptr<drivers::FrameQueue> queue = subscriber.lock();
-    if (queue == nullptr) return true;
-    queue->Push(frame);
-    return false;
-  });
-}
-
-void UndistortedFeed::CloseAll(const absl::Status& reason) {
-  std::lock_guard lock(mutex_);
-  if (!ended_) {
-    ended_ = true;
-    end_status_ = reason;
-  }
-  for (const auto& subscriber : subscribers_) {
-    if (auto queue = subscriber.lock()) queue->Close(end_status_);
-  }
-  subscribers_.clear();
 }
 
 }  // namespace iris::service

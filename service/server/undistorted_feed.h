@@ -3,9 +3,9 @@
 //
 // A feed subscribes to the camera's Grabber like any consumer (one latest-
 // frame queue), and on its own thread converts each frame to Mono8 or Bgr8,
-// applies the precomputed UndistortMap and pushes the result to its own
-// subscribers' queues. Like the grabber's, each queue is bounded: a slow
-// consumer loses frames and never slows the others.
+// applies the precomputed UndistortMap and publishes the result through a
+// FrameFanout of its own, as the grabber does: each consumer's queue is
+// bounded, and a slow consumer loses frames and never slows the others.
 //
 // Ownership: consumers share the feed (shared_ptr) with their queue; the
 // feed stops and leaves the grabber when the last one lets go.
@@ -13,14 +13,13 @@
 
 #include <atomic>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <thread>
-#include <vector>
 
 #include "absl/status/status.h"
 #include "iris/calib/undistort.h"
 #include "iris/drivers/frame.h"
+#include "iris/drivers/frame_queue.h"
 #include "iris/drivers/grabber.h"
 
 namespace iris::service {
@@ -48,8 +47,6 @@ class UndistortedFeed {
 
  private:
   void Run();
-  void Publish(const drivers::Frame& frame);
-  void CloseAll(const absl::Status& reason);
 
   const std::shared_ptr<const calib::UndistortMap> map_;
   const std::optional<drivers::PixelFormat> format_;
@@ -57,10 +54,7 @@ class UndistortedFeed {
   const std::shared_ptr<drivers::BufferPool> pool_;
   const std::shared_ptr<drivers::FrameQueue> input_;
 
-  std::mutex mutex_;
-  std::vector<std::weak_ptr<drivers::FrameQueue>> subscribers_;
-  bool ended_ = false;
-  absl::Status end_status_;
+  drivers::FrameFanout fanout_;
 
   std::atomic<bool> stopping_{false};
   std::thread thread_;

@@ -19,50 +19,10 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "iris/drivers/frame_queue.h"
 #include "iris/drivers/frame_source.h"
 
 namespace iris::drivers {
-
-enum class QueuePolicy {
-  kLatestFrame,  // hold only the newest frame: lowest latency (live view)
-  kDropOldest,   // hold up to `capacity` frames, drop the oldest when full
-};
-
-struct SubscriptionOptions {
-  QueuePolicy policy = QueuePolicy::kLatestFrame;
-  size_t capacity = 4;  // kDropOldest only; kLatestFrame holds 1
-};
-
-// One consumer's queue. Thread-safe; held by the consumer, fed by the grabber.
-class FrameQueue {
- public:
-  explicit FrameQueue(SubscriptionOptions options);
-
-  // Blocks up to `timeout`. DeadlineExceeded when no frame came, Cancelled
-  // once the queue is closed and empty, or the grabber's error (e.g.
-  // Unavailable when the camera was lost and could not be reopened).
-  absl::StatusOr<Frame> Next(absl::Duration timeout);
-
-  uint64_t delivered() const { return delivered_.load(); }
-  uint64_t dropped() const { return dropped_.load(); }  // lost in this queue
-  size_t size() const;
-
-  // Producer side.
-  void Push(Frame frame);
-  // Later Next() return `reason` (Cancelled for OK) once empty; later Push()
-  // are ignored and a second Close keeps the first reason.
-  void Close(absl::Status reason);
-
- private:
-  const SubscriptionOptions options_;
-  mutable std::mutex mutex_;
-  std::condition_variable ready_;
-  std::deque<Frame> frames_;
-  absl::Status closed_ = absl::OkStatus();
-  bool is_closed_ = false;
-  std::atomic<uint64_t> delivered_{0};
-  std::atomic<uint64_t> dropped_{0};
-};
 
 struct GrabberStats {
   uint64_t frames_grabbed = 0;  // frames the source delivered
@@ -120,8 +80,6 @@ class Grabber {
  private:
   Grabber(std::unique_ptr<FrameSource> source, GrabberOptions options);
   void Run();
-  void Publish(const Frame& frame);
-  void CloseAll(const absl::Status& reason);
   bool Reconnect();  // false when stopped first
   void Record(const Frame& frame);
   std::shared_ptr<FrameSource> CurrentSource() const;
@@ -132,10 +90,7 @@ class Grabber {
   mutable std::mutex source_mutex_;  // guards the pointer, not the source's calls
   std::shared_ptr<FrameSource> source_;
 
-  mutable std::mutex subscribers_mutex_;
-  std::vector<std::weak_ptr<FrameQueue>> subscribers_;
-  bool ended_ = false;                          // queues closed; later ones start closed
-  absl::Status end_status_ = absl::OkStatus();  // why
+  FrameFanout fanout_;
 
   mutable std::mutex stats_mutex_;
   GrabberStats stats_;
