@@ -3,7 +3,7 @@ iris_add_test(NAME frame_test SRCS frame_test.cc DEPS iris::drivers)
 iris_add_test(NAME camera_uri_test SRCS camera_uri_test.cc DEPS iris::drivers)
 iris_add_test(NAME camera_registry_test SRCS camera_registry_test.cc DEPS iris::drivers)
 iris_add_test(NAME convert_test SRCS convert_test.cc DEPS iris::drivers iris::opencv)
-iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers)
+iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers iris::test_support)
 
 if(IRIS_WITH_ARAVIS)
   iris_add_test(NAME aravis_frame_ids_test SRCS aravis_frame_ids_test.cc DEPS iris::aravis)
@@ -12,7 +12,7 @@ if(IRIS_WITH_ARAVIS)
   # 127.0.0.1:3956: these run one at a time.
   iris_add_test(NAME aravis_fake_test SRCS aravis_fake_test.cc DEPS iris::aravis TIMEOUT 120)
   iris_add_test(NAME aravis_gv_test SRCS aravis_gv_test.cc DEPS iris::aravis TIMEOUT 120)
-  iris_add_test(NAME aravis_gv_recovery_test SRCS aravis_gv_recovery_test.cc DEPS iris::aravis
+  iris_add_test(NAME aravis_gv_recovery_test SRCS aravis_gv_recovery_test.cc DEPS iris::test_support iris::aravis
     TIMEOUT 120)
   iris_add_test(NAME aravis_gv_calibration_test SRCS aravis_gv_calibration_test.cc
     DEPS iris::aravis iris::sim iris::calib iris::opencv TIMEOUT 120)

@@ -14,20 +14,12 @@
 #include "iris/drivers/aravis/aravis_backend.h"
 #include "iris/drivers/aravis/fake_gv_camera.h"
 #include "iris/drivers/grabber.h"
+#include "test_support.h"
 
 namespace iris::drivers::aravis {
 namespace {
 
-// Polls `done` every 50 ms for up to `timeout`.
-template <typename Predicate>
-bool WaitFor(absl::Duration timeout, Predicate done) {
-  const absl::Time deadline = absl::Now() + timeout;
-  while (absl::Now() < deadline) {
-    if (done()) return true;
-    absl::SleepFor(absl::Milliseconds(50));
-  }
-  return done();
-}
+using test_support::Eventually;
 
 TEST(AravisGvRecovery, GrabberReportsTheLostCameraAndResumesWhenItReturns) {
   absl::StatusOr<std::unique_ptr<FakeGvCamera>> fake = FakeGvCamera::Create();
@@ -50,7 +42,7 @@ TEST(AravisGvRecovery, GrabberReportsTheLostCameraAndResumesWhenItReturns) {
   // The camera goes away without a word.
   const absl::Time gone = absl::Now();
   fake->reset();
-  ASSERT_TRUE(WaitFor(absl::Seconds(15), [&] { return !(*grabber)->Stats().connected; }))
+  ASSERT_TRUE(Eventually([&] { return !(*grabber)->Stats().connected; }, std::chrono::seconds(15)))
       << "the lost camera was never reported";
   const absl::Duration noticed = absl::Now() - gone;
   while (queue->Next(absl::ZeroDuration()).ok()) {
@@ -62,7 +54,8 @@ TEST(AravisGvRecovery, GrabberReportsTheLostCameraAndResumesWhenItReturns) {
   fake = FakeGvCamera::Create();
   ASSERT_TRUE(fake.ok()) << fake.status();
   const absl::Time back = absl::Now();
-  ASSERT_TRUE(WaitFor(absl::Seconds(15), [&] { return (*grabber)->Stats().reconnects == 1; }));
+  ASSERT_TRUE(
+      Eventually([&] { return (*grabber)->Stats().reconnects == 1; }, std::chrono::seconds(15)));
   absl::StatusOr<Frame> frame = queue->Next(absl::Seconds(5));
   ASSERT_TRUE(frame.ok()) << frame.status();
   EXPECT_TRUE((*grabber)->Stats().connected);

@@ -18,6 +18,7 @@
 #include "absl/time/time.h"
 #include "iris/drivers/frame.h"
 #include "iris/drivers/frame_source.h"
+#include "test_support.h"
 
 namespace iris::drivers {
 namespace {
@@ -182,16 +183,7 @@ class ScriptedSource : public FrameSource {
   Clock::time_point next_due_;
 };
 
-// Polls `condition` until it holds or `timeout` passes.
-template <typename Condition>
-bool Eventually(Condition condition, absl::Duration timeout = absl::Seconds(10)) {
-  const absl::Time deadline = absl::Now() + timeout;
-  while (!condition()) {
-    if (absl::Now() > deadline) return false;
-    absl::SleepFor(absl::Milliseconds(1));
-  }
-  return true;
-}
+using test_support::Eventually;
 
 GrabberOptions FastOptions() {
   GrabberOptions options;

@@ -16,9 +16,23 @@
 #include <chrono>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace iris::test_support {
+
+// Polls `condition` every `poll` until it holds or `timeout` passes; true
+// when it held. For waiting on another thread's progress, not for timing it.
+template <typename Condition>
+bool Eventually(Condition condition, std::chrono::milliseconds timeout = std::chrono::seconds(10),
+                std::chrono::milliseconds poll = std::chrono::milliseconds(1)) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!condition()) {
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(poll);
+  }
+  return true;
+}
 
 // A fresh folder under the system's temporary directory, removed with
 // everything in it on destruction.
