@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -10,6 +12,33 @@
 
 namespace iris::geometry {
 namespace {
+
+// OpenCV 4.6's cv::aruco::PREDEFINED_DICTIONARY_NAME, in enum order.
+constexpr ArucoDictionary kArucoDictionaries[] = {
+    {"DICT_4X4_50", 0, 4, 50},
+    {"DICT_4X4_100", 1, 4, 100},
+    {"DICT_4X4_250", 2, 4, 250},
+    {"DICT_4X4_1000", 3, 4, 1000},
+    {"DICT_5X5_50", 4, 5, 50},
+    {"DICT_5X5_100", 5, 5, 100},
+    {"DICT_5X5_250", 6, 5, 250},
+    {"DICT_5X5_1000", 7, 5, 1000},
+    {"DICT_6X6_50", 8, 6, 50},
+    {"DICT_6X6_100", 9, 6, 100},
+    {"DICT_6X6_250", 10, 6, 250},
+    {"DICT_6X6_1000", 11, 6, 1000},
+    {"DICT_7X7_50", 12, 7, 50},
+    {"DICT_7X7_100", 13, 7, 100},
+    {"DICT_7X7_250", 14, 7, 250},
+    {"DICT_7X7_1000", 15, 7, 1000},
+    {"DICT_ARUCO_ORIGINAL", 16, 5, 1024},
+    {"DICT_APRILTAG_16h5", 17, 4, 30},
+    {"DICT_APRILTAG_25h9", 18, 5, 35},
+    {"DICT_APRILTAG_36h10", 19, 6, 2320},
+    {"DICT_APRILTAG_36h11", 20, 6, 587},
+};
+
+constexpr int kMaxSquares = 1000;
 
 template <typename T>
 absl::StatusOr<T> Required(const YAML::Node& node, const char* key) {
@@ -87,10 +116,133 @@ absl::StatusOr<TargetSpec> ParseAprilGrid(const YAML::Node& root) {
   return TargetSpec{spec};
 }
 
+absl::StatusOr<TargetSpec> ParseCharuco(const YAML::Node& root) {
+  CharucoSpec spec;
+  auto squares_x = Required<int>(root, "squaresX");
+  auto squares_y = Required<int>(root, "squaresY");
+  auto square = Required<double>(root, "squareSizeMeters");
+  auto marker = Required<double>(root, "markerSizeMeters");
+  auto dictionary = Required<std::string>(root, "dictionary");
+  for (const absl::Status& s : {squares_x.status(), squares_y.status(), square.status(),
+                                marker.status(), dictionary.status()})
+    if (!s.ok()) return s;
+  spec.squares_x = *squares_x;
+  spec.squares_y = *squares_y;
+  spec.square_size_m = *square;
+  spec.marker_size_m = *marker;
+  spec.dictionary = *dictionary;
+  if (root["legacyPattern"]) {
+    auto legacy = Required<bool>(root, "legacyPattern");
+    if (!legacy.ok()) return legacy.status();
+    spec.legacy_pattern = *legacy;
+  }
+  if (absl::Status valid = CheckCharucoSpec(spec); !valid.ok()) return valid;
+  return TargetSpec{spec};
+}
+
 }  // namespace
+
+std::span<const ArucoDictionary> ArucoDictionaries() { return kArucoDictionaries; }
+
+const ArucoDictionary* FindArucoDictionary(std::string_view name) {
+  for (const ArucoDictionary& d : kArucoDictionaries) {
+    if (d.name == name) return &d;
+  }
+  return nullptr;
+}
+
+int CharucoSpec::NumMarkers() const {
+  const int squares = squares_x * squares_y;
+  // The top-left square is white (holds a marker) only on even-row legacy boards.
+  return HasMarker(0, 0) ? (squares + 1) / 2 : squares / 2;
+}
+
+bool CharucoSpec::HasMarker(int col, int row) const {
+  const bool legacy_layout = legacy_pattern && squares_y % 2 == 0;
+  return ((col + row) % 2 == 1) != legacy_layout;
+}
+
+int CharucoSpec::MarkerIdAt(int col, int row) const {
+  if (col < 0 || row < 0 || col >= squares_x || row >= squares_y || !HasMarker(col, row)) {
+    return -1;
+  }
+  // Rows alternate between two marker counts: even rows have `even`, odd `odd`.
+  const int even = HasMarker(0, 0) ? (squares_x + 1) / 2 : squares_x / 2;
+  const int odd = squares_x - even;
+  const int before = (row / 2) * (even + odd) + (row % 2) * even;
+  return before + col / 2;
+}
+
+std::array<int, 2> CharucoSpec::MarkerSquare(int id) const {
+  const int even = HasMarker(0, 0) ? (squares_x + 1) / 2 : squares_x / 2;
+  const int odd = squares_x - even;
+  const int pair = id / (even + odd);
+  int in_row = id % (even + odd);
+  int row = 2 * pair;
+  if (in_row >= even) {
+    in_row -= even;
+    ++row;
+  }
+  const int first = HasMarker(0, row) ? 0 : 1;
+  return {first + 2 * in_row, row};
+}
+
+std::array<std::array<double, 2>, 4> CharucoSpec::MarkerCornersInBoard(int id) const {
+  const auto [col, row] = MarkerSquare(id);
+  const double inset = (square_size_m - marker_size_m) / 2;
+  const double x0 = col * square_size_m + inset, y0 = row * square_size_m + inset;
+  const double x1 = x0 + marker_size_m, y1 = y0 + marker_size_m;
+  return {{{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}}};
+}
+
+absl::Status CheckCharucoSpec(const CharucoSpec& spec) {
+  for (const auto& [key, value] :
+       {std::pair("squaresX", spec.squares_x), std::pair("squaresY", spec.squares_y)}) {
+    if (value < 2 || value > kMaxSquares) {
+      return absl::InvalidArgumentError(fmt::format(
+          "target.yaml: charuco '{}' is {}: expected 2..{} squares", key, value, kMaxSquares));
+    }
+  }
+  if (!(spec.square_size_m > 0) || !std::isfinite(spec.square_size_m)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "target.yaml: 'squareSizeMeters' must be positive, got {}", spec.square_size_m));
+  }
+  if (!(spec.marker_size_m > 0)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "target.yaml: 'markerSizeMeters' must be positive, got {}", spec.marker_size_m));
+  }
+  if (!(spec.marker_size_m < spec.square_size_m)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "target.yaml: 'markerSizeMeters' is {} but must be smaller than 'squareSizeMeters' ({}): "
+        "a marker is printed inside a white square",
+        spec.marker_size_m, spec.square_size_m));
+  }
+  const ArucoDictionary* dictionary = FindArucoDictionary(spec.dictionary);
+  if (dictionary == nullptr) {
+    std::string names;
+    for (const ArucoDictionary& d : kArucoDictionaries) {
+      names += (names.empty() ? "" : ", ") + std::string(d.name);
+    }
+    return absl::InvalidArgumentError(
+        fmt::format("target.yaml: 'dictionary' is '{}', which is not one of OpenCV's predefined "
+                    "dictionaries: {}",
+                    spec.dictionary, names));
+  }
+  if (spec.NumMarkers() > dictionary->num_markers) {
+    return absl::InvalidArgumentError(fmt::format(
+        "target.yaml: a {}x{} charuco board has {} markers but 'dictionary' {} has only {}; use "
+        "a larger dictionary or fewer squares",
+        spec.squares_x, spec.squares_y, spec.NumMarkers(), spec.dictionary,
+        dictionary->num_markers));
+  }
+  return absl::OkStatus();
+}
 
 int TargetSpec::NumCorners() const {
   if (const auto* cb = std::get_if<CheckerboardSpec>(&board)) return cb->cols * cb->rows;
+  if (const auto* ch = std::get_if<CharucoSpec>(&board)) {
+    return (ch->squares_x - 1) * (ch->squares_y - 1);
+  }
   const auto& grid = std::get<AprilGridSpec>(board);
   return 4 * grid.tag_cols * grid.tag_rows;
 }
@@ -98,6 +250,10 @@ int TargetSpec::NumCorners() const {
 std::array<double, 3> TargetSpec::CornerInBoard(int id) const {
   if (const auto* cb = std::get_if<CheckerboardSpec>(&board)) {
     return {(id % cb->cols) * cb->col_spacing_m, (id / cb->cols) * cb->row_spacing_m, 0.0};
+  }
+  if (const auto* ch = std::get_if<CharucoSpec>(&board)) {
+    const int cols = ch->squares_x - 1;
+    return {(id % cols + 1) * ch->square_size_m, (id / cols + 1) * ch->square_size_m, 0.0};
   }
   const auto& grid = std::get<AprilGridSpec>(board);
   const int tag = id / 4;
@@ -115,6 +271,9 @@ std::array<double, 4> TargetSpec::PatternExtent() const {
     // One square beyond the outer inner corners on every side.
     return {-cb->col_spacing_m, -cb->row_spacing_m, cb->cols * cb->col_spacing_m,
             cb->rows * cb->row_spacing_m};
+  }
+  if (const auto* ch = std::get_if<CharucoSpec>(&board)) {
+    return {0, 0, ch->squares_x * ch->square_size_m, ch->squares_y * ch->square_size_m};
   }
   const auto& grid = std::get<AprilGridSpec>(board);
   const double pitch = grid.tag_size_m * (1.0 + grid.tag_spacing);
@@ -136,8 +295,11 @@ absl::StatusOr<TargetSpec> ParseTargetYaml(std::string_view yaml_text) {
   if (!type.ok()) return type.status();
   if (*type == "checkerboard") return ParseCheckerboard(root);
   if (*type == "aprilgrid") return ParseAprilGrid(root);
-  return absl::InvalidArgumentError(fmt::format(
-      "target.yaml: target_type '{}' is not supported; expected checkerboard or aprilgrid", *type));
+  if (*type == "charuco") return ParseCharuco(root);
+  return absl::InvalidArgumentError(
+      fmt::format("target.yaml: target_type '{}' is not supported; expected checkerboard, "
+                  "aprilgrid or charuco",
+                  *type));
 }
 
 absl::StatusOr<TargetSpec> LoadTargetYaml(const std::string& path) {
@@ -162,6 +324,14 @@ std::string TargetToYaml(const TargetSpec& spec) {
     out << YAML::Key << "targetRows" << YAML::Value << cb->rows;
     out << YAML::Key << "rowSpacingMeters" << YAML::Value << cb->row_spacing_m;
     out << YAML::Key << "colSpacingMeters" << YAML::Value << cb->col_spacing_m;
+  } else if (const auto* ch = std::get_if<CharucoSpec>(&spec.board)) {
+    out << YAML::Key << "target_type" << YAML::Value << "charuco";
+    out << YAML::Key << "squaresX" << YAML::Value << ch->squares_x;
+    out << YAML::Key << "squaresY" << YAML::Value << ch->squares_y;
+    out << YAML::Key << "squareSizeMeters" << YAML::Value << ch->square_size_m;
+    out << YAML::Key << "markerSizeMeters" << YAML::Value << ch->marker_size_m;
+    out << YAML::Key << "dictionary" << YAML::Value << ch->dictionary;
+    out << YAML::Key << "legacyPattern" << YAML::Value << ch->legacy_pattern;
   } else {
     const auto& grid = std::get<AprilGridSpec>(spec.board);
     out << YAML::Key << "target_type" << YAML::Value << "aprilgrid";

@@ -57,6 +57,107 @@ TEST(TargetYaml, RoundTripsThroughText) {
   EXPECT_EQ(grid.border_bits, 1);
 }
 
+constexpr char kCharucoYaml[] =
+    "target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+    "markerSizeMeters: 0.02\ndictionary: DICT_6X6_250\nlegacyPattern: false\n";
+
+TEST(TargetYaml, ParsesCharucoWithOpenCvCornerIds) {
+  auto spec = ParseTargetYaml(kCharucoYaml);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  ASSERT_TRUE(spec->IsCharuco());
+  const auto& board = std::get<CharucoSpec>(spec->board);
+  EXPECT_EQ(board.squares_x, 5);
+  EXPECT_EQ(board.squares_y, 7);
+  EXPECT_EQ(board.dictionary, "DICT_6X6_250");
+  EXPECT_FALSE(board.legacy_pattern);
+  EXPECT_EQ(spec->NumCorners(), 4 * 6);
+  EXPECT_EQ(board.NumMarkers(), 17);
+  // Corner 5 is inner row 1, column 1: two squares right and down of the origin.
+  const auto corner = spec->CornerInBoard(5);
+  EXPECT_DOUBLE_EQ(corner[0], 0.08);
+  EXPECT_DOUBLE_EQ(corner[1], 0.08);
+  EXPECT_DOUBLE_EQ(corner[2], 0.0);
+  const auto extent = spec->PatternExtent();
+  EXPECT_DOUBLE_EQ(extent[2], 0.2);
+  EXPECT_DOUBLE_EQ(extent[3], 0.28);
+}
+
+TEST(TargetYaml, CharucoLegacyPatternDefaultsToFalse) {
+  auto spec = ParseTargetYaml(
+      "target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+      "markerSizeMeters: 0.02\ndictionary: DICT_4X4_50\n");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  EXPECT_FALSE(std::get<CharucoSpec>(spec->board).legacy_pattern);
+}
+
+TEST(TargetYaml, CharucoRoundTripsThroughText) {
+  auto spec = ParseTargetYaml(
+      "target_type: charuco\nsquaresX: 8\nsquaresY: 6\nsquareSizeMeters: 0.03\n"
+      "markerSizeMeters: 0.022\ndictionary: DICT_APRILTAG_36h11\nlegacyPattern: true\n");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  auto again = ParseTargetYaml(TargetToYaml(*spec));
+  ASSERT_TRUE(again.ok()) << again.status() << "\n" << TargetToYaml(*spec);
+  const auto& board = std::get<CharucoSpec>(again->board);
+  EXPECT_EQ(board.squares_x, 8);
+  EXPECT_EQ(board.squares_y, 6);
+  EXPECT_DOUBLE_EQ(board.square_size_m, 0.03);
+  EXPECT_DOUBLE_EQ(board.marker_size_m, 0.022);
+  EXPECT_EQ(board.dictionary, "DICT_APRILTAG_36h11");
+  EXPECT_TRUE(board.legacy_pattern);
+}
+
+// OpenCV 4.6 (CharucoBoard::create) on a 5x7 board: markers 0, 1 on the top
+// row's squares 1 and 3, marker 2 starting the second row.
+TEST(CharucoLayout, MarkersFillWhiteSquaresRowByRowFromTheTopLeft) {
+  CharucoSpec board{.squares_x = 5, .squares_y = 7, .square_size_m = 0.04, .marker_size_m = 0.02};
+  EXPECT_FALSE(board.HasMarker(0, 0));
+  EXPECT_EQ(board.MarkerIdAt(1, 0), 0);
+  EXPECT_EQ(board.MarkerIdAt(3, 0), 1);
+  EXPECT_EQ(board.MarkerIdAt(0, 1), 2);
+  EXPECT_EQ(board.MarkerIdAt(3, 6), 16);  // the last: row 6 has squares 1 and 3 white
+  EXPECT_EQ(board.MarkerIdAt(0, 0), -1);
+  const auto corners = board.MarkerCornersInBoard(0);
+  EXPECT_DOUBLE_EQ(corners[0][0], 0.05);  // top-left
+  EXPECT_DOUBLE_EQ(corners[0][1], 0.01);
+  EXPECT_DOUBLE_EQ(corners[2][0], 0.07);  // bottom-right
+  EXPECT_DOUBLE_EQ(corners[2][1], 0.03);
+  for (int id = 0; id < board.NumMarkers(); ++id) {
+    const auto [col, row] = board.MarkerSquare(id);
+    EXPECT_EQ(board.MarkerIdAt(col, row), id);
+  }
+}
+
+TEST(CharucoLayout, LegacyPatternStartsEvenRowBoardsWithAMarker) {
+  for (const int squares_x : {4, 5}) {
+    CharucoSpec board{
+        .squares_x = squares_x, .squares_y = 6, .square_size_m = 0.04, .marker_size_m = 0.03};
+    EXPECT_FALSE(board.HasMarker(0, 0));
+    EXPECT_EQ(board.NumMarkers(), squares_x * 6 / 2);
+    board.legacy_pattern = true;
+    EXPECT_TRUE(board.HasMarker(0, 0));
+    EXPECT_EQ(board.MarkerIdAt(0, 0), 0);
+    EXPECT_EQ(board.NumMarkers(), (squares_x * 6 + 1) / 2);
+    for (int id = 0; id < board.NumMarkers(); ++id) {
+      const auto [col, row] = board.MarkerSquare(id);
+      EXPECT_TRUE(board.HasMarker(col, row));
+      EXPECT_EQ(board.MarkerIdAt(col, row), id);
+    }
+    // Odd row counts have one layout: the flag changes nothing.
+    board.squares_y = 7;
+    EXPECT_FALSE(board.HasMarker(0, 0));
+  }
+}
+
+TEST(ArucoDictionaries, NameEveryOpenCvPredefinedDictionary) {
+  EXPECT_EQ(ArucoDictionaries().size(), 21u);
+  const ArucoDictionary* dictionary = FindArucoDictionary("DICT_6X6_250");
+  ASSERT_NE(dictionary, nullptr);
+  EXPECT_EQ(dictionary->opencv_id, 10);
+  EXPECT_EQ(dictionary->marker_bits, 6);
+  EXPECT_EQ(dictionary->num_markers, 250);
+  EXPECT_EQ(FindArucoDictionary("dict_6x6_250"), nullptr);
+}
+
 struct BadTarget {
   const char* yaml;
   const char* message_part;
@@ -79,6 +180,37 @@ INSTANTIATE_TEST_SUITE_P(
         BadTarget{"- a\n- b\n", "expected a mapping"},
         BadTarget{"targetCols: 3\n", "missing key 'target_type'"},
         BadTarget{"target_type: circlegrid\n", "'circlegrid' is not supported"},
+        BadTarget{"target_type: circlegrid\n", "checkerboard, aprilgrid or charuco"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\n",
+                  "missing key 'dictionary'"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\ndictionary: DICT_6X6_25\n",
+                  "'dictionary' is 'DICT_6X6_25', which is not one of OpenCV's predefined"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\ndictionary: ARUCO\n",
+                  "DICT_4X4_50, DICT_4X4_100"},
+        BadTarget{"target_type: charuco\nsquaresX: 11\nsquaresY: 11\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\ndictionary: DICT_4X4_50\n",
+                  "11x11 charuco board has 60 markers but 'dictionary' DICT_4X4_50 has only 50"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.04\ndictionary: DICT_6X6_250\n",
+                  "'markerSizeMeters' is 0.04 but must be smaller than 'squareSizeMeters' (0.04)"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0\ndictionary: DICT_6X6_250\n",
+                  "'markerSizeMeters' must be positive, got 0"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: -1\n"
+                  "markerSizeMeters: 0.02\ndictionary: DICT_6X6_250\n",
+                  "'squareSizeMeters' must be positive, got -1"},
+        BadTarget{"target_type: charuco\nsquaresX: 1\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\ndictionary: DICT_6X6_250\n",
+                  "charuco 'squaresX' is 1: expected 2..1000 squares"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 1001\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\ndictionary: DICT_APRILTAG_36h10\n",
+                  "charuco 'squaresY' is 1001: expected 2..1000 squares"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: 0.02\ndictionary: DICT_6X6_250\nlegacyPattern: maybe\n",
+                  "'legacyPattern' has a value of the wrong type"},
         BadTarget{
             "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.02\n",
             "missing key 'colSpacingMeters'"},

@@ -8,14 +8,27 @@
 //   tag 0 bottom-left and y up, as Kalibr prints it. Its four corners, in the
 //   AprilTag library's order (bottom-left, bottom-right, top-right, top-left),
 //   have ids 4 * t + k.
+// - charuco: squares_x x squares_y squares of square_size, as OpenCV >= 4.6
+//   lays them out: origin at the board's outer top-left corner, x right along
+//   a row, y down, z into the board. The inner corner (row r, col c), r in
+//   [0, squares_y - 1), c in [0, squares_x - 1), has id r * (squares_x - 1) +
+//   c (OpenCV's ChArUco corner id) and lies at ((c + 1) * square_size,
+//   (r + 1) * square_size, 0). Square (col i, row j) is white and holds a
+//   marker when i + j is odd (the top-left square is black), except on
+//   legacy_pattern boards with an even squares_y, where it is i + j even.
+//   Markers take the dictionary's first ids row by row from the top-left,
+//   each centred in its square; its corners in OpenCV's order (top-left,
+//   top-right, bottom-right, bottom-left as printed).
 #pragma once
 
 #include <array>
+#include <span>
 #include <string>
 #include <string_view>
 #include <variant>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 
 namespace iris::geometry {
@@ -37,11 +50,62 @@ struct AprilGridSpec {
   int border_bits = 2;
 };
 
+// One of OpenCV's predefined ArUco dictionaries (cv::aruco::DICT_*). Kept
+// here as a table so that geometry needs no OpenCV; calib's tests check it
+// against OpenCV's own dictionaries.
+struct ArucoDictionary {
+  std::string_view name;  // "DICT_6X6_250", as OpenCV spells it
+  int opencv_id = 0;      // its cv::aruco::PREDEFINED_DICTIONARY_NAME value
+  int marker_bits = 0;    // data bits per side, inside a one-bit black border
+  int num_markers = 0;
+};
+
+// Every dictionary OpenCV 4.6 predefines, in the order of its enum.
+std::span<const ArucoDictionary> ArucoDictionaries();
+// nullptr for a name OpenCV does not predefine (names are case-sensitive).
+const ArucoDictionary* FindArucoDictionary(std::string_view name);
+
+// A ChArUco board (see the board frame above). Kalibr-style keys in
+// target.yaml: squaresX, squaresY, squareSizeMeters, markerSizeMeters,
+// dictionary, legacyPattern.
+struct CharucoSpec {
+  int squares_x = 0;  // squares across (OpenCV's squaresX)
+  int squares_y = 0;  // squares down (squaresY)
+  double square_size_m = 0;
+  double marker_size_m = 0;  // edge of a marker's black square, < square_size_m
+  std::string dictionary = "DICT_6X6_250";
+  // Only matters when squares_y is even: the layout OpenCV printed before
+  // 4.6 (and prints from 4.8 on with CharucoBoard::setLegacyPattern(true)),
+  // whose top-left square is white and holds marker 0. OpenCV 4.6 itself
+  // knows only the other layout (top-left square black whatever the row
+  // count). With an odd squares_y the two layouts are the same. Corner ids
+  // and positions do not depend on it.
+  bool legacy_pattern = false;
+
+  int NumMarkers() const;
+  // Whether square (col, row) is white and holds a marker.
+  bool HasMarker(int col, int row) const;
+  // The marker id printed on square (col, row); -1 on a black square.
+  int MarkerIdAt(int col, int row) const;
+  // Square (col, row) of marker `id`, in [0, NumMarkers()).
+  std::array<int, 2> MarkerSquare(int id) const;
+  // Corners of marker `id` in the board frame (x, y; z = 0), metres, in
+  // OpenCV's order: top-left, top-right, bottom-right, bottom-left.
+  std::array<std::array<double, 2>, 4> MarkerCornersInBoard(int id) const;
+};
+
+// What ParseTargetYaml checks of a ChArUco board: 2..1000 squares each way,
+// positive sizes with the marker smaller than the square, a dictionary
+// OpenCV predefines with at least NumMarkers() markers. InvalidArgument
+// naming the target.yaml key and value otherwise.
+absl::Status CheckCharucoSpec(const CharucoSpec& spec);
+
 struct TargetSpec {
-  std::variant<CheckerboardSpec, AprilGridSpec> board;
+  std::variant<CheckerboardSpec, AprilGridSpec, CharucoSpec> board;
 
   bool IsCheckerboard() const { return std::holds_alternative<CheckerboardSpec>(board); }
   bool IsAprilGrid() const { return std::holds_alternative<AprilGridSpec>(board); }
+  bool IsCharuco() const { return std::holds_alternative<CharucoSpec>(board); }
   // Ids of every corner the target defines (not all need be seen).
   int NumCorners() const;
   // Corner position in the board frame, metres. `id` in [0, NumCorners()).
