@@ -36,6 +36,12 @@ add_library(iris_opencv INTERFACE)
 target_include_directories(iris_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(iris_opencv INTERFACE ${OpenCV_LIBS})
 add_library(iris::opencv ALIAS iris_opencv)
+# ChArUco markers: opencv_contrib's aruco module (Debian: libopencv-contrib-dev),
+# only for the targets that read or draw markers.
+find_package(OpenCV 4 REQUIRED COMPONENTS aruco)
+add_library(iris_opencv_aruco INTERFACE)
+target_link_libraries(iris_opencv_aruco INTERFACE iris_opencv opencv_aruco)
+add_library(iris::opencv_aruco ALIAS iris_opencv_aruco)
 
 add_subdirectory(geometry)
 add_subdirectory(drivers)

@@ -7,7 +7,7 @@ packages=(
   # toolchain
   build-essential cmake ninja-build pkg-config clang-format git
   # vision and numerics
-  libopencv-dev libceres-dev libeigen3-dev libapriltag-dev
+  libopencv-dev libopencv-contrib-dev libceres-dev libeigen3-dev libapriltag-dev
   # camera stacks
   libaravis-dev aravis-tools libusb-1.0-0-dev libcamera-dev libv4l-dev
   # RPC

@@ -13,7 +13,9 @@ namespace {
 struct Label {
   enum Kind { kBackground, kMargin, kGap, kCell } kind = kBackground;
   int index = 0;  // square (checkerboard, from -1) or tag column/row (aprilgrid)
-  int bit = 0;    // bit column (x) or bit row from the bottom (y) inside a tag
+  int bit = 0;    // bit column (x) or bit row from the bottom (y) inside a tag;
+                  // charuco: bit column or row from the top inside the marker, -1
+                  // between the marker and its square's edge
 };
 
 struct AxisLayout {
@@ -50,6 +52,26 @@ AxisLayout AprilGridAxis(int tags, double tag_size, double gap, int bits, double
   const double end = (tags - 1) * pitch + tag_size + gap;
   layout.cuts.push_back(end);
   layout.cuts.push_back(end + margin);
+  layout.labels.push_back({Label::kMargin});
+  layout.labels.push_back({Label::kBackground});
+  return layout;
+}
+
+// Squares 0..squares-1, each with the cuts of a centred marker of `cells`
+// bits (border included), a margin each side.
+AxisLayout CharucoAxis(int squares, double square, double marker, int cells, double margin) {
+  AxisLayout layout;
+  const double inset = (square - marker) / 2;
+  layout.cuts = {-margin, 0.0};
+  layout.labels = {{Label::kBackground}, {Label::kMargin}};
+  for (int i = 0; i < squares; ++i) {
+    for (int k = 0; k <= cells; ++k) layout.cuts.push_back(i * square + inset + marker * k / cells);
+    layout.cuts.push_back((i + 1) * square);
+    layout.labels.push_back({Label::kCell, i, -1});
+    for (int k = 0; k < cells; ++k) layout.labels.push_back({Label::kCell, i, k});
+    layout.labels.push_back({Label::kCell, i, -1});
+  }
+  layout.cuts.push_back(squares * square + margin);
   layout.labels.push_back({Label::kMargin});
   layout.labels.push_back({Label::kBackground});
   return layout;
@@ -111,9 +133,19 @@ Pattern::Pattern(const geometry::TargetSpec& target, float black_albedo, float b
   std::vector<std::vector<bool>> bitmaps;
   int tag_cols = 0;
   int tag_bits = 0;
+  const geometry::CharucoSpec* charuco = std::get_if<geometry::CharucoSpec>(&target.board);
   if (const auto* cb = std::get_if<geometry::CheckerboardSpec>(&target.board)) {
     x_layout = CheckerboardAxis(cb->cols, cb->col_spacing_m);
     y_layout = CheckerboardAxis(cb->rows, cb->row_spacing_m);
+  } else if (charuco != nullptr) {
+    const geometry::ArucoDictionary* dictionary =
+        geometry::FindArucoDictionary(charuco->dictionary);
+    assert(dictionary != nullptr);
+    tag_bits = dictionary->marker_bits + 2;
+    const double square = charuco->square_size_m, marker = charuco->marker_size_m;
+    x_layout = CharucoAxis(charuco->squares_x, square, marker, tag_bits, square / 2);
+    y_layout = CharucoAxis(charuco->squares_y, square, marker, tag_bits, square / 2);
+    bitmaps = ArucoBitmaps(charuco->dictionary, charuco->NumMarkers());
   } else {
     const auto& grid = std::get<geometry::AprilGridSpec>(target.board);
     const double gap = grid.tag_size_m * grid.tag_spacing;
@@ -135,6 +167,17 @@ Pattern::Pattern(const geometry::TargetSpec& target, float black_albedo, float b
         albedo = kWhite;
       } else if (checkerboard) {
         albedo = ((lx.index + ly.index) & 1) == 0 ? black_albedo : kWhite;
+      } else if (charuco != nullptr) {
+        const int marker = charuco->MarkerIdAt(lx.index, ly.index);
+        if (marker < 0) {
+          albedo = black_albedo;
+        } else if (lx.bit < 0 || ly.bit < 0) {
+          albedo = kWhite;
+        } else {
+          // Board y is down, as the bitmap's rows.
+          albedo =
+              bitmaps[size_t(marker)][size_t(ly.bit * tag_bits + lx.bit)] ? kWhite : black_albedo;
+        }
       } else if (lx.kind == Label::kGap && ly.kind == Label::kGap) {
         albedo = corner_squares ? black_albedo : kWhite;  // the squares at the gap crossings
       } else if (lx.kind == Label::kGap || ly.kind == Label::kGap) {

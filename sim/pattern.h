@@ -15,9 +15,14 @@
 // gap's size at every gap crossing (also the outer ones; white instead when
 // `corner_squares` is false), a white margin of half a tag, then the
 // background.
+// ChArUco: squares_x x squares_y squares from the board origin, black where
+// CharucoSpec::HasMarker is false; each white square holds its marker, a
+// one-bit black border around the dictionary's bits, centred; then a white
+// margin of half a square, then the background.
 #pragma once
 
 #include <algorithm>
+#include <string_view>
 #include <vector>
 
 #include "iris/geometry/target.h"
@@ -79,5 +84,12 @@ class Pattern {
 // printed tag; true is white. Data bits sit where the AprilTag library
 // samples them (its bit_x/bit_y, shifted inward by border_bits - 1).
 std::vector<std::vector<bool>> TagBitmaps(int count, int border_bits);
+
+// Bitmaps of markers 0..count-1 of an OpenCV predefined ArUco dictionary
+// (geometry::ArucoDictionary::name), as OpenCV draws them: each
+// (bits + 2)^2 values with a one-bit black border, row-major, row 0 at the
+// top of the printed marker; true is white. `count` must not exceed the
+// dictionary's size, and the name must be known (CheckCharucoSpec).
+std::vector<std::vector<bool>> ArucoBitmaps(std::string_view dictionary, int count);
 
 }  // namespace iris::sim::internal

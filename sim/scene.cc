@@ -67,6 +67,15 @@ TargetSpec DefaultAprilGrid() {
       .tag_cols = 6, .tag_rows = 6, .tag_size_m = 0.04, .tag_spacing = 0.3, .border_bits = 2}};
 }
 
+// OpenCV's ChArUco tutorial board.
+TargetSpec DefaultCharuco() {
+  return TargetSpec{geometry::CharucoSpec{.squares_x = 5,
+                                          .squares_y = 7,
+                                          .square_size_m = 0.04,
+                                          .marker_size_m = 0.02,
+                                          .dictionary = "DICT_6X6_250"}};
+}
+
 std::vector<double> DefaultDistortion(geometry::ModelId model) {
   switch (model) {
     case geometry::ModelId::kPinhole:
@@ -229,7 +238,9 @@ absl::StatusOr<SimScene> BuildScene(const SceneSource& source) {
   } else if (source.target) {
     scene.target = *source.target;
   } else {
-    scene.target = source.name == "aprilgrid" ? DefaultAprilGrid() : DefaultCheckerboard();
+    scene.target = source.name == "aprilgrid" ? DefaultAprilGrid()
+                   : source.name == "charuco" ? DefaultCharuco()
+                                              : DefaultCheckerboard();
   }
 
   if (keys.Has("format")) {
@@ -408,7 +419,7 @@ absl::StatusOr<SimScene> WithFileContext(absl::StatusOr<SimScene> scene, const s
 }  // namespace
 
 absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri) {
-  if (uri.path == "checkerboard" || uri.path == "aprilgrid") {
+  if (uri.path == "checkerboard" || uri.path == "aprilgrid" || uri.path == "charuco") {
     SceneSource source;
     source.name = uri.path;
     source.keys = uri;

@@ -310,7 +310,7 @@ class SimBackend : public drivers::CameraBackend {
 
   absl::StatusOr<std::vector<drivers::CameraInfo>> Enumerate() override {
     std::vector<drivers::CameraInfo> cameras;
-    for (std::string_view name : {"checkerboard", "aprilgrid"}) {
+    for (std::string_view name : {"checkerboard", "aprilgrid", "charuco"}) {
       drivers::CameraUri uri;
       uri.scheme = std::string(kScheme);
       uri.path = std::string(name);

@@ -37,6 +37,9 @@ double BoardMargin(const geometry::TargetSpec& target) {
   if (const auto* cb = std::get_if<geometry::CheckerboardSpec>(&target.board)) {
     return 0.5 * std::min(cb->col_spacing_m, cb->row_spacing_m);
   }
+  if (const auto* ch = std::get_if<geometry::CharucoSpec>(&target.board)) {
+    return 0.25 * ch->square_size_m;  // the outer squares' edges, inside the printed margin
+  }
   const auto& grid = std::get<geometry::AprilGridSpec>(target.board);
   return grid.tag_size_m * grid.tag_spacing;
 }
@@ -138,7 +141,7 @@ class ViewSampler {
 }  // namespace
 
 std::array<double, 3> FrontNormalInBoard(const geometry::TargetSpec& target) {
-  if (target.IsCheckerboard()) return {0, 0, -1};
+  if (target.IsCheckerboard() || target.IsCharuco()) return {0, 0, -1};
   return {0, 0, 1};
 }
 

@@ -10,8 +10,8 @@
 
 namespace iris::sim::internal {
 
-// The printed side's normal in the board frame: -z for a checkerboard (z
-// points into it), +z for an aprilgrid (x right, y up).
+// The printed side's normal in the board frame: -z for a checkerboard or a
+// charuco board (z points into it), +z for an aprilgrid (x right, y up).
 std::array<double, 3> FrontNormalInBoard(const geometry::TargetSpec& target);
 
 // True when the printed side faces the camera centre.

@@ -1,5 +1,5 @@
 # tests for sim
 iris_add_test(NAME sim_scene_test SRCS scene_test.cc DEPS iris::sim fmt::fmt)
 iris_add_test(NAME sim_renderer_test SRCS renderer_test.cc
-  DEPS iris::sim iris::opencv PkgConfig::APRILTAG fmt::fmt)
+  DEPS iris::sim iris::opencv_aruco PkgConfig::APRILTAG fmt::fmt)
 iris_add_test(NAME sim_camera_test SRCS sim_camera_test.cc DEPS iris::sim fmt::fmt)

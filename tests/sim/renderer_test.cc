@@ -14,6 +14,8 @@
 #include <cstring>
 #include <map>
 #include <numbers>
+#include <opencv2/aruco.hpp>
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -295,6 +297,84 @@ TEST(Renderer, PrintsThePatternsAsDocumented) {
   auto plain = RendererOrDie(SceneOrDie("sim:aprilgrid?corner_squares=0"));
   EXPECT_FLOAT_EQ(AlbedoAt(*plain, upright, crossing), 1.0f);
   EXPECT_FLOAT_EQ(AlbedoAt(*plain, upright, border), black);
+}
+
+TEST(Renderer, PrintsCharucoBoardsAsOpenCvLaysThemOut) {
+  const SimScene charuco = SceneOrDie("sim:charuco");
+  auto renderer = RendererOrDie(charuco);
+  const float black = float(charuco.black / charuco.white);
+  const auto face_on = geometry::Rigid3::FromAngleAxis({0, 0, 0}, {-0.1, -0.14, 0.5});
+  EXPECT_FLOAT_EQ(AlbedoAt(*renderer, face_on, {0.02, 0.02, 0}), black) << "top-left square";
+  EXPECT_FLOAT_EQ(AlbedoAt(*renderer, face_on, {0.045, 0.005, 0}), 1.0f)
+      << "square (1, 0) around its marker";
+  EXPECT_FLOAT_EQ(AlbedoAt(*renderer, face_on, {0.051, 0.011, 0}), black) << "marker 0's border";
+  EXPECT_FLOAT_EQ(AlbedoAt(*renderer, face_on, {-0.01, 0.1, 0}), 1.0f) << "white margin";
+  EXPECT_FLOAT_EQ(AlbedoAt(*renderer, face_on, {-0.03, 0.1, 0}), float(charuco.background));
+
+  // A legacy board with an even row count starts with a marker instead.
+  SimScene legacy = charuco;
+  auto& board = std::get<geometry::CharucoSpec>(legacy.target.board);
+  board.squares_y = 6;
+  board.legacy_pattern = true;
+  auto legacy_renderer = RendererOrDie(legacy);
+  EXPECT_FLOAT_EQ(AlbedoAt(*legacy_renderer, face_on, {0.005, 0.005, 0}), 1.0f);
+  EXPECT_FLOAT_EQ(AlbedoAt(*legacy_renderer, face_on, {0.011, 0.011, 0}), black);
+  EXPECT_FLOAT_EQ(AlbedoAt(*legacy_renderer, face_on, {0.06, 0.02, 0}), black);
+}
+
+// OpenCV's own ChArUco pipeline (detectMarkers, interpolateCornersCharuco)
+// reads every marker id and corner of the rendered boards where the truth
+// puts them. OpenCV 4.6 returns its ChArUco corners shifted by (+0.5, +0.5)
+// px: it moves them by -0.5 into cornerSubPix, which converges to the
+// junction anyway, and adds 0.5 back (opencv/opencv#25539, fixed upstream in
+// opencv/opencv#28380). This test expects that shift, so that it fails once
+// Debian's OpenCV no longer has it.
+TEST(Renderer, OpenCvFindsCharucoMarkersAndCornersAtTruth) {
+  const SimScene scene = SceneOrDie("sim:charuco?blur=0.7&noise=2&seed=5");
+  const auto& spec = std::get<geometry::CharucoSpec>(scene.target.board);
+  auto renderer = RendererOrDie(scene);
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
+  const auto board =
+      cv::aruco::CharucoBoard::create(spec.squares_x, spec.squares_y, float(spec.square_size_m),
+                                      float(spec.marker_size_m), dictionary);
+  RmsAccumulator unshifted;
+  double sum_dx = 0, sum_dy = 0;
+  for (uint64_t sequence = 0; sequence < 4; ++sequence) {
+    const drivers::Frame frame = renderer->Render(sequence, {});
+    const cv::Mat image = ToMat(frame);
+    std::vector<std::vector<cv::Point2f>> markers;
+    std::vector<int> marker_ids;
+    cv::aruco::detectMarkers(image, dictionary, markers, marker_ids);
+    std::vector<int> sorted_ids = marker_ids;
+    std::sort(sorted_ids.begin(), sorted_ids.end());
+    std::vector<int> all_markers(size_t(spec.NumMarkers()));
+    for (size_t i = 0; i < all_markers.size(); ++i) all_markers[i] = int(i);
+    EXPECT_EQ(sorted_ids, all_markers) << "frame " << sequence;
+    std::vector<cv::Point2f> corners;
+    std::vector<int> ids;
+    cv::aruco::interpolateCornersCharuco(markers, marker_ids, image, board, corners, ids);
+    const FrameTruth truth = TruthForFrame(scene, sequence);
+    ASSERT_EQ(int(truth.corners.size()), scene.target.NumCorners());
+    ASSERT_EQ(ids.size(), truth.corners.size()) << "frame " << sequence;
+    const auto truth_by_id = TruthById(truth);
+    for (size_t k = 0; k < ids.size(); ++k) {
+      const auto& pixel = truth_by_id.at(ids[k]);
+      const double dx = corners[k].x - pixel[0], dy = corners[k].y - pixel[1];
+      sum_dx += dx;
+      sum_dy += dy;
+      EXPECT_LT(std::hypot(dx - 0.5, dy - 0.5), 0.3)
+          << "corner " << ids[k] << " of frame " << sequence;
+      unshifted.Add(dx - 0.5, dy - 0.5);
+    }
+  }
+  const double mean_dx = sum_dx / unshifted.count, mean_dy = sum_dy / unshifted.count;
+  std::cout << fmt::format(
+      "sim:charuco: OpenCV ChArUco corners off truth by ({:.3f}, {:.3f}) px on average; RMS "
+      "{:.4f} px over {} corners after removing its 0.5 px shift\n",
+      mean_dx, mean_dy, unshifted.Rms(), unshifted.count);
+  EXPECT_NEAR(mean_dx, 0.5, 0.05);
+  EXPECT_NEAR(mean_dy, 0.5, 0.05);
+  EXPECT_LT(unshifted.Rms(), 0.1);
 }
 
 TEST(Renderer, SameSeedAndSequenceGiveIdenticalBytes) {

@@ -92,6 +92,35 @@ TEST(SceneFromUri, AprilGridDefaultIsKalibrsSixBySix) {
   EXPECT_TRUE(scene->corner_squares);
 }
 
+TEST(SceneFromUri, CharucoDefaultIsOpenCvsTutorialBoard) {
+  auto scene = Scene("sim:charuco");
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_TRUE(scene->target.IsCharuco());
+  const auto& board = std::get<geometry::CharucoSpec>(scene->target.board);
+  EXPECT_EQ(board.squares_x, 5);
+  EXPECT_EQ(board.squares_y, 7);
+  EXPECT_EQ(board.square_size_m, 0.04);
+  EXPECT_EQ(board.marker_size_m, 0.02);
+  EXPECT_EQ(board.dictionary, "DICT_6X6_250");
+  EXPECT_FALSE(board.legacy_pattern);
+}
+
+TEST(SceneFromUri, ACharucoTargetFileReplacesTheBuiltInBoard) {
+  const std::string path = ::testing::TempDir() + "/charuco_target.yaml";
+  {
+    std::ofstream out(path);
+    out << "target_type: charuco\nsquaresX: 8\nsquaresY: 6\nsquareSizeMeters: 0.03\n"
+           "markerSizeMeters: 0.022\ndictionary: DICT_5X5_100\nlegacyPattern: true\n";
+  }
+  auto scene = Scene("sim:checkerboard?target=" + path);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_TRUE(scene->target.IsCharuco());
+  const auto& board = std::get<geometry::CharucoSpec>(scene->target.board);
+  EXPECT_EQ(board.squares_x, 8);
+  EXPECT_EQ(board.dictionary, "DICT_5X5_100");
+  EXPECT_TRUE(board.legacy_pattern);
+}
+
 TEST(SceneFromUri, DefaultDistortionFollowsTheModel) {
   auto kb4 = Scene("sim:checkerboard?model=kb4");
   ASSERT_TRUE(kb4.ok()) << kb4.status();

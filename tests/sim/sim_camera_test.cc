@@ -33,14 +33,15 @@ double Mean(const drivers::Frame& frame) {
   return sum / double(frame.size_bytes);
 }
 
-TEST(SimBackend, EnumeratesACheckerboardAndAnAprilGridCamera) {
+TEST(SimBackend, EnumeratesACheckerboardAnAprilGridAndACharucoCamera) {
   auto backend = MakeSimBackend();
   EXPECT_EQ(backend->Scheme(), "sim");
   auto cameras = backend->Enumerate();
   ASSERT_TRUE(cameras.ok()) << cameras.status();
-  ASSERT_EQ(cameras->size(), 2u);
+  ASSERT_EQ(cameras->size(), 3u);
   EXPECT_EQ((*cameras)[0].uri, "sim:checkerboard");
   EXPECT_EQ((*cameras)[1].uri, "sim:aprilgrid");
+  EXPECT_EQ((*cameras)[2].uri, "sim:charuco");
   for (const auto& info : *cameras) {
     EXPECT_EQ(info.backend, "sim");
     EXPECT_EQ(info.model, "Iris synthetic camera");

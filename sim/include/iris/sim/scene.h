@@ -4,12 +4,16 @@
 //   sim:checkerboard?width=1280&height=960&fx=900&fy=900&cx=639.5&cy=479.5
 //       &model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=1
 //   sim:aprilgrid?target=board/target.yaml&blur=0.7&noise=2
+//   sim:charuco?full_board=0        (or any built-in with target=charuco.yaml)
 //   sim:scenes/lab.yaml             (any path that is not a built-in name)
 //   sim:scenes/lab.yaml?seed=7      (query keys override the file's)
 //
 // Built-in targets: `checkerboard` is 9x6 inner corners at 0.03 m; `aprilgrid`
 // is 6x6 tag36h11 tags of 0.04 m, tagSpacing 0.3, 2-bit border (as Kalibr
-// prints them).
+// prints them); `charuco` is OpenCV's tutorial board: 5x7 squares of 0.04 m,
+// DICT_6X6_250 markers of 0.02 m (4x6 inner corners). A ChArUco board's
+// markers carry the bits of OpenCV's own dictionary, drawn as
+// cv::aruco::drawMarker draws them.
 //
 // Query keys, all optional (default in brackets):
 //   width, height [1280, 960]       image size, pixels
@@ -18,7 +22,8 @@
 //   dist                            distortion terms, as many as the model has
 //                                   [radtan5: -0.12,0.03,0,0,0; kb4: 0.02,-0.005,0.001,0]
 //   target                          a Kalibr target.yaml (relative to the working
-//                                   directory; in a scene file, to that file)
+//                                   directory; in a scene file, to that file):
+//                                   checkerboard, aprilgrid or charuco
 //   format [mono8]                  PixelFormat name of the delivered frames
 //   fps [30]                        initial frame rate, 0.1..240
 //   blur [0.5]                      Gaussian optical blur sigma, pixels
@@ -38,7 +43,8 @@
 //                                   so it can feed 240 fps (e.g. for benchmarks).
 //   supersample [4]                 samples per pixel edge where an edge crosses a pixel
 //   max_tilt [40], max_roll [20]    degrees; see ViewRange
-//   full_board [1]                  0 | 1: every corner of the target in view
+//   full_board [1]                  0 | 1: every corner of the target in view (0:
+//                                   views may show part of the board only)
 //   corner_squares [1]              0 | 1: an aprilgrid's black squares at the gap
 //                                   crossings, as Kalibr prints them. WARNING: they
 //                                   cut the white quiet zone around each tag, and the

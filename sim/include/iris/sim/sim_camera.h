@@ -27,7 +27,7 @@ namespace iris::sim {
 // serial "SIM-" + a hash of it.
 absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenSimCamera(const std::string& uri);
 
-// Scheme "sim"; Enumerate lists sim:checkerboard and sim:aprilgrid.
+// Scheme "sim"; Enumerate lists sim:checkerboard, sim:aprilgrid and sim:charuco.
 std::unique_ptr<drivers::CameraBackend> MakeSimBackend();
 
 }  // namespace iris::sim
