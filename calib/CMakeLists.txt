@@ -16,7 +16,8 @@ target_link_libraries(iris_calib PRIVATE nlohmann_json::nlohmann_json)
 target_sources(iris_calib PRIVATE undistort/undistort.cc undistort/remap_kernels.cc)
 target_link_libraries(iris_calib PUBLIC iris::drivers)
 
-# Target detection beyond the checkerboard core: blur measure, AprilTag grids.
+# Target detection beyond the checkerboard core: blur measure, AprilTag grids,
+# ChArUco boards (OpenCV's aruco module finds their markers).
 target_sources(iris_calib PRIVATE
-  detect/sharpness.cc detect/apriltag.cc detect/aprilgrid.cc)
-target_link_libraries(iris_calib PRIVATE PkgConfig::APRILTAG)
+  detect/sharpness.cc detect/apriltag.cc detect/aprilgrid.cc detect/charuco.cc)
+target_link_libraries(iris_calib PRIVATE PkgConfig::APRILTAG iris::opencv_aruco)

@@ -3,6 +3,7 @@
 #include <variant>
 
 #include "aprilgrid.h"
+#include "charuco.h"
 #include "checkerboard.h"
 #include "grey_image.h"
 
@@ -14,6 +15,9 @@ absl::StatusOr<TargetDetection> DetectTarget(const geometry::TargetSpec& target,
   if (!grey.ok()) return grey.status();
   if (const auto* board = std::get_if<geometry::CheckerboardSpec>(&target.board)) {
     return DetectCheckerboard(*board, *grey, options);
+  }
+  if (const auto* board = std::get_if<geometry::CharucoSpec>(&target.board)) {
+    return DetectCharuco(*board, *grey, options);
   }
   return DetectAprilGrid(std::get<geometry::AprilGridSpec>(target.board), *grey, options);
 }

@@ -25,3 +25,5 @@ if(NOT APRILTAG_UTILS_LIBRARY)
 endif()
 iris_add_test(NAME aprilgrid_detect_test SRCS aprilgrid_detect_test.cc detect_test_support.cc
   DEPS iris::calib iris::sim iris::opencv ${APRILTAG_UTILS_LIBRARY} PkgConfig::APRILTAG fmt::fmt)
+iris_add_test(NAME charuco_detect_test SRCS charuco_detect_test.cc detect_test_support.cc
+  DEPS iris::calib iris::sim iris::opencv_aruco fmt::fmt)

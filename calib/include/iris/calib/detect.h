@@ -28,6 +28,22 @@
 // at the image's edge), the library's corner stays if its quad follows the
 // border, else the corner is dropped. `notes` says what was kept or dropped.
 //
+// ChArUco boards: OpenCV 4.6's ArUco marker detector (cv::aruco::detectMarkers
+// with its default parameters, as OpenCV's ChArUco tutorial runs it) finds
+// the markers; a marker that its found neighbours on the board contradict
+// is dropped. Each inner corner with at least one of its two markers found
+// is put by the homography of their corners, and refined as the X-junction
+// the four squares make, over a disc that stays clear of both markers
+// (calib/detect/saddle_refine.h); if the fit fails from there, it is tried
+// again from cv::cornerSubPix's estimate. A corner the fit never places is
+// dropped, unless both its markers were found (OpenCV's own criterion,
+// interpolateCornersCharuco's minMarkers = 2): then cornerSubPix's estimate
+// stays, and `notes` says so. So partial and occluded boards give every
+// corner whose markers are in view. Unlike OpenCV 4.6's
+// interpolateCornersCharuco, corners carry no +0.5 px shift
+// (opencv/opencv#25539). Both layouts of boards with an even row count are
+// read (geometry::CharucoSpec::legacy_pattern says which was printed).
+//
 // Example:
 //   geometry::TargetSpec target = *geometry::LoadTargetYaml("target.yaml");
 //   GreyImage image{frame.width, frame.height, frame.stride, frame.data.get()};
@@ -83,11 +99,16 @@ struct DetectOptions {
   float apriltag_decimate = 2;  // quads found at 1/2 resolution, then refined at full
   int apriltag_threads = 2;
   int min_tags = 4;  // fewer board tags than this: the view is rejected (Kalibr's default)
+
+  // ChArUco boards: fewer corners than this and the view is rejected (four
+  // are needed for a board pose).
+  int min_charuco_corners = 4;
 };
 
 struct TargetDetection {
   std::vector<CornerObservation> corners;  // sorted by corner id
-  // "classic+saddle", "sector-based+saddle", "apriltag+saddle", "apriltag+edges", ...
+  // "classic+saddle", "sector-based+saddle", "apriltag+saddle", "apriltag+edges",
+  // "aruco+saddle", ...
   std::string method;
   double edge_blur_px = 0;  // as DetectOptions::max_edge_blur_px, median over the board
   // What a person should know about an accepted view: tags not on the board
@@ -102,11 +123,12 @@ struct TargetDetection {
 //   degrees); edges blurred beyond max_edge_blur_px; an aprilgrid with fewer
 //   than min_tags tags of the board; or an aprilgrid tag id seen twice: a
 //   second board (or a copy of a tag) is in view, and rather than guess which
-//   tags belong together the view is rejected.
+//   tags belong together the view is rejected; likewise a charuco marker id
+//   seen twice; a charuco board with fewer than min_charuco_corners corners.
 // - InvalidArgument: a bad image or target (sizes, border bits), or options
 //   out of range.
-// Aprilgrid tags whose id is beyond the grid (>= tag_cols * tag_rows) are
-// ignored and listed in `notes`.
+// Aprilgrid tags whose id is beyond the grid (>= tag_cols * tag_rows), and
+// charuco markers beyond the board's, are ignored and listed in `notes`.
 absl::StatusOr<TargetDetection> DetectTarget(const geometry::TargetSpec& target,
                                              const GreyImage& image,
                                              const DetectOptions& options = {});
