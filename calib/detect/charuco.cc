@@ -36,7 +36,6 @@ constexpr double kImageRoomPx = 4;
 // squares dropped corners OpenCV reports on the simulator's blurred views).
 constexpr double kMaxCornerDisagreementSquares = 0.5;
 constexpr double kMaxNeighbourMisfitSquares = 0.5;
-constexpr int kNeighbourReachSquares = 2;
 // Edges sampled for the blur measure, as for checkerboards.
 constexpr int kBlurEdges = 16;
 constexpr double kBlurAlongStepPx = 2;
@@ -78,41 +77,54 @@ double SquarePx(const geometry::CharucoSpec& board, const FoundMarker& m) {
   return edges / 4 * board.square_size_m / board.marker_size_m;
 }
 
-// Drops markers that their found neighbours on the board contradict: a
-// marker's homography must put a neighbour's corners where it was found. A
-// marker is kept when at least as many neighbours agree as disagree (an
-// isolated one has no evidence against it).
-std::vector<int> DropContradictedMarkers(const geometry::CharucoSpec& board,
-                                         std::map<int, FoundMarker>* markers) {
-  std::map<int, bool> keep;
-  for (const auto& [id, m] : *markers) {
+// The markers that their found diagonal neighbours on the board (the
+// markers sharing a chessboard corner with them) contradict: a marker's
+// homography must put a neighbour's centre where it was found. A marker is
+// contradicted when more neighbours disagree than agree (an isolated one has
+// no evidence against it).
+std::vector<int> ContradictedMarkers(const geometry::CharucoSpec& board,
+                                     const std::map<int, FoundMarker>& markers) {
+  std::vector<int> contradicted;
+  for (const auto& [id, m] : markers) {
     const auto [col, row] = board.MarkerSquare(id);
     const double tolerance = kMaxNeighbourMisfitSquares * SquarePx(board, m);
     int agree = 0, disagree = 0;
-    for (const auto& [other_id, other] : *markers) {
-      if (other_id == id) continue;
-      const auto [other_col, other_row] = board.MarkerSquare(other_id);
-      if (std::abs(other_col - col) > kNeighbourReachSquares ||
-          std::abs(other_row - row) > kNeighbourReachSquares) {
-        continue;
+    for (const auto& [dc, dr] :
+         {std::pair{-1, -1}, std::pair{1, -1}, std::pair{-1, 1}, std::pair{1, 1}}) {
+      const auto other = markers.find(board.MarkerIdAt(col + dc, row + dr));
+      if (other == markers.end()) continue;
+      cv::Point2d found(0, 0), predicted(0, 0);
+      for (const cv::Point2f& corner : BoardCorners(board, other->first)) {
+        predicted += 0.25 * Apply(m.image_from_board, corner.x, corner.y);
       }
-      const std::vector<cv::Point2f> in_board = BoardCorners(board, other_id);
-      double misfit = 0;
-      for (size_t k = 0; k < 4; ++k) {
-        const cv::Point2d predicted = Apply(m.image_from_board, in_board[k].x, in_board[k].y);
-        misfit = std::max(misfit, cv::norm(predicted - cv::Point2d(other.corners[k])));
-      }
-      ++(misfit <= tolerance ? agree : disagree);
+      for (const cv::Point2f& corner : other->second.corners) found += 0.25 * cv::Point2d(corner);
+      ++(cv::norm(predicted - found) <= tolerance ? agree : disagree);
     }
-    keep[id] = agree >= disagree;
+    if (disagree > agree) contradicted.push_back(id);
   }
-  std::vector<int> dropped;
-  for (const auto& [id, kept] : keep) {
-    if (kept) continue;
-    dropped.push_back(id);
-    markers->erase(id);
+  return contradicted;
+}
+
+// Where the found markers say the board has the other layout of an even row
+// count (geometry::CharucoSpec::legacy_pattern): read with the wrong one,
+// the markers at the ends of the rows land squares away from their
+// neighbours (the rest only shift by a square, which no single marker can
+// tell), while every marker fits the right one.
+std::optional<bool> OtherLayoutFits(const geometry::CharucoSpec& board,
+                                    const std::vector<FoundMarker>& found, int contradicted) {
+  if (board.squares_y % 2 != 0 || contradicted < 2) return std::nullopt;
+  geometry::CharucoSpec other = board;
+  other.legacy_pattern = !board.legacy_pattern;
+  std::map<int, FoundMarker> markers;
+  for (FoundMarker m : found) {
+    if (m.id >= other.NumMarkers()) return std::nullopt;
+    m.image_from_board = cv::Matx33d(cv::getPerspectiveTransform(
+        BoardCorners(other, m.id), std::vector<cv::Point2f>(m.corners.begin(), m.corners.end()),
+        cv::DECOMP_LU));
+    markers.emplace(m.id, m);
   }
-  return dropped;
+  if (!ContradictedMarkers(other, markers).empty()) return std::nullopt;
+  return other.legacy_pattern;
 }
 
 // Median edge spread over up to kBlurEdges chessboard square edges between
@@ -202,7 +214,20 @@ absl::StatusOr<TargetDetection> DetectCharuco(const geometry::CharucoSpec& board
         "in view; view rejected rather than mixing boards",
         fmt::join(duplicated, ", ")));
   }
-  const std::vector<int> contradicted = DropContradictedMarkers(board, &markers);
+  const std::vector<int> contradicted = ContradictedMarkers(board, markers);
+  if (!contradicted.empty()) {
+    std::vector<FoundMarker> found;
+    for (const auto& [id, m] : markers) found.push_back(m);
+    if (const std::optional<bool> legacy =
+            OtherLayoutFits(board, found, int(contradicted.size()))) {
+      return absl::NotFoundError(fmt::format(
+          "the {}x{} charuco board's markers fit the other layout of boards with an even row "
+          "count: set legacyPattern: {} in target.yaml ({} markers contradict their neighbours "
+          "as read now)",
+          board.squares_x, board.squares_y, *legacy ? "true" : "false", contradicted.size()));
+    }
+    for (const int id : contradicted) markers.erase(id);
+  }
 
   TargetDetection detection;
   detection.method = options.saddle_refinement ? "aruco+saddle" : "aruco+cornerSubPix";

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <map>
 #include <opencv2/aruco.hpp>
 #include <opencv2/aruco/charuco.hpp>
@@ -46,8 +47,9 @@ const geometry::CharucoSpec& Board(const geometry::TargetSpec& target) {
 using Corners = std::map<int, cv::Point2d>;
 
 // OpenCV 4.6's ChArUco pipeline as its tutorial runs it, corners as OpenCV
-// returns them (with its shift).
-Corners OpenCvCharuco(const cv::Mat& grey, const geometry::CharucoSpec& spec) {
+// returns them (with its shift); the marker ids it found into `marker_ids`.
+Corners OpenCvCharuco(const cv::Mat& grey, const geometry::CharucoSpec& spec,
+                      std::set<int>* found_markers = nullptr) {
   const geometry::ArucoDictionary* info = geometry::FindArucoDictionary(spec.dictionary);
   const auto dictionary =
       cv::aruco::getPredefinedDictionary(cv::aruco::PREDEFINED_DICTIONARY_NAME(info->opencv_id));
@@ -57,6 +59,7 @@ Corners OpenCvCharuco(const cv::Mat& grey, const geometry::CharucoSpec& spec) {
   std::vector<std::vector<cv::Point2f>> markers;
   std::vector<int> marker_ids;
   cv::aruco::detectMarkers(grey, dictionary, markers, marker_ids);
+  if (found_markers != nullptr) found_markers->insert(marker_ids.begin(), marker_ids.end());
   Corners out;
   if (marker_ids.empty()) return out;
   std::vector<cv::Point2f> corners;
@@ -190,6 +193,198 @@ TEST(DetectCharuco, CornersAtTruthWithHalfOpenCvsErrorOnRenderedBoards) {
   }
   Report("all", all);
   EXPECT_LE(all.iris.Rms(), 0.5 * all.opencv.Rms());
+}
+
+// A legacy board (OpenCV before 4.6) with an even row count puts its markers
+// on the other squares; read with the right flag every corner is at its
+// truth, read as OpenCV 4.6's layout the view is rejected with a message
+// naming the flag.
+TEST(DetectCharuco, ReadsLegacyEvenRowBoardsAndNamesTheFlagWhenItIsWrong) {
+  const std::string path = ::testing::TempDir() + "/legacy_charuco.yaml";
+  {
+    std::ofstream out(path);
+    out << "target_type: charuco\nsquaresX: 5\nsquaresY: 6\nsquareSizeMeters: 0.04\n"
+           "markerSizeMeters: 0.03\ndictionary: DICT_5X5_100\nlegacyPattern: true\n";
+  }
+  const sim::SimScene scene = SceneOrDie("sim:charuco?blur=0.7&noise=2&seed=12&target=" + path);
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  geometry::TargetSpec as_opencv_46 = scene.target;
+  std::get<geometry::CharucoSpec>(as_opencv_46.board).legacy_pattern = false;
+  RmsAccumulator rms;
+  for (uint64_t sequence = 0; sequence < 3; ++sequence) {
+    const cv::Mat image = ToMat(renderer->Render(sequence, {}));
+    const auto truth = TruthById(sim::TruthForFrame(scene, sequence));
+    absl::StatusOr<TargetDetection> legacy = DetectTarget(scene.target, Grey(image));
+    ASSERT_TRUE(legacy.ok()) << legacy.status();
+    EXPECT_EQ(legacy->corners.size(), truth.size()) << "frame " << sequence;
+    for (const CornerObservation& c : legacy->corners) {
+      const auto& pixel = truth.at(c.corner_id);
+      EXPECT_LT(std::hypot(c.pixel.x() - pixel[0], c.pixel.y() - pixel[1]), kSameCornerPx);
+      rms.Add(c.pixel.x() - pixel[0], c.pixel.y() - pixel[1]);
+    }
+    absl::StatusOr<TargetDetection> wrong = DetectTarget(as_opencv_46, Grey(image));
+    ASSERT_FALSE(wrong.ok()) << "frame " << sequence << ": " << wrong->corners.size()
+                             << " corners from the wrong layout";
+    EXPECT_NE(wrong.status().message().find("set legacyPattern: true"), std::string::npos)
+        << wrong.status();
+  }
+  std::cout << fmt::format("legacy 5x6 board: {} corners, RMS {:.4f} px\n", rms.count, rms.Rms());
+  EXPECT_LT(rms.Rms(), 0.05);
+}
+
+// Geometry's table of OpenCV's dictionaries (it has no OpenCV) is OpenCV's.
+TEST(DetectCharuco, DictionaryTableMatchesOpenCvs) {
+  for (const geometry::ArucoDictionary& d : geometry::ArucoDictionaries()) {
+    const auto dictionary =
+        cv::aruco::getPredefinedDictionary(cv::aruco::PREDEFINED_DICTIONARY_NAME(d.opencv_id));
+    EXPECT_EQ(dictionary->markerSize, d.marker_bits) << d.name;
+    EXPECT_EQ(dictionary->bytesList.rows, d.num_markers) << d.name;
+  }
+}
+
+// A second copy of the board in view: the marker ids repeat, and the view is
+// rejected rather than mixing corners of two boards.
+TEST(DetectCharuco, RejectsTwoBoardsInView) {
+  const sim::SimScene scene = SceneOrDie("sim:charuco?width=640&height=480&fx=450&fy=450&seed=3");
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Mat one = ToMat(renderer->Render(0, {}));
+  cv::Mat two;
+  cv::hconcat(one, one, two);
+  absl::StatusOr<TargetDetection> detection = DetectTarget(scene.target, Grey(two));
+  ASSERT_FALSE(detection.ok());
+  EXPECT_EQ(detection.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(detection.status().message().find("seen more than once"), std::string::npos)
+      << detection.status();
+}
+
+TEST(DetectCharuco, RejectsABlurredBoardSayingHowBlurred) {
+  const sim::SimScene scene = SceneOrDie("sim:charuco?blur=1.2&noise=2&seed=5");
+  auto renderer = RendererOrDie(scene);
+  ASSERT_NE(renderer, nullptr);
+  const cv::Mat image = ToMat(renderer->Render(0, {}));
+  DetectOptions options;
+  options.max_edge_blur_px = 1.0;
+  absl::StatusOr<TargetDetection> detection = DetectTarget(scene.target, Grey(image), options);
+  ASSERT_FALSE(detection.ok());
+  EXPECT_NE(detection.status().message().find("too blurred"), std::string::npos)
+      << detection.status();
+  options.max_edge_blur_px = 2.5;
+  detection = DetectTarget(scene.target, Grey(image), options);
+  ASSERT_TRUE(detection.ok()) << detection.status();
+  EXPECT_GT(detection->edge_blur_px, 1.0);
+  EXPECT_LT(detection->edge_blur_px, 1.6);
+}
+
+// OpenCV's ChArUco tutorial photos (tests/data/opencv-charuco/PROVENANCE.md):
+// 5x7 squares of 0.04 m, 0.02 m DICT_6X6_250 markers, 640x480.
+geometry::TargetSpec TutorialBoard() {
+  return geometry::TargetSpec{geometry::CharucoSpec{.squares_x = 5,
+                                                    .squares_y = 7,
+                                                    .square_size_m = 0.04,
+                                                    .marker_size_m = 0.02,
+                                                    .dictionary = "DICT_6X6_250"}};
+}
+
+cv::Mat TutorialPhoto(const std::string& name) {
+  const std::string path = fmt::format("{}/tests/data/opencv-charuco/{}", IRIS_SOURCE_DIR, name);
+  cv::Mat grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  EXPECT_FALSE(grey.empty()) << "cannot read " << path;
+  return grey;
+}
+
+// The markers in the two white squares that touch inner corner `id`.
+std::vector<int> MarkersBeside(const geometry::CharucoSpec& board, int id) {
+  const int c = id % (board.squares_x - 1), r = id / (board.squares_x - 1);
+  std::vector<int> beside;
+  for (const auto& [sc, sr] :
+       {std::pair{c, r}, std::pair{c + 1, r}, std::pair{c, r + 1}, std::pair{c + 1, r + 1}}) {
+    if (const int marker = board.MarkerIdAt(sc, sr); marker >= 0) beside.push_back(marker);
+  }
+  return beside;
+}
+
+// Iris and OpenCV read the same corners on the tutorial's photos; where both
+// report a corner they put it at the same junction once OpenCV's 0.5 px
+// shift is taken off. They are different estimators: OpenCV's cornerSubPix
+// stops once a step is under DetectorParameters::cornerRefinementMinAccuracy
+// (0.1 px by default), over a square window; Iris's symmetry fit converges
+// over a disc clear of the markers. On the simulator they are off the truth
+// by 0.02 and 0.05-0.13 px RMS. These photos measure 0.07-0.155 px RMS
+// between the two, at most 0.30 px (the test prints it); the bounds leave a
+// margin over that, well under the 0.5 px a wrong shift would show.
+constexpr double kPhotoAgreementRmsPx = 0.2;
+constexpr double kPhotoAgreementMaxPx = 0.4;
+
+TEST(DetectCharuco, AgreesWithOpenCvOnItsTutorialPhotos) {
+  const geometry::TargetSpec target = TutorialBoard();
+  RmsAccumulator all;
+  for (const char* name :
+       {"choriginal.jpg", "img_00.jpg", "img_01.jpg", "img_02.jpg", "img_03.jpg"}) {
+    const cv::Mat grey = TutorialPhoto(name);
+    ASSERT_FALSE(grey.empty());
+    absl::StatusOr<TargetDetection> detection = DetectTarget(target, Grey(grey));
+    ASSERT_TRUE(detection.ok()) << name << ": " << detection.status();
+    const Corners iris = IrisCorners(*detection);
+    std::set<int> opencv_markers;
+    const Corners opencv = OpenCvCharuco(grey, Board(target), &opencv_markers);
+    // The same ids, but where OpenCV found only one of a corner's two
+    // markers: its interpolateCornersCharuco needs both (minMarkers = 2),
+    // Iris places the corner from one.
+    int from_one_marker = 0;
+    for (const auto& [id, pixel] : iris) {
+      if (opencv.count(id) > 0) continue;
+      const std::vector<int> beside = MarkersBeside(Board(target), id);
+      EXPECT_EQ(opencv_markers.count(beside[0]) + opencv_markers.count(beside[1]), 1u)
+          << name << ": corner " << id << " only Iris reports, yet OpenCV found both markers";
+      ++from_one_marker;
+    }
+    for (const auto& [id, pixel] : opencv) {
+      EXPECT_EQ(iris.count(id), 1u) << name << ": OpenCV reports corner " << id << ", Iris not";
+    }
+    RmsAccumulator rms;
+    for (const auto& [id, pixel] : opencv) {
+      if (iris.count(id) == 0) continue;
+      const cv::Point2d d = iris.at(id) - (pixel - cv::Point2d(kOpenCvShiftPx, kOpenCvShiftPx));
+      rms.Add(d.x, d.y);
+      all.Add(d.x, d.y);
+    }
+    std::cout << fmt::format(
+        "{}: {} corners (OpenCV {}; {} from one marker), Iris - (OpenCV - 0.5) RMS {:.4f} px, "
+        "max {:.4f} px; edge blur {:.2f} px; {}\n",
+        name, iris.size(), opencv.size(), from_one_marker, rms.Rms(), rms.max,
+        detection->edge_blur_px, fmt::join(detection->notes, "; "));
+    EXPECT_LT(rms.Rms(), kPhotoAgreementRmsPx) << name;
+    EXPECT_LT(rms.max, kPhotoAgreementMaxPx) << name;
+  }
+  std::cout << fmt::format("all photos: {} corners, RMS {:.4f} px, max {:.4f} px\n", all.count,
+                           all.Rms(), all.max);
+}
+
+// The tutorial's occluded photo: Iris reports at least every corner OpenCV
+// does (and those where only one marker beside a corner is in view).
+TEST(DetectCharuco, FindsEveryCornerOpenCvFindsOnTheOccludedPhoto) {
+  const geometry::TargetSpec target = TutorialBoard();
+  const cv::Mat grey = TutorialPhoto("chocclusion_original.jpg");
+  ASSERT_FALSE(grey.empty());
+  absl::StatusOr<TargetDetection> detection = DetectTarget(target, Grey(grey));
+  ASSERT_TRUE(detection.ok()) << detection.status();
+  const Corners iris = IrisCorners(*detection);
+  const Corners opencv = OpenCvCharuco(grey, Board(target));
+  EXPECT_FALSE(opencv.empty());
+  RmsAccumulator rms;
+  for (const auto& [id, pixel] : opencv) {
+    ASSERT_EQ(iris.count(id), 1u) << "OpenCV finds corner " << id << ", Iris does not";
+    const cv::Point2d d = iris.at(id) - (pixel - cv::Point2d(kOpenCvShiftPx, kOpenCvShiftPx));
+    rms.Add(d.x, d.y);
+  }
+  std::cout << fmt::format(
+      "chocclusion_original.jpg: Iris {} corners, OpenCV {}; on OpenCV's, Iris - (OpenCV - 0.5) "
+      "RMS {:.4f} px, max {:.4f} px; {}\n",
+      iris.size(), opencv.size(), rms.Rms(), rms.max, fmt::join(detection->notes, "; "));
+  EXPECT_LT(rms.Rms(), kPhotoAgreementRmsPx);
+  EXPECT_LT(rms.max, kPhotoAgreementMaxPx);
 }
 
 }  // namespace
