@@ -136,7 +136,9 @@ absl::StatusOr<TargetSpec> ParseCharuco(const YAML::Node& root) {
     if (!legacy.ok()) return legacy.status();
     spec.legacy_pattern = *legacy;
   }
-  if (absl::Status valid = CheckCharucoSpec(spec); !valid.ok()) return valid;
+  if (absl::Status valid = CheckCharucoSpec(spec); !valid.ok()) {
+    return absl::InvalidArgumentError(fmt::format("target.yaml: {}", std::string(valid.message())));
+  }
   return TargetSpec{spec};
 }
 
@@ -199,23 +201,23 @@ absl::Status CheckCharucoSpec(const CharucoSpec& spec) {
   for (const auto& [key, value] :
        {std::pair("squaresX", spec.squares_x), std::pair("squaresY", spec.squares_y)}) {
     if (value < 2 || value > kMaxSquares) {
-      return absl::InvalidArgumentError(fmt::format(
-          "target.yaml: charuco '{}' is {}: expected 2..{} squares", key, value, kMaxSquares));
+      return absl::InvalidArgumentError(
+          fmt::format("charuco '{}' is {}: expected 2..{} squares", key, value, kMaxSquares));
     }
   }
   if (!(spec.square_size_m > 0) || !std::isfinite(spec.square_size_m)) {
-    return absl::InvalidArgumentError(fmt::format(
-        "target.yaml: 'squareSizeMeters' must be positive, got {}", spec.square_size_m));
+    return absl::InvalidArgumentError(
+        fmt::format("'squareSizeMeters' must be positive, got {}", spec.square_size_m));
   }
   if (!(spec.marker_size_m > 0)) {
-    return absl::InvalidArgumentError(fmt::format(
-        "target.yaml: 'markerSizeMeters' must be positive, got {}", spec.marker_size_m));
+    return absl::InvalidArgumentError(
+        fmt::format("'markerSizeMeters' must be positive, got {}", spec.marker_size_m));
   }
   if (!(spec.marker_size_m < spec.square_size_m)) {
-    return absl::InvalidArgumentError(fmt::format(
-        "target.yaml: 'markerSizeMeters' is {} but must be smaller than 'squareSizeMeters' ({}): "
-        "a marker is printed inside a white square",
-        spec.marker_size_m, spec.square_size_m));
+    return absl::InvalidArgumentError(
+        fmt::format("'markerSizeMeters' is {} but must be smaller than 'squareSizeMeters' ({}): "
+                    "a marker is printed inside a white square",
+                    spec.marker_size_m, spec.square_size_m));
   }
   const ArucoDictionary* dictionary = FindArucoDictionary(spec.dictionary);
   if (dictionary == nullptr) {
@@ -224,16 +226,16 @@ absl::Status CheckCharucoSpec(const CharucoSpec& spec) {
       names += (names.empty() ? "" : ", ") + std::string(d.name);
     }
     return absl::InvalidArgumentError(
-        fmt::format("target.yaml: 'dictionary' is '{}', which is not one of OpenCV's predefined "
+        fmt::format("'dictionary' is '{}', which is not one of OpenCV's predefined "
                     "dictionaries: {}",
                     spec.dictionary, names));
   }
   if (spec.NumMarkers() > dictionary->num_markers) {
-    return absl::InvalidArgumentError(fmt::format(
-        "target.yaml: a {}x{} charuco board has {} markers but 'dictionary' {} has only {}; use "
-        "a larger dictionary or fewer squares",
-        spec.squares_x, spec.squares_y, spec.NumMarkers(), spec.dictionary,
-        dictionary->num_markers));
+    return absl::InvalidArgumentError(
+        fmt::format("a {}x{} charuco board has {} markers but 'dictionary' {} has only {}; use "
+                    "a larger dictionary or fewer squares",
+                    spec.squares_x, spec.squares_y, spec.NumMarkers(), spec.dictionary,
+                    dictionary->num_markers));
   }
   return absl::OkStatus();
 }

@@ -130,6 +130,11 @@ std::string DescribeTarget(const geometry::TargetSpec& target) {
     return fmt::format("checkerboard {}x{} inner corners, {:g} x {:g} m", board->cols, board->rows,
                        board->col_spacing_m, board->row_spacing_m);
   }
+  if (const auto* board = std::get_if<geometry::CharucoSpec>(&target.board)) {
+    return fmt::format("charuco {}x{} squares of {:g} m, {} markers of {:g} m{}", board->squares_x,
+                       board->squares_y, board->square_size_m, board->dictionary,
+                       board->marker_size_m, board->legacy_pattern ? " (legacy pattern)" : "");
+  }
   const auto& grid = std::get<geometry::AprilGridSpec>(target.board);
   return fmt::format("aprilgrid {}x{} tags of {:g} m", grid.tag_cols, grid.tag_rows,
                      grid.tag_size_m);

@@ -49,6 +49,19 @@ absl::StatusOr<geometry::TargetSpec> TargetFromProto(const v1::TargetSpec& targe
       return geometry::TargetSpec{geometry::AprilGridSpec{
           grid.tag_cols(), grid.tag_rows(), grid.tag_size_m(), grid.tag_spacing(), border}};
     }
+    case v1::TargetSpec::kCharuco: {
+      const v1::Charuco& board = target.charuco();
+      geometry::CharucoSpec spec{.squares_x = board.squares_x(),
+                                 .squares_y = board.squares_y(),
+                                 .square_size_m = board.square_size_m(),
+                                 .marker_size_m = board.marker_size_m(),
+                                 .legacy_pattern = board.legacy_pattern()};
+      if (!board.dictionary().empty()) spec.dictionary = board.dictionary();
+      if (absl::Status valid = geometry::CheckCharucoSpec(spec); !valid.ok()) {
+        return absl::InvalidArgumentError(std::string(valid.message()));
+      }
+      return geometry::TargetSpec{spec};
+    }
     case v1::TargetSpec::kTargetYaml: {
       absl::StatusOr<geometry::TargetSpec> spec = geometry::ParseTargetYaml(target.target_yaml());
       if (!spec.ok()) {
@@ -60,7 +73,7 @@ absl::StatusOr<geometry::TargetSpec> TargetFromProto(const v1::TargetSpec& targe
       break;
   }
   return absl::InvalidArgumentError(
-      "the request has no target: set checkerboard, aprilgrid or target_yaml");
+      "the request has no target: set checkerboard, aprilgrid, charuco or target_yaml");
 }
 
 absl::StatusOr<calib::CalibrationOptions> OptionsFromProto(const v1::CalibrationOptions& options) {

@@ -109,6 +109,8 @@ absl::StatusOr<std::unique_ptr<CalibrationSession>> CalibrationSession::Create(
           "tag, a positive size, a spacing >= 0 and a border of 1 to 4 bits",
           grid->tag_cols, grid->tag_rows, grid->tag_size_m, grid->tag_spacing, grid->border_bits));
     }
+  } else if (const auto* charuco = std::get_if<geometry::CharucoSpec>(&options.target.board)) {
+    if (absl::Status valid = geometry::CheckCharucoSpec(*charuco); !valid.ok()) return valid;
   }
   if (corners < 4) {
     return absl::InvalidArgumentError(

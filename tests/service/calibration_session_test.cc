@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
@@ -171,6 +172,40 @@ TEST(CalibrationSession, SolveRecoversTheSimulatorsLensFromFifteenViews) {
       solved->result.solve_seconds);
 }
 
+// OpenCV's tutorial board (sim:charuco), near enough to the camera that its
+// 6x6-bit markers are decodable at 640x480.
+TEST(CalibrationSession, AcceptsCharucoViewsAndRecoversTheLens) {
+  const Sim sim = MakeSim(
+      "sim:charuco?width=640&height=480&fx=500&fy=500&hold=3&blur=0.5&noise=1&seed=11"
+      "&min_distance=0.3&max_distance=0.45");
+  auto session = CalibrationSession::Create(OptionsFor(sim, 10));
+  ASSERT_TRUE(session.ok()) << session.status();
+  std::map<std::string, int> codes;
+  uint64_t sequence = 0;
+  for (; sequence < 300 && !(*session)->Progress().enough_views; ++sequence) {
+    const auto event = (*session)->OfferFrame(sim.Render(sequence));
+    if (event) ++codes[event->code];
+  }
+  const SessionProgress progress = (*session)->Progress();
+  ASSERT_TRUE(progress.enough_views) << progress.views_accepted << " views in " << sequence;
+  EXPECT_EQ(codes["not_found"], 0);
+  auto solved = (*session)->Solve();
+  ASSERT_TRUE(solved.ok()) << solved.status();
+  const auto truth = sim.scene.camera.Params();
+  const auto params = solved->result.camera.Params();
+  EXPECT_NEAR(params[0], truth[0], 0.01 * truth[0]);
+  EXPECT_NEAR(params[1], truth[1], 0.01 * truth[1]);
+  EXPECT_NEAR(params[2], truth[2], 3.0);
+  EXPECT_NEAR(params[3], truth[3], 3.0);
+  EXPECT_LT(solved->result.rms_px, 0.3);
+  EXPECT_EQ(solved->result.views.size(), 10u);
+  std::cout << fmt::format(
+      "charuco: 10 views from {} frames; fx {:.2f} (truth {:.2f}), fy {:.2f}, cx {:.2f} (truth "
+      "{:.2f}), cy {:.2f} (truth {:.2f}), rms {:.3f} px\n",
+      sequence, params[0], truth[0], params[1], params[2], truth[2], params[3], truth[3],
+      solved->result.rms_px);
+}
+
 TEST(CalibrationSession, SolveAndCommitNeedTheirPreconditions) {
   const Sim sim = MakeSim(kHeld);
   SessionOptions options = OptionsFor(sim, 3);
@@ -269,6 +304,11 @@ TEST(CalibrationSession, RefusesMalformedTargets) {
   options.target = geometry::TargetSpec{geometry::CheckerboardSpec{9, 6, 0.03, -1}};
   EXPECT_EQ(CalibrationSession::Create(options).status().code(),
             absl::StatusCode::kInvalidArgument);
+  options.target = geometry::TargetSpec{geometry::CharucoSpec{
+      .squares_x = 5, .squares_y = 7, .square_size_m = 0.04, .marker_size_m = 0.04}};
+  const absl::Status charuco = CalibrationSession::Create(options).status();
+  EXPECT_EQ(charuco.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(charuco.message().find("markerSizeMeters"), std::string::npos) << charuco;
 }
 
 TEST(CalibrationSession, WatchersWakeOnChangesAndOnClose) {

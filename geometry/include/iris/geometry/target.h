@@ -97,7 +97,7 @@ struct CharucoSpec {
 // What ParseTargetYaml checks of a ChArUco board: 2..1000 squares each way,
 // positive sizes with the marker smaller than the square, a dictionary
 // OpenCV predefines with at least NumMarkers() markers. InvalidArgument
-// naming the target.yaml key and value otherwise.
+// naming the target.yaml key and the value otherwise.
 absl::Status CheckCharucoSpec(const CharucoSpec& spec);
 
 struct TargetSpec {
