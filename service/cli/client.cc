@@ -66,9 +66,8 @@ void AddClientOptions(CLI::App* command, ClientOptions* options) {
       server != nullptr && *server != '\0') {
     options->server = server;
   }
-  const std::string server_help =
-      fmt::format("irisd address, host:port (default: ${}, else {})", kServerEnvironmentVariable,
-                  options->server);
+  const std::string server_help = fmt::format("irisd address, host:port (default: ${}, else {})",
+                                              kServerEnvironmentVariable, options->server);
   struct Flag {
     const char* name;
     std::string help;
@@ -87,7 +86,9 @@ void AddClientOptions(CLI::App* command, ClientOptions* options) {
   for (const Flag& flag : flags) {
     command->add_option(flag.name, *flag.value, flag.help);
     if (parent != nullptr && parent->get_option_no_throw(flag.name) == nullptr) {
-      parent->add_option(flag.name, flag.help + " (also accepted after the subcommand)");
+      // CLI11 2.1 (Debian 12) has no (name, description) overload.
+      parent->add_option(flag.name)->description(flag.help +
+                                                 " (also accepted after the subcommand)");
     }
   }
   command->parse_complete_callback([command, parent, flags] {
