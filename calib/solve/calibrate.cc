@@ -25,6 +25,10 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 // Median absolute deviation to sigma for a Gaussian.
 constexpr double kMadToSigma = 1.4826;
+// As the quality report's principal_point_off_centre: beyond this fraction
+// of the image size from the centre, the solve is tried again from a
+// centred start.
+constexpr double kOffCentreFraction = 0.1;
 
 // x + E * delta: free intrinsics move, fixed ones stay, and with a fixed
 // aspect ratio fy moves with fx. ceres::SubsetManifold holds terms fixed but
@@ -303,6 +307,21 @@ bool ClassifyOutliers(const CalibrationOptions& options, std::vector<View>* view
   return changed;
 }
 
+// RMS of the inlier residuals of the active views.
+double InlierRms(const std::vector<View>& views) {
+  double squared = 0;
+  int count = 0;
+  for (const View& view : views) {
+    if (!view.active) continue;
+    for (size_t c = 0; c < view.corners.size(); ++c) {
+      if (!view.inlier[c]) continue;
+      squared += view.residuals[c].squaredNorm();
+      ++count;
+    }
+  }
+  return count == 0 ? kInfinity : std::sqrt(squared / count);
+}
+
 }  // namespace
 
 absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
@@ -350,63 +369,106 @@ absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
   // 2. Initial intrinsics and poses.
   std::array<double, 16> intrinsics{};
   const Eigen::Vector2d centre((width - 1) / 2.0, (height - 1) / 2.0);
-  if (options.initial_camera) {
-    intrinsics = options.initial_camera->params;
-  } else {
-    absl::StatusOr<Eigen::Matrix3d> k = IntrinsicsFromHomographies(homographies, width, height);
+  // Zhang's closed form, or with the principal point held at the centre.
+  auto closed_form = [&](bool centred) -> absl::StatusOr<std::array<double, 16>> {
+    std::array<double, 16> start{};
+    absl::StatusOr<Eigen::Matrix3d> k =
+        IntrinsicsFromHomographies(homographies, width, height, centred);
     if (!k.ok()) {
       return absl::Status(k.status().code(), fmt::format("Calibrate: initial intrinsics: {}",
                                                          std::string(k.status().message())));
     }
-    intrinsics[0] = (*k)(0, 0);
-    intrinsics[1] = (*k)(1, 1);
-    intrinsics[2] = (*k)(0, 2);
-    intrinsics[3] = (*k)(1, 2);
+    start[0] = (*k)(0, 0);
+    start[1] = (*k)(1, 1);
+    start[2] = (*k)(0, 2);
+    start[3] = (*k)(1, 2);
     if (options.fix_principal_point) {
-      intrinsics[2] = centre.x();
-      intrinsics[3] = centre.y();
+      start[2] = centre.x();
+      start[3] = centre.y();
     }
-    if (options.fix_aspect_ratio) {
-      intrinsics[0] = intrinsics[1] = std::sqrt(intrinsics[0] * intrinsics[1]);
-    }
+    if (options.fix_aspect_ratio) start[0] = start[1] = std::sqrt(start[0] * start[1]);
+    return start;
+  };
+  if (options.initial_camera) {
+    intrinsics = options.initial_camera->params;
+  } else {
+    absl::StatusOr<std::array<double, 16>> start = closed_form(/*centred=*/false);
+    if (!start.ok()) return start.status();
+    intrinsics = *start;
   }
   const double aspect_ratio = intrinsics[1] / intrinsics[0];
-  Eigen::Matrix3d k_initial;
-  k_initial << intrinsics[0], 0, intrinsics[2], 0, intrinsics[1], intrinsics[3], 0, 0, 1;
-  for (size_t i = 0; i < homographies.size(); ++i) {
-    View& view = views[homography_view[i]];
-    view.cam_from_board = PoseFromRigid(CamFromBoardFromHomography(k_initial, homographies[i]));
-    view.active = true;
-    view.inlier.assign(view.corners.size(), true);
-  }
 
-  // 3-4. Refinement, with outlier rounds.
+  // 3-4. Refinement from `start`, with outlier rounds, into `solved` and
+  // `refined` (the views given are the collected ones, without poses).
   const Eigen::MatrixXd free_directions = FreeDirections(num_params, options, aspect_ratio);
   const ceres::Solver::Options base_solver_options = SolverOptions(options);
   std::unique_ptr<ceres::Problem> problem;
   int iterations = 0;
-  for (int round = 0;; ++round) {
-    ceres::Solver::Options solver_options = base_solver_options;
-    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-    problem = BuildProblem(model, intrinsics.data(), free_directions, &views, options.huber_px,
-                           ordering.get());
-    solver_options.linear_solver_ordering = ordering;
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver_options, problem.get(), &summary);
-    iterations += int(summary.iterations.size()) - 1;
-    if (!summary.IsSolutionUsable()) {
-      return absl::InternalError(
-          fmt::format("Calibrate: the refinement failed: {}", summary.message));
+  auto refine = [&](const std::array<double, 16>& start, std::array<double, 16>* solved,
+                    std::vector<View>* refined, std::unique_ptr<ceres::Problem>* refined_problem,
+                    int* refined_iterations) -> absl::Status {
+    *solved = start;
+    Eigen::Matrix3d k_initial;
+    k_initial << start[0], 0, start[2], 0, start[1], start[3], 0, 0, 1;
+    for (size_t i = 0; i < homographies.size(); ++i) {
+      View& view = (*refined)[homography_view[i]];
+      view.cam_from_board = PoseFromRigid(CamFromBoardFromHomography(k_initial, homographies[i]));
+      view.active = true;
+      view.inlier.assign(view.corners.size(), true);
     }
-    ComputeResiduals(model, intrinsics.data(), &views);
-    if (round >= options.outlier_rounds || !ClassifyOutliers(options, &views)) break;
-    int active_views = 0;
-    for (const View& view : views) active_views += view.active;
-    if (size_t(active_views) < min_views) {
-      return absl::FailedPreconditionError(fmt::format(
-          "Calibrate: outlier rejection left {} usable views (need {}); the corners disagree "
-          "with the {} model by more than {} robust sigmas",
-          active_views, min_views, geometry::ModelName(model), options.outlier_sigma));
+    for (int round = 0;; ++round) {
+      ceres::Solver::Options solver_options = base_solver_options;
+      auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+      *refined_problem = BuildProblem(model, solved->data(), free_directions, refined,
+                                      options.huber_px, ordering.get());
+      solver_options.linear_solver_ordering = ordering;
+      ceres::Solver::Summary summary;
+      ceres::Solve(solver_options, refined_problem->get(), &summary);
+      *refined_iterations += int(summary.iterations.size()) - 1;
+      if (!summary.IsSolutionUsable()) {
+        return absl::InternalError(
+            fmt::format("Calibrate: the refinement failed: {}", summary.message));
+      }
+      ComputeResiduals(model, solved->data(), refined);
+      if (round >= options.outlier_rounds || !ClassifyOutliers(options, refined)) break;
+      int active_views = 0;
+      for (const View& view : *refined) active_views += view.active;
+      if (size_t(active_views) < min_views) {
+        return absl::FailedPreconditionError(fmt::format(
+            "Calibrate: outlier rejection left {} usable views (need {}); the corners disagree "
+            "with the {} model by more than {} robust sigmas",
+            active_views, min_views, geometry::ModelName(model), options.outlier_sigma));
+      }
+    }
+    return absl::OkStatus();
+  };
+  const std::vector<View> collected_views = views;
+  if (absl::Status refined = refine(intrinsics, &intrinsics, &views, &problem, &iterations);
+      !refined.ok()) {
+    return refined;
+  }
+  // A principal point far off the centre from Zhang's start (views that
+  // barely differ in tilt make it ill-conditioned) can be a local minimum:
+  // four of OpenCV's ChArUco tutorial photos gave fx 615, cy 125 at 0.155 px
+  // where OpenCV's start (the principal point at the centre, as
+  // initIntrinsicParams2D) reaches fx 472, cy 267 at 0.149 px. Then solve
+  // again from that start too and keep the better fit.
+  const bool off_centre = std::abs(intrinsics[2] - centre.x()) > kOffCentreFraction * width ||
+                          std::abs(intrinsics[3] - centre.y()) > kOffCentreFraction * height;
+  if (off_centre && !options.initial_camera && !options.fix_principal_point) {
+    absl::StatusOr<std::array<double, 16>> start = closed_form(/*centred=*/true);
+    std::array<double, 16> other_intrinsics{};
+    std::vector<View> other_views = collected_views;
+    std::unique_ptr<ceres::Problem> other_problem;
+    if (start.ok() &&
+        refine(*start, &other_intrinsics, &other_views, &other_problem, &iterations).ok() &&
+        InlierRms(other_views) < InlierRms(views)) {
+      intrinsics = other_intrinsics;
+      views = std::move(other_views);
+      // The problem held the other copies: rebuild it on these for the covariance.
+      auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+      problem = BuildProblem(model, intrinsics.data(), free_directions, &views, options.huber_px,
+                             ordering.get());
     }
   }
 

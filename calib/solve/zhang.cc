@@ -109,7 +109,8 @@ absl::StatusOr<Eigen::Matrix3d> SolveCentred(const std::vector<Eigen::Matrix3d>&
 }  // namespace
 
 absl::StatusOr<Eigen::Matrix3d> IntrinsicsFromHomographies(
-    std::span<const Eigen::Matrix3d> pixel_from_board, int width, int height) {
+    std::span<const Eigen::Matrix3d> pixel_from_board, int width, int height,
+    bool centred_principal_point) {
   if (pixel_from_board.empty()) {
     return absl::InvalidArgumentError("Zhang: no homographies; need at least one view");
   }
@@ -145,8 +146,9 @@ absl::StatusOr<Eigen::Matrix3d> IntrinsicsFromHomographies(
   }
 
   absl::StatusOr<Eigen::Matrix3d> k_normalised =
-      views.size() >= 3 ? SolveFull(views)
-                        : SolveCentred(views, /*single_focal=*/views.size() == 1);
+      views.size() >= 3 && !centred_principal_point
+          ? SolveFull(views)
+          : SolveCentred(views, /*single_focal=*/views.size() == 1);
   if (!k_normalised.ok()) return k_normalised.status();
   const Eigen::Matrix3d k = normalised_from_pixel.inverse() * *k_normalised;
   if (!k.allFinite()) {

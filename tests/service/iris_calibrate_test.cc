@@ -15,6 +15,9 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <opencv2/aruco.hpp>
+#include <opencv2/aruco/charuco.hpp>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
@@ -102,6 +105,106 @@ TEST(IrisCalibrate, CalibratesOpenCvsSampleImagesLikeOpenCv) {
   ASSERT_EQ(k.rows, 3);
   EXPECT_DOUBLE_EQ(k.at<double>(0, 0), json["fx"].get<double>());
   EXPECT_TRUE(fs::exists(dir.File("ros.yaml")));
+}
+
+constexpr char kCharucoImages[] = IRIS_SOURCE_DIR "/tests/data/opencv-charuco";
+constexpr char kCharuco5x7[] =
+    "target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+    "markerSizeMeters: 0.02\ndictionary: DICT_6X6_250\nlegacyPattern: false\n";
+
+struct Intrinsics {
+  double fx, fy, cx, cy, rms;
+};
+
+Intrinsics CalibrateWithOpenCv(const std::vector<std::vector<cv::Point3f>>& object,
+                               const std::vector<std::vector<cv::Point2f>>& image, cv::Size size) {
+  cv::Mat k, d;
+  std::vector<cv::Mat> r, t;
+  const double rms = cv::calibrateCamera(object, image, size, k, d, r, t);
+  return {k.at<double>(0, 0), k.at<double>(1, 1), k.at<double>(0, 2), k.at<double>(1, 2), rms};
+}
+
+// OpenCV's ChArUco calibration tutorial: img_00..03 (four views only), its
+// 5x7 board. `iris calibrate` on them, beside cv::calibrateCamera on the
+// corners Iris finds (the same solver question) and on the corners OpenCV
+// 4.6's own pipeline finds (detectMarkers + interpolateCornersCharuco, its
+// 0.5 px shift taken off). On the same corners the two solvers must agree
+// (0.5%). Four views leave the lens poorly determined (tests/data/README.md):
+// Iris's fx has a standard deviation of 11 px (2.4%) here, and the two
+// detectors' corners differ by 0.13 px RMS, which moves fx by 3.4%; against
+// OpenCV's own corners the intrinsics are compared within 5% (about two
+// standard deviations).
+TEST(IrisCalibrate, CalibratesOpenCvsCharucoTutorialPhotosLikeOpenCv) {
+  TempDir dir;
+  TempDir images;
+  for (int i = 0; i < 4; ++i) {
+    const std::string name = "img_0" + std::to_string(i) + ".jpg";
+    fs::copy_file(std::string(kCharucoImages) + "/" + name, images.File(name));
+  }
+  const std::string target = dir.File("charuco.yaml", kCharuco5x7);
+  const CommandResult result = RunIris("calibrate --target " + target + " --images " +
+                                       images.path() + " --json " + dir.File("calib.json"));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_TRUE(Contains(result.output, "views    4 used, 0 rejected")) << result.output;
+  EXPECT_TRUE(Contains(result.output, "charuco 5x7 squares")) << result.output;
+  const nlohmann::json json = ReadJson(dir.File("calib.json"));
+  ASSERT_FALSE(json.is_discarded());
+  const Intrinsics iris{json["fx"].get<double>(), json["fy"].get<double>(),
+                        json["cx"].get<double>(), json["cy"].get<double>(),
+                        json["rms_px"].get<double>()};
+
+  auto spec = geometry::ParseTargetYaml(kCharuco5x7);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
+  const auto board = cv::aruco::CharucoBoard::create(5, 7, 0.04f, 0.02f, dictionary);
+  std::vector<std::vector<cv::Point3f>> iris_object, opencv_object;
+  std::vector<std::vector<cv::Point2f>> iris_image, opencv_image;
+  cv::Size size;
+  for (int i = 0; i < 4; ++i) {
+    const cv::Mat grey =
+        cv::imread(images.File("img_0" + std::to_string(i) + ".jpg"), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(grey.empty());
+    size = grey.size();
+    auto detection = calib::DetectTarget(
+        *spec, calib::GreyImage{grey.cols, grey.rows, int(grey.step), grey.ptr<uint8_t>()});
+    ASSERT_TRUE(detection.ok()) << detection.status();
+    iris_object.emplace_back();
+    iris_image.emplace_back();
+    for (const calib::CornerObservation& c : detection->corners) {
+      const auto p = spec->CornerInBoard(c.corner_id);
+      iris_object.back().emplace_back(float(p[0]), float(p[1]), float(p[2]));
+      iris_image.back().emplace_back(float(c.pixel.x()), float(c.pixel.y()));
+    }
+    std::vector<std::vector<cv::Point2f>> markers;
+    std::vector<int> marker_ids, ids;
+    std::vector<cv::Point2f> corners;
+    cv::aruco::detectMarkers(grey, dictionary, markers, marker_ids);
+    cv::aruco::interpolateCornersCharuco(markers, marker_ids, grey, board, corners, ids);
+    opencv_object.emplace_back();
+    opencv_image.emplace_back();
+    for (size_t k = 0; k < ids.size(); ++k) {
+      opencv_object.back().push_back(board->chessboardCorners[size_t(ids[k])]);
+      opencv_image.back().push_back(corners[k] - cv::Point2f(0.5f, 0.5f));
+    }
+  }
+  const Intrinsics same_corners = CalibrateWithOpenCv(iris_object, iris_image, size);
+  const Intrinsics opencv = CalibrateWithOpenCv(opencv_object, opencv_image, size);
+  std::cout << "iris calibrate: fx " << iris.fx << " fy " << iris.fy << " cx " << iris.cx << " cy "
+            << iris.cy << " rms " << iris.rms << "\ncalibrateCamera on Iris's corners: fx "
+            << same_corners.fx << " fy " << same_corners.fy << " cx " << same_corners.cx << " cy "
+            << same_corners.cy << " rms " << same_corners.rms
+            << "\ncalibrateCamera on OpenCV's corners: fx " << opencv.fx << " fy " << opencv.fy
+            << " cx " << opencv.cx << " cy " << opencv.cy << " rms " << opencv.rms << "\n";
+  for (const auto& [other, tolerance] : {std::pair{same_corners, 0.005}, std::pair{opencv, 0.05}}) {
+    EXPECT_NEAR(iris.fx, other.fx, tolerance * other.fx);
+    EXPECT_NEAR(iris.fy, other.fy, tolerance * other.fy);
+    EXPECT_NEAR(iris.cx, other.cx, tolerance * other.cx);
+    EXPECT_NEAR(iris.cy, other.cy, tolerance * other.cy);
+  }
+  // Iris's corners fit the lens more closely than OpenCV's do.
+  EXPECT_LT(iris.rms, opencv.rms);
+  // Same corners, same model: the two solvers reach the same fit.
+  EXPECT_NEAR(iris.rms, same_corners.rms, 0.05 * same_corners.rms);
 }
 
 // One `iris grab` of the simulated checkerboard camera, shared by the tests

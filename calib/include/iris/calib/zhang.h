@@ -51,8 +51,15 @@ namespace iris::calib {
 // WARNING: only exact degeneracy is detected with certainty. Boards tilted by
 // a few degrees or all about one axis give a noisy K without an error; tilt
 // the board 20-45 degrees about varied axes.
+//
+// With `centred_principal_point`, every view count is solved as 1-2 views
+// are: the principal point at the centre and fx, fy (one f for a single
+// view) from the views' equations, as OpenCV's initIntrinsicParams2D does;
+// a start that stays near the usual answer where views barely differ in
+// tilt and the full solution wanders.
 absl::StatusOr<Eigen::Matrix3d> IntrinsicsFromHomographies(
-    std::span<const Eigen::Matrix3d> pixel_from_board, int width, int height);
+    std::span<const Eigen::Matrix3d> pixel_from_board, int width, int height,
+    bool centred_principal_point = false);
 
 // The board pose from K and one homography H ~ K [r1 r2 t]: r1, r2 and t from
 // K^-1 H scaled so that r1 and r2 have unit length on average, r3 = r1 x r2,
