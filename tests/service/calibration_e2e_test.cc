@@ -11,6 +11,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
@@ -263,6 +264,67 @@ TEST(CalibrationService, CalibratesTheSimulatedCameraAndKeepsTheResultAcrossRest
 }
 
 grpc::StatusCode CodeOf(const grpc::Status& status) { return status.error_code(); }
+
+// A ChArUco board through the API, as target_yaml text and as the Charuco
+// message: image sessions take OpenCV's tutorial photos of it, and a bad
+// board is INVALID_ARGUMENT naming the key.
+TEST(CalibrationService, TakesCharucoTargetsAsYamlOrMessage) {
+  TempDir store;
+  auto irisd = Irisd::Start(store.path());
+  ASSERT_NE(irisd, nullptr);
+  auto calibration = irisd->Calibration();
+  std::ifstream photo(std::string(IRIS_SOURCE_DIR) + "/tests/data/opencv-charuco/img_00.jpg",
+                      std::ios::binary);
+  const std::string jpeg((std::istreambuf_iterator<char>(photo)), std::istreambuf_iterator<char>());
+  ASSERT_FALSE(jpeg.empty());
+  v1::TargetSpec as_yaml;
+  as_yaml.set_target_yaml(
+      "target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+      "markerSizeMeters: 0.02\ndictionary: DICT_6X6_250\nlegacyPattern: false\n");
+  v1::TargetSpec as_message;
+  auto* board = as_message.mutable_charuco();
+  board->set_squares_x(5);
+  board->set_squares_y(7);
+  board->set_square_size_m(0.04);
+  board->set_marker_size_m(0.02);  // dictionary left empty: DICT_6X6_250
+  for (const v1::TargetSpec& target : {as_yaml, as_message}) {
+    v1::CreateSessionRequest create;
+    *create.mutable_target() = target;
+    create.set_serial("SN-CHARUCO");
+    v1::Session session;
+    {
+      Context context;
+      const grpc::Status status = calibration->CreateSession(&context, create, &session);
+      ASSERT_TRUE(status.ok()) << status.error_message();
+    }
+    v1::AddImageRequest add;
+    add.set_session_id(session.session_id());
+    add.set_name("img_00.jpg");
+    add.set_image(jpeg);
+    v1::ViewEvent event;
+    {
+      Context context;
+      const grpc::Status status = calibration->AddImage(&context, add, &event);
+      ASSERT_TRUE(status.ok()) << status.error_message();
+    }
+    EXPECT_TRUE(event.accepted()) << event.code() << ": " << event.reason();
+    EXPECT_EQ(event.corners(), 24);
+    v1::CloseSessionRequest close;
+    close.set_session_id(session.session_id());
+    v1::CloseSessionResponse closed;
+    Context context;
+    EXPECT_TRUE(calibration->CloseSession(&context, close, &closed).ok());
+  }
+  v1::CreateSessionRequest bad;
+  *bad.mutable_target() = as_message;
+  bad.mutable_target()->mutable_charuco()->set_dictionary("DICT_9X9_1");
+  v1::Session session;
+  Context context;
+  const grpc::Status status = calibration->CreateSession(&context, bad, &session);
+  EXPECT_EQ(CodeOf(status), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+  EXPECT_NE(status.error_message().find("'dictionary' is 'DICT_9X9_1'"), std::string::npos)
+      << status.error_message();
+}
 
 TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
   TempDir store;
