@@ -214,8 +214,8 @@ TEST(IrisCli, ConnectionFlagsWorkBeforeTheSubcommandAndFromTheEnvironment) {
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_THAT(result.output, HasSubstr("cam0"));
 
-  result = RunIris(fmt::format("--server {} stream cam0 --count 2 --token-file {}",
-                               irisd->address(), token));
+  result = RunIris(
+      fmt::format("--server {} stream cam0 --count 2 --token-file {}", irisd->address(), token));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_THAT(result.output, HasSubstr("frames   2"));
 
