@@ -204,7 +204,9 @@ absl::StatusOr<std::vector<cv::Point2f>> OrderAsTarget(const cv::Mat& grey,
     best_colour = std::max(best_colour, r.colour);
     best_inverted = std::max(best_inverted, -r.colour);
   }
-  if (best_inverted > best_colour) {
+  // With cols + rows odd a reading and its half turn score exact opposites,
+  // so the two bests tie but for rounding: only even sums may invert.
+  if ((cols + rows) % 2 == 0 && best_inverted > best_colour) {
     for (Reading& r : readings) r.colour = -r.colour;
     best_colour = best_inverted;
   }
