@@ -1,6 +1,6 @@
 find_package(Threads REQUIRED)
 
 iris_add_library(NAME iris_sim ALIAS iris::sim
-  SRCS scene.cc renderer.cc sim_camera.cc views.cc pattern.cc random.cc
+  SRCS scene.cc renderer.cc sim_camera.cc views.cc pattern.cc random.cc print_effects.cc
   PUBLIC_DEPS iris::drivers iris::geometry
   PRIVATE_DEPS fmt::fmt yaml-cpp PkgConfig::APRILTAG Threads::Threads)

@@ -103,7 +103,7 @@ std::vector<std::vector<bool>> TagBitmaps(int count, int border_bits) {
 }
 
 Pattern::Pattern(const geometry::TargetSpec& target, float black_albedo, float background_albedo,
-                 bool corner_squares)
+                 bool corner_squares, bool invert)
     : x_({0.0, 1.0}), y_({0.0, 1.0}), background_(background_albedo) {
   constexpr float kWhite = 1.0f;
   constexpr float kBoardBack = 0.6f;
@@ -133,17 +133,20 @@ Pattern::Pattern(const geometry::TargetSpec& target, float black_albedo, float b
         albedo = background_albedo;
       } else if (lx.kind == Label::kMargin || ly.kind == Label::kMargin) {
         albedo = kWhite;
-      } else if (checkerboard) {
-        albedo = ((lx.index + ly.index) & 1) == 0 ? black_albedo : kWhite;
-      } else if (lx.kind == Label::kGap && ly.kind == Label::kGap) {
-        albedo = corner_squares ? black_albedo : kWhite;  // the squares at the gap crossings
-      } else if (lx.kind == Label::kGap || ly.kind == Label::kGap) {
-        albedo = kWhite;
       } else {
-        // Board y is up, bitmap rows go down.
-        const auto& bitmap = bitmaps[size_t(ly.index * tag_cols + lx.index)];
-        albedo =
-            bitmap[size_t((tag_bits - 1 - ly.bit) * tag_bits + lx.bit)] ? kWhite : black_albedo;
+        bool ink;
+        if (checkerboard) {
+          ink = ((lx.index + ly.index) & 1) == 0;
+        } else if (lx.kind == Label::kGap && ly.kind == Label::kGap) {
+          ink = corner_squares;  // the squares at the gap crossings
+        } else if (lx.kind == Label::kGap || ly.kind == Label::kGap) {
+          ink = false;
+        } else {
+          // Board y is up, bitmap rows go down.
+          const auto& bitmap = bitmaps[size_t(ly.index * tag_cols + lx.index)];
+          ink = !bitmap[size_t((tag_bits - 1 - ly.bit) * tag_bits + lx.bit)];
+        }
+        albedo = ink != invert ? black_albedo : kWhite;
       }
       albedo_.push_back(albedo);
       const bool off_board = lx.kind == Label::kBackground || ly.kind == Label::kBackground;

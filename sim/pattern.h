@@ -49,9 +49,10 @@ class Axis {
 
 class Pattern {
  public:
-  // Albedo of white paper is 1, of black ink `black_albedo`.
+  // Albedo of white paper is 1, of black ink `black_albedo`. `invert` swaps
+  // paper and ink inside the margin (the other colouring of the same layout).
   Pattern(const geometry::TargetSpec& target, float black_albedo, float background_albedo,
-          bool corner_squares = true);
+          bool corner_squares = true, bool invert = false);
 
   int Cell(double x_in_board, double y_in_board) const {
     return CellOf(SegmentX(x_in_board), SegmentY(y_in_board));

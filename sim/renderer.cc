@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cassert>
 #include <cmath>
 #include <mutex>
 #include <optional>
@@ -13,6 +14,7 @@
 #include "absl/status/status.h"
 #include "parallel.h"
 #include "pattern.h"
+#include "print_effects.h"
 #include "random.h"
 #include "views.h"
 
@@ -131,9 +133,9 @@ absl::StatusOr<std::unique_ptr<Renderer>> Renderer::Create(const SimScene& scene
         scene.name, geometry::ModelName(camera.model), fmt::join(camera.Distortion(), ", "),
         (*failure)[0], (*failure)[1], w, h));
   }
-  renderer->pattern_ =
-      std::make_unique<internal::Pattern>(scene.target, float(scene.black / scene.white),
-                                          float(scene.background), scene.corner_squares);
+  renderer->pattern_ = std::make_unique<internal::Pattern>(
+      scene.target, float(scene.black / scene.white), float(scene.background), scene.corner_squares,
+      scene.invert);
   renderer->vignette_ = VignetteMap(camera, scene.vignetting);
   return renderer;
 }
@@ -270,6 +272,13 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
     const float weight = 1.0f / float(poses.size());
     for (float& a : albedo) a *= weight;
   }
+  // Light on the board (gradient, glare) as at mid-exposure.
+  if (const auto lighting = internal::BoardLighting::ForView(
+          scene_, CamFromBoardForFrame(scene_, sequence), sequence)) {
+    internal::ParallelRows(h, [&](int row_begin, int row_end) {
+      lighting->Apply(w, row_begin, row_end, albedo.data());
+    });
+  }
 
   // Separable Gaussian blur: rows here, columns fused into the sensor pass.
   const std::vector<float> taps = GaussianTaps(scene_.blur_sigma_px);
@@ -313,7 +322,10 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
   const float read_variance = float(scene_.read_noise * scene_.read_noise);
   const bool noisy = shot_per_level > 0 || read_variance > 0;
 
-  const size_t size = size_t(w) * size_t(h);
+  // Mono16 keeps the levels' fractions: 65535 is 255.
+  const bool mono16 = scene_.format == drivers::PixelFormat::kMono16;
+  const int stride = mono16 ? 2 * w : w;
+  const size_t size = size_t(stride) * size_t(h);
   std::shared_ptr<uint8_t> buffer =
       pool != nullptr
           ? pool->Acquire(size)
@@ -343,16 +355,28 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
           level[x] += std::sqrt(variance) * normal.Next();
         }
       }
-      uint8_t* out = pixels + size_t(y) * w;
-      for (int x = 0; x < w; ++x) out[x] = uint8_t(std::clamp(level[x], 0.0f, 255.0f) + 0.5f);
+      uint8_t* out = pixels + size_t(y) * size_t(stride);
+      if (mono16) {
+        for (int x = 0; x < w; ++x) {
+          const auto value = uint16_t(std::clamp(level[x], 0.0f, 255.0f) * 257.0f + 0.5f);
+          out[2 * x] = uint8_t(value & 0xFF);  // little-endian
+          out[2 * x + 1] = uint8_t(value >> 8);
+        }
+      } else {
+        for (int x = 0; x < w; ++x) out[x] = uint8_t(std::clamp(level[x], 0.0f, 255.0f) + 0.5f);
+      }
     }
   });
+  if (scene_.jpeg_quality > 0 && !mono16) {
+    [[maybe_unused]] const bool coded = internal::JpegRoundTrip(scene_.jpeg_quality, w, h, pixels);
+    assert(coded);  // OpenCV encodes and decodes any Mono8 image
+  }
 
   drivers::Frame frame;
   frame.width = w;
   frame.height = h;
-  frame.stride = w;
-  frame.format = drivers::PixelFormat::kMono8;
+  frame.stride = stride;
+  frame.format = mono16 ? drivers::PixelFormat::kMono16 : drivers::PixelFormat::kMono8;
   frame.size_bytes = size;
   frame.data = std::move(buffer);
   frame.sequence = sequence;

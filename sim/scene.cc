@@ -56,6 +56,10 @@ const std::vector<std::string_view>& KnownKeys() {
       "max_distance",
       "disconnect_after",
       "corner_squares",
+      "invert",
+      "gradient",
+      "glare",
+      "jpeg_quality",
   };
   return keys;
 }
@@ -215,6 +219,20 @@ absl::StatusOr<TargetSpec> ReadTargetFile(const std::string& key_value, const st
                   std::string(target.status().message())));
 }
 
+absl::Status ReadPrintEffects(const KeyReader& keys, SimScene* scene) {
+  IRIS_RETURN_IF_ERROR(keys.Bool("invert", &scene->invert));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("gradient", 0, 0.99, "a fraction of light lost in 0..0.99", &scene->gradient));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("glare", 0, 10, "a glare strength of 0..10 (times white)", &scene->glare));
+  IRIS_RETURN_IF_ERROR(
+      keys.Int("jpeg_quality", 0, 100, "a JPEG quality of 1..100 (0: off)", &scene->jpeg_quality));
+  if (scene->jpeg_quality > 0 && scene->format == drivers::PixelFormat::kMono16) {
+    return keys.Error("jpeg_quality", "0 with format mono16 (JPEG frames are 8-bit)");
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<SimScene> BuildScene(const SceneSource& source) {
   if (auto s = source.keys.CheckKeys(KnownKeys()); !s.ok()) return s;
   const KeyReader keys(source.keys);
@@ -292,6 +310,7 @@ absl::StatusOr<SimScene> BuildScene(const SceneSource& source) {
       keys.Double("max_roll", 0, 180, "a roll of 0..180 degrees", &views.max_roll_deg));
   IRIS_RETURN_IF_ERROR(keys.Bool("full_board", &views.full_board));
   IRIS_RETURN_IF_ERROR(keys.Bool("corner_squares", &scene.corner_squares));
+  IRIS_RETURN_IF_ERROR(ReadPrintEffects(keys, &scene));
   IRIS_RETURN_IF_ERROR(keys.Double("min_distance", 0, 1e4,
                                    "a distance of 0..10000 m (0: from the focal length)",
                                    &views.min_distance_m));

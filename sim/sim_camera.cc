@@ -163,7 +163,7 @@ class SimCamera : public drivers::FrameSource {
       frame.sequence = sequence;
     } else {
       frame = renderer_->Render(sequence, exposure, pool_.get());
-      if (scene().format != drivers::PixelFormat::kMono8) {
+      if (frame.format != scene().format) {  // the renderer gives mono8, or mono16
         auto encoded = drivers::EncodeAs(frame, scene().format);
         if (!encoded.ok()) return encoded.status();
         frame = *std::move(encoded);

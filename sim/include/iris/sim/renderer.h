@@ -4,16 +4,21 @@
 // Rendering is by inverse mapping: each pixel's footprint is mapped through
 // the exact inverse distortion onto the board plane and the printed pattern
 // is integrated over it (supersampled where an edge crosses the pixel). Then
-// blur, vignetting, exposure and gain, shot and read noise, 8-bit output.
+// the light on the board (gradient, glare), blur, vignetting, exposure and
+// gain, shot and read noise, 8-bit output (16-bit for mono16), and JPEG
+// compression when the scene asks for it.
 //
 // Conventions: pixel (0,0) is the centre of the top-left pixel, which covers
 // [-0.5, 0.5]^2 (OpenCV's convention; the AprilTag library's corners are
-// 0.5 px larger). Paper has albedo 1, ink `black / white`, the surround
-// `background`; the back of a board is plain grey. The sensor is linear:
-//   grey = white * albedo * vignetting(pixel) * (exposure_us / 10000) * gain,
+// 0.5 px larger). Paper has albedo 1, ink `black / white` (swapped with
+// `invert`), the surround `background`; the back of a board is plain grey.
+// The light on the board scales the albedo by 1 - gradient * t and adds the
+// glare patch (scene.h), giving the radiance. The sensor is linear:
+//   grey = white * radiance * vignetting(pixel) * (exposure_us / 10000) * gain,
 // gain = 10^(gain_db / 20), plus Gaussian noise of variance
 //   read_noise^2 + grey * (white / full_well) * gain      (shot noise)
-// then rounded and clipped to 0..255.
+// then clipped to 0..255 and rounded (mono16: times 257, so 65535 is 255, and
+// rounded to 16 bits).
 #pragma once
 
 #include <array>
@@ -59,7 +64,8 @@ class Renderer {
   static absl::StatusOr<std::unique_ptr<Renderer>> Create(const SimScene& scene);
   ~Renderer();
 
-  // A Mono8 frame of the scene at `sequence`, with noise drawn from a
+  // A Mono8 frame of the scene at `sequence` (Mono16 when the scene's format
+  // is mono16; JPEG-compressed and decoded when it sets jpeg_quality), with noise drawn from a
   // generator seeded by (scene.seed, sequence): the same call gives the same
   // image. Thread-safe (const); uses up to two threads, and keeps two float
   // scratch images per calling thread. `pool` (borrowed) supplies the pixels.

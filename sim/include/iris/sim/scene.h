@@ -28,6 +28,25 @@
 //   vignetting [0.15]               fraction of light lost in the image corners, 0..<1
 //   exposure_us [10000], gain_db [0]  initial control values
 //   white [230], black [25]         grey levels of paper and ink at 10 ms, 0 dB
+//                                   (white=140&black=115: a print of 25 grey levels)
+//   invert [0]                      0 | 1: paper and ink swapped on the pattern, the
+//                                   other colouring (a checkerboard with a white
+//                                   corner square). WARNING: on a checkerboard with
+//                                   cols + rows odd that is the usual board turned by
+//                                   half, and a detector gives it the ids of that
+//                                   board: corner k where the truth has n - 1 - k.
+//   gradient [0]                    fraction of the light lost across the board,
+//                                   0..<1: it falls linearly from one side of the
+//                                   board's outline in the image to the other, in a
+//                                   direction drawn per view
+//   glare [0]                       a specular patch on a glossy board: its peak adds
+//                                   this many times white paper's light (0..10; 1 is
+//                                   as bright again as white, which clips there). A
+//                                   Gaussian of radius 0.3..0.6 square (or tag pitch) at
+//                                   a point of the pattern, both drawn per view
+//   jpeg_quality [0]                1..100: each frame JPEG-compressed at this quality
+//                                   and decoded again (the artefacts are in the
+//                                   delivered pixels); 0: off. 8-bit formats only
 //   background [0.45]               albedo around the target, 0..1
 //   seed [1]                        random views and noise (unsigned 64-bit)
 //   motion [smooth]                 how the board goes from one random view to the
@@ -47,6 +66,10 @@
 //   supersample [4]                 samples per pixel edge where an edge crosses a pixel
 //   max_tilt [40], max_roll [20]    degrees; see ViewRange
 //   full_board [1]                  0 | 1: every corner of the target in view
+//   min_distance, max_distance      small boards: the board spans fraction f of the
+//                                   image width, face-on, at fx * pattern width /
+//                                   (f * width) (its pattern: a checkerboard's squares,
+//                                   an aprilgrid out to its crossing squares)
 //   corner_squares [1]              0 | 1: an aprilgrid's black squares at the gap
 //                                   crossings, as Kalibr prints them. WARNING: they
 //                                   cut the white quiet zone around each tag, and the
@@ -114,6 +137,11 @@ struct SimScene {
   double background = 0.45;    // albedo around the target, 0..1
   int supersample = 4;         // samples per pixel edge, on edges
   bool corner_squares = true;  // aprilgrid: black squares at the gap crossings (Kalibr)
+  // What prints and rooms add (sim/print_effects.h); the defaults add nothing.
+  bool invert = false;   // paper and ink swapped on the pattern
+  double gradient = 0;   // fraction of the light lost across the board, 0..<1
+  double glare = 0;      // peak of the specular patch, in white paper's light
+  int jpeg_quality = 0;  // 1..100: frames JPEG-compressed and decoded; 0 off
 
   uint64_t seed = 1;
   // How the board moves between random views (scene key `motion`).
