@@ -45,3 +45,13 @@ if(IRIS_BUILD_TESTS)
   add_test(NAME streaming_bench_smoke COMMAND streaming_bench --duration_s=0.25 --stall_s=1.5)
   set_tests_properties(streaming_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 120)
 endif()
+
+# Detection on the boards people bring (contrast, glare, uneven light, small
+# boards, JPEG, colour, Bayer and 16-bit input, the other colouring, partial
+# aprilgrids) beside OpenCV and the AprilTag library (--quick: 3 frames a row).
+iris_add_executable(NAME iris_robustness_bench SRCS robustness_bench.cc
+  DEPS iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
+if(IRIS_BUILD_TESTS)
+  add_test(NAME robustness_bench_smoke COMMAND iris_robustness_bench --quick)
+  set_tests_properties(robustness_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
+endif()

@@ -21,6 +21,9 @@ namespace {
 // the four squares around the corner (measured best on the simulator), capped
 // for speed; the gain beyond ~16 px is nil.
 constexpr double kWindowPerSpacing = 0.5;
+// cornerSubPix's half window, at most 5 px, likewise (in whole pixels, and
+// the window of 2 half + 1 must not reach the next corner).
+constexpr double kSubPixWindowPerSpacing = 0.35;
 constexpr double kMinHalfWindowPx = 2;
 constexpr double kMaxHalfWindowPx = 16;
 // Rounds of retrying the corners the fit missed from where the others put
@@ -42,6 +45,30 @@ constexpr double kBlurAlongStepPx = 2;
 // finds at either size (in 2-3 ms halved). So it runs on a copy halved while
 // the shorter side is at least this, without NORMALIZE_IMAGE.
 constexpr int kClassicHalveFromPx = 960;
+// The classic detector's input has its local contrast stretched: the
+// darkest and brightest levels over windows of this fraction of the image's
+// shorter side (60 px at 640x480: two squares of a board that fills the
+// frame), measured on a copy reduced by kStretchReduce, are mapped to 0 and
+// 255; a range below kMinStretchRange grey levels (flat paper, noise) is
+// stretched as if it were that, so that noise is amplified at most 4x (more
+// makes the detector's quad grouping slow).
+constexpr double kStretchWindowFraction = 1.0 / 8;
+constexpr int kStretchReduce = 4;
+constexpr int kMinStretchRange = 64;
+// Squares below this side (pixels at the detector's scale) erode away in the
+// classic detector's quads, or are found only after seconds of grouping: it
+// then runs at a scale that makes them this large (fewer halvings, or the
+// image enlarged up to kMaxEnlargement times while its longer side stays
+// within kMaxEnlargedSidePx). Squares of kSmoothFromSquarePx or more are
+// found on a slightly smoothed copy.
+constexpr double kMinClassicSquarePx = 14;
+constexpr int kMaxEnlargement = 2;
+constexpr int kMaxEnlargedSidePx = 1920;
+constexpr double kSmoothFromSquarePx = 20;
+// The square width is measured along every kRunRowStep-th row, where the
+// local range is at least kMinRunRange grey levels.
+constexpr int kRunRowStep = 4;
+constexpr int kMinRunRange = 16;
 // A board that looks the same after a half (or quarter) turn is only
 // oriented by its roll in the image; the two nearest readings must differ
 // by this much.
@@ -460,6 +487,144 @@ double BoardEdgeBlur(const cv::Mat& grey, const std::vector<cv::Point2f>& corner
   return Median(blur);
 }
 
+// `grey` with each pixel's level stretched between the darkest and brightest
+// levels around it, so that a faint print, light falling off across the
+// board or a bright patch on it leave squares of full contrast for the
+// classic detector, whose thresholds are set for the image as a whole or in
+// steps of 5 grey levels.
+// Buffers reused from call to call on each thread: fresh ones of a
+// megabyte or so cost more in page faults than the work done in them.
+struct Scratch {
+  cv::Mat reduced, eroded, dilated, reduced_lo, reduced_hi, lo, hi, range, stretched[2];
+};
+Scratch& ThreadScratch() {
+  thread_local Scratch scratch;
+  return scratch;
+}
+
+// The result lives in the thread's scratch buffer `slot` (0 or 1) until the
+// next call with that slot.
+cv::Mat StretchLocalContrast(const cv::Mat& grey, int slot) {
+  Scratch& scratch = ThreadScratch();
+  cv::Mat& reduced = scratch.reduced;
+  cv::resize(
+      grey, reduced,
+      cv::Size(std::max(1, grey.cols / kStretchReduce), std::max(1, grey.rows / kStretchReduce)), 0,
+      0, cv::INTER_AREA);
+  const int window = std::max(3, int(std::lround(kStretchWindowFraction *
+                                                 std::min(grey.cols, grey.rows) / kStretchReduce)) |
+                                     1);
+  const cv::Mat box = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(window, window));
+  cv::Mat& lo = scratch.lo;
+  cv::Mat& hi = scratch.hi;
+  cv::erode(reduced, scratch.eroded, box);
+  cv::dilate(reduced, scratch.dilated, box);
+  // Smooth maps: a step in them would print a false edge.
+  cv::blur(scratch.eroded, scratch.reduced_lo, cv::Size(window, window));
+  cv::blur(scratch.dilated, scratch.reduced_hi, cv::Size(window, window));
+  cv::resize(scratch.reduced_lo, lo, grey.size(), 0, 0, cv::INTER_LINEAR);
+  cv::resize(scratch.reduced_hi, hi, grey.size(), 0, 0, cv::INTER_LINEAR);
+  cv::Mat& range = scratch.range;
+  cv::Mat& stretched = scratch.stretched[slot];
+  cv::subtract(hi, lo, range);
+  cv::max(range, cv::Scalar(kMinStretchRange), range);
+  cv::subtract(grey, lo, stretched);
+  cv::divide(stretched, range, stretched, 255);
+  return stretched;
+}
+
+// The typical width of the pattern's squares in `grey` (pixels): the median
+// length of the runs along every kRunRowStep-th row between crossings of the
+// local mid level, where the local range (`lo`, `hi`: the stretch's maps,
+// reduced by kStretchReduce) is at least kMinRunRange. A crossing needs the
+// level a quarter of the range past the mid level (hysteresis), so that
+// noise does not cut runs. nullopt with fewer than `min_runs` runs.
+std::optional<double> TypicalRunLength(const cv::Mat& grey, const cv::Mat& lo, const cv::Mat& hi,
+                                       int min_runs) {
+  std::vector<double> runs;
+  for (int y = kRunRowStep / 2; y < grey.rows; y += kRunRowStep) {
+    const uint8_t* row = grey.ptr<uint8_t>(y);
+    const int ry = std::min(y / kStretchReduce, lo.rows - 1);
+    const uint8_t* lo_row = lo.ptr<uint8_t>(ry);
+    const uint8_t* hi_row = hi.ptr<uint8_t>(ry);
+    int state = 0;       // 1 above the mid level, -1 below, 0 not yet known
+    int run_start = -1;  // where the current run began, if inside textured ground
+    for (int x = 0; x < grey.cols; ++x) {
+      const int rx = std::min(x / kStretchReduce, lo.cols - 1);
+      const int l = lo_row[rx], h = hi_row[rx];
+      if (h - l < kMinRunRange) {
+        state = 0;
+        run_start = -1;
+        continue;
+      }
+      const int twice = 2 * int(row[x]) - (l + h);  // twice the level above mid
+      const int next = twice > (h - l) / 2 ? 1 : twice < -(h - l) / 2 ? -1 : state;
+      if (next != state) {
+        if (state != 0 && run_start >= 0) runs.push_back(double(x - run_start));
+        run_start = state != 0 ? x : -1;
+        state = next;
+      }
+    }
+  }
+  if (int(runs.size()) < min_runs) return std::nullopt;
+  return Median(runs);
+}
+
+// OpenCV's classic detector on `grey` at the scale its squares need: halved
+// while the shorter side is at least kClassicHalveFromPx, unless that makes
+// the squares smaller than kMinClassicSquarePx, on the image with its local
+// contrast stretched. The corners in `grey`'s pixels; false if not found.
+bool FindClassic(const cv::Mat& grey, const geometry::CheckerboardSpec& board,
+                 std::vector<cv::Point2f>* found) {
+  std::vector<cv::Mat> levels = {grey};  // levels[k]: halved k times
+  while (std::min(levels.back().cols, levels.back().rows) >= kClassicHalveFromPx) {
+    cv::Mat half;
+    cv::resize(levels.back(), half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+    levels.push_back(half);
+  }
+  int level = int(levels.size()) - 1;
+  cv::Mat work = StretchLocalContrast(levels[size_t(level)], 0);
+  double scale = std::pow(2.0, level);  // pixels of `grey` per pixel of `work`
+  const Scratch& scratch = ThreadScratch();
+  std::optional<double> side = TypicalRunLength(levels[size_t(level)], scratch.reduced_lo,
+                                                scratch.reduced_hi, board.cols * board.rows);
+  if (side && *side < kMinClassicSquarePx && level > 0) {
+    while (level > 0 && *side < kMinClassicSquarePx) {
+      --level;
+      *side *= 2;
+      scale /= 2;
+    }
+    work = StretchLocalContrast(levels[size_t(level)], 1);
+  } else if (side && *side < kMinClassicSquarePx) {
+    const int factor = int(std::ceil(kMinClassicSquarePx / *side));
+    // Smaller still, the classic detector spends seconds on the enlarged
+    // image: the sector-based one is quicker.
+    if (factor > kMaxEnlargement) return false;
+    if (factor * std::max(grey.cols, grey.rows) <= kMaxEnlargedSidePx) {
+      cv::Mat enlarged;
+      cv::resize(work, enlarged, cv::Size(), factor, factor, cv::INTER_LINEAR);
+      work = enlarged;
+      scale = 1.0 / factor;
+      *side *= factor;
+    }
+  }
+  if (!side || *side >= kSmoothFromSquarePx) {
+    // Large squares lose nothing to a slight blur, and the detector's
+    // thresholds, fewer specks of noise: it then groups its quads sooner.
+    cv::Mat smoothed;
+    cv::GaussianBlur(work, smoothed, cv::Size(5, 5), 1.0);
+    work = smoothed;
+  }
+  if (!cv::findChessboardCorners(work, cv::Size(board.cols, board.rows), *found,
+                                 cv::CALIB_CB_ADAPTIVE_THRESH)) {
+    return false;
+  }
+  // Work pixel i covers pixels scale * i .. scale * (i + 1) - 1 of `grey`.
+  const float offset = 0.5f * float(scale - 1);
+  for (cv::Point2f& p : *found) p = p * float(scale) + cv::Point2f(offset, offset);
+  return true;
+}
+
 }  // namespace
 
 absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardSpec& board,
@@ -472,24 +637,18 @@ absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardS
   const cv::Size pattern(board.cols, board.rows);
   std::vector<cv::Point2f> found;
   TargetDetection detection;
-  cv::Mat small = grey;  // borrowed until the first halving
-  int scale = 1;
-  while (std::min(small.cols, small.rows) >= kClassicHalveFromPx) {
-    cv::Mat half;
-    cv::resize(small, half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
-    small = half;
-    scale *= 2;
-  }
-  if (cv::findChessboardCorners(small, pattern, found, cv::CALIB_CB_ADAPTIVE_THRESH)) {
-    // Small pixel i covers full-size pixels scale * i .. scale * i + scale - 1.
-    for (cv::Point2f& p : found) p = p * float(scale) + cv::Point2f(0.5f, 0.5f) * float(scale - 1);
-    // Cheap, and what a corner keeps when the saddle fit fails.
-    cv::cornerSubPix(grey, found, cv::Size(5, 5), cv::Size(-1, -1),
+  if (FindClassic(grey, board, &found)) {
+    // Cheap, and what a corner keeps when the saddle fit fails; its window
+    // stays within the squares around the corner.
+    const std::vector<double> spacing = LocalSpacing(found, board.cols, board.rows);
+    const int half = std::clamp(int(kSubPixWindowPerSpacing * Median(spacing)), 1, 5);
+    cv::cornerSubPix(grey, found, cv::Size(half, half), cv::Size(-1, -1),
                      cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
     detection.method = "classic";
   } else if (options.sector_based_fallback &&
-             cv::findChessboardCornersSB(grey, pattern, found,
-                                         cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE)) {
+             (cv::findChessboardCornersSB(grey, pattern, found, 0) ||
+              cv::findChessboardCornersSB(
+                  grey, pattern, found, cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE))) {
     // CALIB_CB_ACCURACY would quadruple its time; the saddle fit follows.
     detection.method = "sector-based";
   } else {

@@ -8,7 +8,12 @@
 // sector-based one where it fails; the grid is put into target ids by the
 // printed side's handedness and the square colours, checked for a consistent
 // layout, measured for blur, and each corner refined by the point symmetry of
-// its X-junction (calib/detect/saddle_refine.h).
+// its X-junction (calib/detect/saddle_refine.h). The classic detector sees
+// the image with its local contrast stretched (so that a faint print, light
+// falling off across the board or a bright patch leave full-contrast
+// squares), at the scale the squares' measured width needs: boards whose
+// squares are under 14 px are searched at twice the size, and those under
+// 7 px by the sector-based detector alone (bench/robustness_bench.cc).
 //
 // AprilTag grids: the AprilTag library's tag36h11 detector, with the family
 // widened to the board's black border (Kalibr prints 2 bits), on an image in
@@ -61,11 +66,12 @@ struct GreyImage {
 
 struct DetectOptions {
   // Checkerboards: OpenCV's classic detector (on a copy halved until its
-  // shorter side is under 960 px; whole boards only; ~1 ms per 1280x960 frame
-  // with the refinement), then the sector-based one (findChessboardCornersSB:
-  // more robust, ~200x slower: ~0.2-0.3 s per frame) where it fails, as on
-  // every view with part of the board out of sight. Turn it off for live
-  // previews.
+  // shorter side is under 960 px, or less for small squares; whole boards
+  // only; ~1 ms per 1280x960 frame with the refinement), then the
+  // sector-based one (findChessboardCornersSB: more robust, ~200x slower:
+  // ~0.2-0.3 s per frame; first with its default flags, then normalised and
+  // exhaustive) where it fails, as on every view with part of the board out
+  // of sight. Turn it off for live previews.
   bool sector_based_fallback = true;
   // Refine each corner by the point symmetry of its X-junction (checkerboard
   // corners; aprilgrid tag corners that touch a black crossing square), and
