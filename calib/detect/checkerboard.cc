@@ -69,6 +69,13 @@ constexpr double kSmoothFromSquarePx = 20;
 // local range is at least kMinRunRange grey levels.
 constexpr int kRunRowStep = 4;
 constexpr int kMinRunRange = 16;
+// A corner the saddle fit missed keeps its cornerSubPix estimate only within
+// this distance of where the refined corners' grid puts it.
+constexpr double kMaxOffGridPx = 1.0;
+// A refined corner this far from where the others put it is no junction of
+// the board (the grid model follows the lens to ~0.7 px, a few corners of
+// strongly foreshortened fisheye views to 3.5 px: see PredictFromGrid).
+constexpr double kMaxGridResidualPx = 4.5;
 // A board that looks the same after a half (or quarter) turn is only
 // oriented by its roll in the image; the two nearest readings must differ
 // by this much.
@@ -467,6 +474,37 @@ std::vector<bool> RefineBoardCorners(const cv::Mat& grey, int cols, int rows,
   return refined;
 }
 
+// Refined corners further than kMaxGridResidualPx from where the others put
+// them (a symmetric pattern under a bright patch, not the junction): those
+// far off the grid of all the refined corners are set aside, and each is
+// dropped if the grid of the rest puts it as far off. Returns how many were
+// dropped (marked neither refined nor kept).
+int DropOffGridCorners(const std::vector<cv::Point2f>& corners, int cols, int rows,
+                       std::vector<bool>* refined, std::vector<bool>* keep) {
+  const auto all = PredictFromGrid(corners, *refined, cols, rows, 3);
+  if (!all) return 0;
+  std::vector<bool> trusted = *refined;
+  std::vector<size_t> suspects;
+  for (size_t k = 0; k < corners.size(); ++k) {
+    if ((*refined)[k] && cv::norm(cv::Point2d(corners[k]) - (*all)[k]) > kMaxGridResidualPx) {
+      trusted[k] = false;
+      suspects.push_back(k);
+    }
+  }
+  if (suspects.empty()) return 0;
+  const auto rest = PredictFromGrid(corners, trusted, cols, rows, 3);
+  if (!rest) return 0;
+  int dropped = 0;
+  for (const size_t k : suspects) {
+    if (cv::norm(cv::Point2d(corners[k]) - (*rest)[k]) > kMaxGridResidualPx) {
+      (*refined)[k] = false;
+      (*keep)[k] = false;
+      ++dropped;
+    }
+  }
+  return dropped;
+}
+
 // Median edge spread over up to kBlurEdges square edges across the board.
 double BoardEdgeBlur(const cv::Mat& grey, const std::vector<cv::Point2f>& corners, int cols,
                      int rows) {
@@ -680,22 +718,54 @@ absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardS
   // start is too coarse to hand on.
   std::vector<bool> keep(corners.size(), true);
   if (options.saddle_refinement) {
-    const std::vector<bool> refined = RefineBoardCorners(grey, board.cols, board.rows, &corners);
+    std::vector<bool> refined = RefineBoardCorners(grey, board.cols, board.rows, &corners);
+    const int faked = DropOffGridCorners(corners, board.cols, board.rows, &refined, &keep);
+    if (faked > 0) {
+      detection.notes.push_back(fmt::format(
+          "{} of {} corners dropped: a junction more than {} px from where the other corners put "
+          "it (a bright patch or a reflection, not a corner)",
+          faked, corners.size(), kMaxGridResidualPx));
+    }
     const long failed = std::count(refined.begin(), refined.end(), false);
     const bool classic = detection.method == "classic";
     detection.method += "+saddle";
     if (failed > 0 && classic) {
-      detection.notes.push_back(fmt::format(
-          "{} of {} corners kept the cornerSubPix estimate: no symmetric X-junction around them",
-          failed, corners.size()));
+      // A cornerSubPix estimate off the grid the refined corners make is no
+      // corner (a bright patch over the junction, say): dropped.
+      std::optional<std::vector<cv::Point2d>> predicted;
+      for (const int degree : {3, 2, 1}) {
+        if (!predicted)
+          predicted = PredictFromGrid(corners, refined, board.cols, board.rows, degree);
+      }
+      int off_grid = 0;
+      for (size_t k = 0; k < corners.size(); ++k) {
+        if (refined[k] || !keep[k]) continue;
+        if (!predicted || cv::norm(cv::Point2d(corners[k]) - (*predicted)[k]) > kMaxOffGridPx) {
+          keep[k] = false;
+          ++off_grid;
+        }
+      }
+      if (failed - faked - off_grid > 0) {
+        detection.notes.push_back(fmt::format(
+            "{} of {} corners kept the cornerSubPix estimate: no symmetric X-junction around them",
+            failed - faked - off_grid, corners.size()));
+      }
+      if (off_grid > 0) {
+        detection.notes.push_back(fmt::format(
+            "{} of {} corners dropped: no symmetric X-junction, and the cornerSubPix estimate more "
+            "than {} px from where the other corners put them",
+            off_grid, corners.size(), kMaxOffGridPx));
+      }
     } else if (failed > 0) {
       // Without CALIB_CB_ACCURACY the sector-based corners are good to a few
       // pixels only: a wrong corner is worse than a missing one.
-      keep = refined;
-      detection.notes.push_back(fmt::format(
-          "{} of {} corners dropped: no symmetric X-junction near the sector-based estimate or "
-          "where the other corners put them",
-          failed, corners.size()));
+      for (size_t k = 0; k < keep.size(); ++k) keep[k] = keep[k] && refined[k];
+      if (failed - faked > 0) {
+        detection.notes.push_back(fmt::format(
+            "{} of {} corners dropped: no symmetric X-junction near the sector-based estimate or "
+            "where the other corners put them",
+            failed - faked, corners.size()));
+      }
     }
   }
   detection.corners.reserve(corners.size());

@@ -25,3 +25,6 @@ if(NOT APRILTAG_UTILS_LIBRARY)
 endif()
 iris_add_test(NAME aprilgrid_detect_test SRCS aprilgrid_detect_test.cc detect_test_support.cc
   DEPS iris::calib iris::sim iris::opencv ${APRILTAG_UTILS_LIBRARY} PkgConfig::APRILTAG fmt::fmt)
+# One test per variation of bench/robustness_bench.cc, beside OpenCV's detectors.
+iris_add_test(NAME detect_robustness_test SRCS detect_robustness_test.cc detect_test_support.cc
+  DEPS iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
