@@ -48,7 +48,7 @@ endif()
 
 # Detection on the boards people bring (contrast, glare, uneven light, small
 # boards, JPEG, colour, Bayer and 16-bit input, the other colouring, partial
-# aprilgrids) beside OpenCV and the AprilTag library (--quick: 3 frames a row).
+# aprilgrids) beside OpenCV and the AprilTag library (--quick: one frame a row).
 iris_add_executable(NAME iris_robustness_bench SRCS robustness_bench.cc
   DEPS iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
 if(IRIS_BUILD_TESTS)

@@ -58,9 +58,10 @@ namespace iris::bench {
 namespace {
 
 // 640x480, a webcam's field of view, mild barrel distortion, blur and noise
-// as in iris_detect_bench.
+// as in iris_detect_bench; a new still view every frame (motion=jump).
 constexpr char kCamera[] =
-    "width=640&height=480&fx=500&fy=500&model=radtan5&dist=-0.12,0.03,0,0,0&blur=0.7&noise=2";
+    "width=640&height=480&fx=500&fy=500&model=radtan5&dist=-0.12,0.03,0,0,0&blur=0.7&noise=2"
+    "&motion=jump";
 constexpr double kOutlierPx = 1.0;  // a corner further than this from the truth is a gross error
 
 double Median(std::vector<double> values) {
@@ -469,7 +470,7 @@ int main(int argc, char** argv) {
   iris::bench::Plan plan;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
-      plan.frames = 3;
+      plan.frames = 1;
     } else if (std::strcmp(argv[i], "--frames") == 0 && i + 1 < argc) {
       plan.frames = std::max(1, std::atoi(argv[++i]));
     } else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) {

@@ -31,9 +31,10 @@ using testing::SceneOrDie;
 using testing::TruthById;
 
 // The bench's camera: 640x480, fx 500, mild barrel distortion, blur 0.7 px,
-// read noise 2.
+// read noise 2, a new still view every frame.
 constexpr char kCamera[] =
-    "width=640&height=480&fx=500&fy=500&model=radtan5&dist=-0.12,0.03,0,0,0&blur=0.7&noise=2";
+    "width=640&height=480&fx=500&fy=500&model=radtan5&dist=-0.12,0.03,0,0,0&blur=0.7&noise=2"
+    "&motion=jump";
 constexpr int kFrames = 3;
 constexpr double kSameCornerPx = 0.5;  // a corner this near the truth has its id
 

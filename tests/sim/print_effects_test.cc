@@ -25,7 +25,7 @@ using ::testing::HasSubstr;
 // are the radiance, times white, rounded.
 constexpr char kClean[] =
     "sim:checkerboard?width=640&height=480&fx=500&fy=500&model=pinhole&noise=0&shot_noise=0"
-    "&blur=0&vignetting=0&seed=3";
+    "&blur=0&vignetting=0&seed=3&motion=jump";
 
 absl::StatusOr<SimScene> Scene(const std::string& uri_text) {
   auto uri = drivers::ParseCameraUri(uri_text);
