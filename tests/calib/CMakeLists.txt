@@ -27,3 +27,6 @@ iris_add_test(NAME aprilgrid_detect_test SRCS aprilgrid_detect_test.cc detect_te
   DEPS iris::calib iris::sim iris::opencv ${APRILTAG_UTILS_LIBRARY} PkgConfig::APRILTAG fmt::fmt)
 iris_add_test(NAME charuco_detect_test SRCS charuco_detect_test.cc detect_test_support.cc
   DEPS iris::calib iris::sim iris::opencv_aruco fmt::fmt)
+# One test per variation of bench/robustness_bench.cc, beside OpenCV's detectors.
+iris_add_test(NAME detect_robustness_test SRCS detect_robustness_test.cc detect_test_support.cc
+  DEPS iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
