@@ -166,12 +166,13 @@ TEST(DetectCharuco, CornersAtTruthWithHalfOpenCvsErrorOnRenderedBoards) {
     bool occlude;
   };
   const std::vector<Case> cases = {
-      {"sharp", "sim:charuco?blur=0.7&noise=2&seed=5", 6, false},
-      {"blurred", "sim:charuco?blur=1.2&noise=3&seed=6&max_tilt=55", 6, false},
-      {"distorted", "sim:charuco?dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=7", 6,
+      {"sharp", "sim:charuco?motion=jump&blur=0.7&noise=2&seed=5", 6, false},
+      {"blurred", "sim:charuco?motion=jump&blur=1.2&noise=3&seed=6&max_tilt=55", 6, false},
+      {"distorted",
+       "sim:charuco?motion=jump&dist=-0.28,0.09,0.0008,-0.0005,0&blur=0.7&noise=2&seed=7", 6,
        false},
-      {"partial", "sim:charuco?full_board=0&blur=0.8&noise=2&seed=8", 6, false},
-      {"occluded", "sim:charuco?blur=0.7&noise=2&seed=9", 4, true},
+      {"partial", "sim:charuco?motion=jump&full_board=0&blur=0.8&noise=2&seed=8", 6, false},
+      {"occluded", "sim:charuco?motion=jump&blur=0.7&noise=2&seed=9", 4, true},
   };
   Comparison all;
   for (const Case& c : cases) {
@@ -206,7 +207,8 @@ TEST(DetectCharuco, ReadsLegacyEvenRowBoardsAndNamesTheFlagWhenItIsWrong) {
     out << "target_type: charuco\nsquaresX: 5\nsquaresY: 6\nsquareSizeMeters: 0.04\n"
            "markerSizeMeters: 0.03\ndictionary: DICT_5X5_100\nlegacyPattern: true\n";
   }
-  const sim::SimScene scene = SceneOrDie("sim:charuco?blur=0.7&noise=2&seed=12&target=" + path);
+  const sim::SimScene scene =
+      SceneOrDie("sim:charuco?motion=jump&blur=0.7&noise=2&seed=12&target=" + path);
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
   geometry::TargetSpec as_opencv_46 = scene.target;
@@ -246,7 +248,8 @@ TEST(DetectCharuco, DictionaryTableMatchesOpenCvs) {
 // A second copy of the board in view: the marker ids repeat, and the view is
 // rejected rather than mixing corners of two boards.
 TEST(DetectCharuco, RejectsTwoBoardsInView) {
-  const sim::SimScene scene = SceneOrDie("sim:charuco?width=640&height=480&fx=450&fy=450&seed=3");
+  const sim::SimScene scene =
+      SceneOrDie("sim:charuco?motion=jump&width=640&height=480&fx=450&fy=450&seed=3");
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
   const cv::Mat one = ToMat(renderer->Render(0, {}));
@@ -260,7 +263,7 @@ TEST(DetectCharuco, RejectsTwoBoardsInView) {
 }
 
 TEST(DetectCharuco, RejectsABlurredBoardSayingHowBlurred) {
-  const sim::SimScene scene = SceneOrDie("sim:charuco?blur=1.2&noise=2&seed=5");
+  const sim::SimScene scene = SceneOrDie("sim:charuco?motion=jump&blur=1.2&noise=2&seed=5");
   auto renderer = RendererOrDie(scene);
   ASSERT_NE(renderer, nullptr);
   const cv::Mat image = ToMat(renderer->Render(0, {}));

@@ -333,7 +333,7 @@ TEST(Renderer, PrintsCharucoBoardsAsOpenCvLaysThemOut) {
 // opencv/opencv#28380). This test expects that shift, so that it fails once
 // Debian's OpenCV no longer has it.
 TEST(Renderer, OpenCvFindsCharucoMarkersAndCornersAtTruth) {
-  const SimScene scene = SceneOrDie("sim:charuco?blur=0.7&noise=2&seed=5");
+  const SimScene scene = SceneOrDie("sim:charuco?motion=jump&blur=0.7&noise=2&seed=5");
   const auto& spec = std::get<geometry::CharucoSpec>(scene.target.board);
   auto renderer = RendererOrDie(scene);
   const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
