@@ -542,7 +542,9 @@ Scratch& ThreadScratch() {
 
 // The result lives in the thread's scratch buffer `slot` (0 or 1) until the
 // next call with that slot.
-cv::Mat StretchLocalContrast(const cv::Mat& grey, int slot) {
+// The first half of StretchLocalContrast: the maps of the darkest and
+// brightest levels, reduced (Scratch::reduced_lo, reduced_hi).
+void LocalRangeMaps(const cv::Mat& grey) {
   Scratch& scratch = ThreadScratch();
   cv::Mat& reduced = scratch.reduced;
   cv::resize(
@@ -553,13 +555,18 @@ cv::Mat StretchLocalContrast(const cv::Mat& grey, int slot) {
                                                  std::min(grey.cols, grey.rows) / kStretchReduce)) |
                                      1);
   const cv::Mat box = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(window, window));
-  cv::Mat& lo = scratch.lo;
-  cv::Mat& hi = scratch.hi;
   cv::erode(reduced, scratch.eroded, box);
   cv::dilate(reduced, scratch.dilated, box);
   // Smooth maps: a step in them would print a false edge.
   cv::blur(scratch.eroded, scratch.reduced_lo, cv::Size(window, window));
   cv::blur(scratch.dilated, scratch.reduced_hi, cv::Size(window, window));
+}
+
+// The second half, from the maps LocalRangeMaps made of `grey`.
+cv::Mat StretchWithMaps(const cv::Mat& grey, int slot) {
+  Scratch& scratch = ThreadScratch();
+  cv::Mat& lo = scratch.lo;
+  cv::Mat& hi = scratch.hi;
   cv::resize(scratch.reduced_lo, lo, grey.size(), 0, 0, cv::INTER_LINEAR);
   cv::resize(scratch.reduced_hi, hi, grey.size(), 0, 0, cv::INTER_LINEAR);
   cv::Mat& range = scratch.range;
@@ -569,6 +576,11 @@ cv::Mat StretchLocalContrast(const cv::Mat& grey, int slot) {
   cv::subtract(grey, lo, stretched);
   cv::divide(stretched, range, stretched, 255);
   return stretched;
+}
+
+cv::Mat StretchLocalContrast(const cv::Mat& grey, int slot) {
+  LocalRangeMaps(grey);
+  return StretchWithMaps(grey, slot);
 }
 
 // The typical width of the pattern's squares in `grey` (pixels): the median
@@ -621,11 +633,26 @@ bool FindClassic(const cv::Mat& grey, const geometry::CheckerboardSpec& board,
     levels.push_back(half);
   }
   int level = int(levels.size()) - 1;
-  cv::Mat work = StretchLocalContrast(levels[size_t(level)], 0);
   double scale = std::pow(2.0, level);  // pixels of `grey` per pixel of `work`
+  // Work pixel i covers pixels scale * i .. scale * (i + 1) - 1 of `grey`.
+  const auto to_grey = [&] {
+    const float offset = 0.5f * float(scale - 1);
+    for (cv::Point2f& p : *found) p = p * float(scale) + cv::Point2f(offset, offset);
+  };
+  const cv::Size pattern(board.cols, board.rows);
+  LocalRangeMaps(levels[size_t(level)]);
   const Scratch& scratch = ThreadScratch();
   std::optional<double> side = TypicalRunLength(levels[size_t(level)], scratch.reduced_lo,
                                                 scratch.reduced_hi, board.cols * board.rows);
+  const bool small = side && *side < kMinClassicSquarePx;
+  // Most views need nothing more than the image as it is, and are found
+  // soonest so.
+  if (!small && cv::findChessboardCorners(levels[size_t(level)], pattern, *found,
+                                          cv::CALIB_CB_ADAPTIVE_THRESH)) {
+    to_grey();
+    return true;
+  }
+  cv::Mat work = StretchWithMaps(levels[size_t(level)], 0);
   if (side && *side < kMinClassicSquarePx && level > 0) {
     while (level > 0 && *side < kMinClassicSquarePx) {
       --level;
@@ -653,13 +680,10 @@ bool FindClassic(const cv::Mat& grey, const geometry::CheckerboardSpec& board,
     cv::GaussianBlur(work, smoothed, cv::Size(5, 5), 1.0);
     work = smoothed;
   }
-  if (!cv::findChessboardCorners(work, cv::Size(board.cols, board.rows), *found,
-                                 cv::CALIB_CB_ADAPTIVE_THRESH)) {
+  if (!cv::findChessboardCorners(work, pattern, *found, cv::CALIB_CB_ADAPTIVE_THRESH)) {
     return false;
   }
-  // Work pixel i covers pixels scale * i .. scale * (i + 1) - 1 of `grey`.
-  const float offset = 0.5f * float(scale - 1);
-  for (cv::Point2f& p : *found) p = p * float(scale) + cv::Point2f(offset, offset);
+  to_grey();
   return true;
 }
 
