@@ -9,11 +9,14 @@
 // printed side's handedness and the square colours, checked for a consistent
 // layout, measured for blur, and each corner refined by the point symmetry of
 // its X-junction (calib/detect/saddle_refine.h). The classic detector sees
-// the image with its local contrast stretched (so that a faint print, light
-// falling off across the board or a bright patch leave full-contrast
-// squares), at the scale the squares' measured width needs: boards whose
-// squares are under 14 px are searched at twice the size, and those under
-// 7 px by the sector-based detector alone (bench/robustness_bench.cc).
+// the image as it is, then where that fails with its local contrast
+// stretched (so that a faint print, light falling off across the board or a
+// bright patch leave full-contrast squares), at the scale the squares'
+// measured width needs: boards whose squares are under 14 px are searched
+// stretched at twice the size, and those under 7 px by the sector-based
+// detector alone. Corners that are no junction of the board (more than
+// 4.5 px off the grid of the others, as under a glare patch) are dropped,
+// with a note (bench/robustness_bench.cc, README: Robustness).
 //
 // AprilTag grids: the AprilTag library's tag36h11 detector, with the family
 // widened to the board's black border (Kalibr prints 2 bits), on an image in
