@@ -23,8 +23,6 @@ namespace {
 constexpr int kDataBits = 6;    // tag36h11's data bits per side
 constexpr int kNumCodes = 587;  // tag36h11's ids
 constexpr double kWindowPerPure = 0.9;
-constexpr double kMinHalfWindowPx = 2;
-constexpr double kMaxHalfWindowPx = 16;
 constexpr int kBlurEdges = 16;
 // When the board says tags in view were missed, the library looks again (see
 // DetectAprilGrid). Where crossing squares touch the tags, on images that

@@ -21,10 +21,8 @@ namespace {
 
 // The saddle fit's disc stays this fraction of the way from the corner to
 // the nearest marker (the two white squares' markers bound the junction's
-// pure region), within these limits.
+// pure region), within k{Min,Max}HalfWindowPx (saddle_refine.h).
 constexpr double kWindowPerPure = 0.9;
-constexpr double kMinHalfWindowPx = 2;
-constexpr double kMaxHalfWindowPx = 16;
 // Room kept between the window and the image edge: the fit presmooths its
 // patch (sigma 1 px, three sigmas of taps).
 constexpr double kImageRoomPx = 4;

@@ -24,8 +24,6 @@ constexpr double kWindowPerSpacing = 0.5;
 // cornerSubPix's half window, at most 5 px, likewise (in whole pixels, and
 // the window of 2 half + 1 must not reach the next corner).
 constexpr double kSubPixWindowPerSpacing = 0.35;
-constexpr double kMinHalfWindowPx = 2;
-constexpr double kMaxHalfWindowPx = 16;
 // Rounds of retrying the corners the fit missed from where the others put
 // them; each round's refined corners sharpen the next one's prediction.
 constexpr int kGridRetryRounds = 3;

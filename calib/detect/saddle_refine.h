@@ -27,6 +27,11 @@
 
 namespace iris::calib {
 
+// The half window every detector gives the saddle fit: below 2 px too few
+// samples fit a junction, beyond 16 px the gain is nil and the cost grows.
+inline constexpr double kMinHalfWindowPx = 2;
+inline constexpr double kMaxHalfWindowPx = 16;
+
 struct SaddleRefineOptions {
   double presmooth_sigma = 1.0;  // Gaussian on the patch before fitting, px
   int max_iterations = 10;
