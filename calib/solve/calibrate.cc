@@ -322,23 +322,16 @@ double InlierRms(const std::vector<View>& views) {
   return count == 0 ? kInfinity : std::sqrt(squared / count);
 }
 
-}  // namespace
+// Step 1: the homographies of the views with at least 4 corners that fit one.
+struct Homographies {
+  std::vector<Eigen::Matrix3d> board_to_pixel;
+  std::vector<size_t> view;  // index of each one's view
+};
 
-absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
-                                            std::span<const ViewObservations> observations,
-                                            int width, int height,
-                                            const CalibrationOptions& options) {
-  const auto start_time = std::chrono::steady_clock::now();
-  if (absl::Status status = CheckOptions(options, width, height); !status.ok()) return status;
-  absl::StatusOr<std::vector<View>> collected = CollectCorners(target, observations);
-  if (!collected.ok()) return collected.status();
-  std::vector<View>& views = *collected;
-  const geometry::ModelId model = options.model;
-  const int num_params = geometry::NumParams(model);
-
-  // 1. Homographies of the views with enough corners.
-  std::vector<Eigen::Matrix3d> homographies;
-  std::vector<size_t> homography_view;
+absl::StatusOr<Homographies> FitHomographies(const std::vector<View>& views,
+                                             std::span<const ViewObservations> observations,
+                                             size_t min_views, const CalibrationOptions& options) {
+  Homographies homographies;
   for (size_t v = 0; v < views.size(); ++v) {
     if (views[v].corners.size() < 4) continue;
     std::vector<Eigen::Vector2d> in_board, pixels;
@@ -347,132 +340,158 @@ absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
       pixels.push_back(corner.pixel);
     }
     if (std::optional<Eigen::Matrix3d> h = FitHomography(in_board, pixels)) {
-      homographies.push_back(*h);
-      homography_view.push_back(v);
+      homographies.board_to_pixel.push_back(*h);
+      homographies.view.push_back(v);
     }
   }
-  const size_t min_views = options.fix_principal_point ? 1 : 2;
-  if (homographies.size() < min_views) {
-    std::string listing;
-    for (size_t v = 0; v < views.size() && v < 8; ++v) {
-      listing += fmt::format("{}'{}': {} corners", v == 0 ? "" : ", ", observations[v].name,
-                             views[v].corners.size());
-    }
-    if (views.size() > 8) listing += ", ...";
-    return absl::FailedPreconditionError(fmt::format(
-        "Calibrate: need at least {} views with >= 4 non-collinear corners{}, got {} of {} "
-        "views{}{}",
-        min_views, options.fix_principal_point ? "" : " (1 with fix_principal_point)",
-        homographies.size(), views.size(), listing.empty() ? "" : ": ", listing));
+  if (homographies.board_to_pixel.size() >= min_views) return homographies;
+  std::string listing;
+  for (size_t v = 0; v < views.size() && v < 8; ++v) {
+    listing += fmt::format("{}'{}': {} corners", v == 0 ? "" : ", ", observations[v].name,
+                           views[v].corners.size());
   }
+  if (views.size() > 8) listing += ", ...";
+  return absl::FailedPreconditionError(fmt::format(
+      "Calibrate: need at least {} views with >= 4 non-collinear corners{}, got {} of {} "
+      "views{}{}",
+      min_views, options.fix_principal_point ? "" : " (1 with fix_principal_point)",
+      homographies.board_to_pixel.size(), views.size(), listing.empty() ? "" : ": ", listing));
+}
 
-  // 2. Initial intrinsics and poses.
+// Step 2: K by Zhang's closed form, or with the principal point held at the
+// image centre (`centred`); no distortion.
+absl::StatusOr<std::array<double, 16>> ClosedFormIntrinsics(const Homographies& homographies,
+                                                            int width, int height,
+                                                            const CalibrationOptions& options,
+                                                            bool centred) {
+  std::array<double, 16> start{};
+  absl::StatusOr<Eigen::Matrix3d> k =
+      IntrinsicsFromHomographies(homographies.board_to_pixel, width, height, centred);
+  if (!k.ok()) {
+    return absl::Status(k.status().code(), fmt::format("Calibrate: initial intrinsics: {}",
+                                                       std::string(k.status().message())));
+  }
+  start[0] = (*k)(0, 0);
+  start[1] = (*k)(1, 1);
+  start[2] = (*k)(0, 2);
+  start[3] = (*k)(1, 2);
+  if (options.fix_principal_point) {
+    start[2] = (width - 1) / 2.0;
+    start[3] = (height - 1) / 2.0;
+  }
+  if (options.fix_aspect_ratio) start[0] = start[1] = std::sqrt(start[0] * start[1]);
+  return start;
+}
+
+// What every solve of one calibration shares.
+struct Refinement {
+  geometry::ModelId model;
+  const CalibrationOptions& options;
+  const Homographies& homographies;
+  Eigen::MatrixXd free_directions;
+  ceres::Solver::Options solver_options;
+  size_t min_views;
+};
+
+// One refined solution. The problem points into `intrinsics` and `views`:
+// the object stays where it was built.
+struct Solution {
   std::array<double, 16> intrinsics{};
-  const Eigen::Vector2d centre((width - 1) / 2.0, (height - 1) / 2.0);
-  // Zhang's closed form, or with the principal point held at the centre.
-  auto closed_form = [&](bool centred) -> absl::StatusOr<std::array<double, 16>> {
-    std::array<double, 16> start{};
-    absl::StatusOr<Eigen::Matrix3d> k =
-        IntrinsicsFromHomographies(homographies, width, height, centred);
-    if (!k.ok()) {
-      return absl::Status(k.status().code(), fmt::format("Calibrate: initial intrinsics: {}",
-                                                         std::string(k.status().message())));
-    }
-    start[0] = (*k)(0, 0);
-    start[1] = (*k)(1, 1);
-    start[2] = (*k)(0, 2);
-    start[3] = (*k)(1, 2);
-    if (options.fix_principal_point) {
-      start[2] = centre.x();
-      start[3] = centre.y();
-    }
-    if (options.fix_aspect_ratio) start[0] = start[1] = std::sqrt(start[0] * start[1]);
-    return start;
-  };
-  if (options.initial_camera) {
-    intrinsics = options.initial_camera->params;
-  } else {
-    absl::StatusOr<std::array<double, 16>> start = closed_form(/*centred=*/false);
-    if (!start.ok()) return start.status();
-    intrinsics = *start;
-  }
-  const double aspect_ratio = intrinsics[1] / intrinsics[0];
-
-  // 3-4. Refinement from `start`, with outlier rounds, into `solved` and
-  // `refined` (the views given are the collected ones, without poses).
-  const Eigen::MatrixXd free_directions = FreeDirections(num_params, options, aspect_ratio);
-  const ceres::Solver::Options base_solver_options = SolverOptions(options);
+  std::vector<View> views;
   std::unique_ptr<ceres::Problem> problem;
-  int iterations = 0;
-  auto refine = [&](const std::array<double, 16>& start, std::array<double, 16>* solved,
-                    std::vector<View>* refined, std::unique_ptr<ceres::Problem>* refined_problem,
-                    int* refined_iterations) -> absl::Status {
-    *solved = start;
-    Eigen::Matrix3d k_initial;
-    k_initial << start[0], 0, start[2], 0, start[1], start[3], 0, 0, 1;
-    for (size_t i = 0; i < homographies.size(); ++i) {
-      View& view = (*refined)[homography_view[i]];
-      view.cam_from_board = PoseFromRigid(CamFromBoardFromHomography(k_initial, homographies[i]));
-      view.active = true;
-      view.inlier.assign(view.corners.size(), true);
-    }
-    for (int round = 0;; ++round) {
-      ceres::Solver::Options solver_options = base_solver_options;
-      auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-      *refined_problem = BuildProblem(model, solved->data(), free_directions, refined,
-                                      options.huber_px, ordering.get());
-      solver_options.linear_solver_ordering = ordering;
-      ceres::Solver::Summary summary;
-      ceres::Solve(solver_options, refined_problem->get(), &summary);
-      *refined_iterations += int(summary.iterations.size()) - 1;
-      if (!summary.IsSolutionUsable()) {
-        return absl::InternalError(
-            fmt::format("Calibrate: the refinement failed: {}", summary.message));
-      }
-      ComputeResiduals(model, solved->data(), refined);
-      if (round >= options.outlier_rounds || !ClassifyOutliers(options, refined)) break;
-      int active_views = 0;
-      for (const View& view : *refined) active_views += view.active;
-      if (size_t(active_views) < min_views) {
-        return absl::FailedPreconditionError(fmt::format(
-            "Calibrate: outlier rejection left {} usable views (need {}); the corners disagree "
-            "with the {} model by more than {} robust sigmas",
-            active_views, min_views, geometry::ModelName(model), options.outlier_sigma));
-      }
-    }
-    return absl::OkStatus();
-  };
-  const std::vector<View> collected_views = views;
-  if (absl::Status refined = refine(intrinsics, &intrinsics, &views, &problem, &iterations);
-      !refined.ok()) {
-    return refined;
+};
+
+// Steps 3-4: from `start`, poses from the homographies, then solves with
+// outlier rounds. `solution->views` are the collected views, without poses.
+absl::Status Refine(const Refinement& refinement, const std::array<double, 16>& start,
+                    Solution* solution, int* iterations) {
+  const CalibrationOptions& options = refinement.options;
+  solution->intrinsics = start;
+  Eigen::Matrix3d k_initial;
+  k_initial << start[0], 0, start[2], 0, start[1], start[3], 0, 0, 1;
+  const Homographies& homographies = refinement.homographies;
+  for (size_t i = 0; i < homographies.board_to_pixel.size(); ++i) {
+    View& view = solution->views[homographies.view[i]];
+    view.cam_from_board =
+        PoseFromRigid(CamFromBoardFromHomography(k_initial, homographies.board_to_pixel[i]));
+    view.active = true;
+    view.inlier.assign(view.corners.size(), true);
   }
-  // A principal point far off the centre from Zhang's start (views that
-  // barely differ in tilt make it ill-conditioned) can be a local minimum:
-  // four of OpenCV's ChArUco tutorial photos gave fx 615, cy 125 at 0.155 px
-  // where OpenCV's start (the principal point at the centre, as
-  // initIntrinsicParams2D) reaches fx 472, cy 267 at 0.149 px. Then solve
-  // again from that start too and keep the better fit.
+  for (int round = 0;; ++round) {
+    ceres::Solver::Options solver_options = refinement.solver_options;
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    solution->problem =
+        BuildProblem(refinement.model, solution->intrinsics.data(), refinement.free_directions,
+                     &solution->views, options.huber_px, ordering.get());
+    solver_options.linear_solver_ordering = ordering;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, solution->problem.get(), &summary);
+    *iterations += int(summary.iterations.size()) - 1;
+    if (!summary.IsSolutionUsable()) {
+      return absl::InternalError(
+          fmt::format("Calibrate: the refinement failed: {}", summary.message));
+    }
+    ComputeResiduals(refinement.model, solution->intrinsics.data(), &solution->views);
+    if (round >= options.outlier_rounds || !ClassifyOutliers(options, &solution->views)) break;
+    int active_views = 0;
+    for (const View& view : solution->views) active_views += view.active;
+    if (size_t(active_views) < refinement.min_views) {
+      return absl::FailedPreconditionError(fmt::format(
+          "Calibrate: outlier rejection left {} usable views (need {}); the corners disagree "
+          "with the {} model by more than {} robust sigmas",
+          active_views, refinement.min_views, geometry::ModelName(refinement.model),
+          options.outlier_sigma));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// A principal point far off the centre from Zhang's start (views that
+// barely differ in tilt make it ill-conditioned) can be a local minimum:
+// four of OpenCV's ChArUco tutorial photos gave fx 615, cy 125 at 0.155 px
+// where OpenCV's start (the principal point at the centre, as
+// initIntrinsicParams2D) reaches fx 472, cy 267 at 0.149 px. Then solve
+// again from that start too and keep the better fit in `best`.
+void RetryFromCentre(const Refinement& refinement, const std::vector<View>& collected_views,
+                     int width, int height, Solution* best, int* iterations) {
+  const CalibrationOptions& options = refinement.options;
+  const std::array<double, 16>& intrinsics = best->intrinsics;
+  const Eigen::Vector2d centre((width - 1) / 2.0, (height - 1) / 2.0);
   const bool off_centre = std::abs(intrinsics[2] - centre.x()) > kOffCentreFraction * width ||
                           std::abs(intrinsics[3] - centre.y()) > kOffCentreFraction * height;
-  if (off_centre && !options.initial_camera && !options.fix_principal_point) {
-    absl::StatusOr<std::array<double, 16>> start = closed_form(/*centred=*/true);
-    std::array<double, 16> other_intrinsics{};
-    std::vector<View> other_views = collected_views;
-    std::unique_ptr<ceres::Problem> other_problem;
-    if (start.ok() &&
-        refine(*start, &other_intrinsics, &other_views, &other_problem, &iterations).ok() &&
-        InlierRms(other_views) < InlierRms(views)) {
-      intrinsics = other_intrinsics;
-      views = std::move(other_views);
-      // The problem held the other copies: rebuild it on these for the covariance.
-      auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-      problem = BuildProblem(model, intrinsics.data(), free_directions, &views, options.huber_px,
-                             ordering.get());
-    }
+  if (!off_centre || options.initial_camera || options.fix_principal_point) return;
+  absl::StatusOr<std::array<double, 16>> start =
+      ClosedFormIntrinsics(refinement.homographies, width, height, options, /*centred=*/true);
+  Solution other;
+  other.views = collected_views;
+  if (start.ok() && Refine(refinement, *start, &other, iterations).ok() &&
+      InlierRms(other.views) < InlierRms(best->views)) {
+    best->intrinsics = other.intrinsics;
+    best->views = std::move(other.views);
+    // The problem held the other copies: rebuild it on these for the covariance.
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    best->problem =
+        BuildProblem(refinement.model, best->intrinsics.data(), refinement.free_directions,
+                     &best->views, options.huber_px, ordering.get());
   }
+}
 
-  // 5. Results.
+// Sums over the used corners of every view, for the RMS and the covariance.
+struct Totals {
+  double squared = 0;
+  int used = 0;
+  int outliers = 0;
+  int active_views = 0;
+};
+
+// Step 5, without the covariance: the camera, and per view its pose,
+// residuals and RMS.
+absl::StatusOr<CalibrationResult> Summarize(geometry::ModelId model, int width, int height,
+                                            const Solution& solution,
+                                            std::span<const ViewObservations> observations,
+                                            Totals* totals) {
+  const std::array<double, 16>& intrinsics = solution.intrinsics;
+  const int num_params = geometry::NumParams(model);
   CalibrationResult result;
   absl::StatusOr<geometry::Camera> camera = geometry::Camera::Create(
       model, width, height, intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3],
@@ -482,10 +501,8 @@ absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
                                            std::string(camera.status().message())));
   }
   result.camera = *camera;
-  double total_squared = 0;
-  int total_used = 0, total_outliers = 0, active_views = 0;
-  for (size_t v = 0; v < views.size(); ++v) {
-    const View& view = views[v];
+  for (size_t v = 0; v < solution.views.size(); ++v) {
+    const View& view = solution.views[v];
     ViewResult& out = result.views.emplace_back();
     out.name = observations[v].name;
     out.corners_used = 0;
@@ -506,43 +523,105 @@ absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
       }
     }
     if (out.corners_used > 0) out.rms_px = std::sqrt(view_squared / out.corners_used);
-    total_squared += view_squared;
-    total_used += out.corners_used;
-    total_outliers += out.outliers;
-    active_views += view.active;
+    totals->squared += view_squared;
+    totals->used += out.corners_used;
+    totals->outliers += out.outliers;
+    totals->active_views += view.active;
   }
-  result.rms_px = std::sqrt(total_squared / std::max(total_used, 1));
-  result.corners_used = total_used;
-  result.outliers = total_outliers;
-  result.iterations = iterations;
+  result.rms_px = std::sqrt(totals->squared / std::max(totals->used, 1));
+  result.corners_used = totals->used;
+  result.outliers = totals->outliers;
+  return result;
+}
 
-  if (options.compute_covariance) {
-    result.param_std.assign(size_t(num_params), 0.0);
-    const int free_params = int(free_directions.cols()) + kPoseSize * active_views;
-    const int dof = 2 * total_used - free_params;
-    ceres::Covariance::Options covariance_options;
-    // The information matrix of the least-squares fit, not Huber-reweighted.
-    covariance_options.apply_loss_function = false;
-    ceres::Covariance covariance(covariance_options);
-    const std::vector<std::pair<const double*, const double*>> blocks = {
-        {intrinsics.data(), intrinsics.data()}};
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> unscaled(num_params,
-                                                                                    num_params);
-    if (dof > 0 && covariance.Compute(blocks, problem.get()) &&
-        covariance.GetCovarianceBlock(intrinsics.data(), intrinsics.data(), unscaled.data())) {
-      const double sigma2 = total_squared / dof;
-      result.param_covariance = sigma2 * unscaled;
-      for (int i = 0; i < num_params; ++i) {
-        result.param_std[size_t(i)] = std::sqrt(std::max(0.0, result.param_covariance(i, i)));
-      }
-    } else {
-      // Rank-deficient: some free combination of intrinsics is unobserved.
-      for (int i = 0; i < num_params; ++i) {
-        if (free_directions.row(i).squaredNorm() > 0) result.param_std[size_t(i)] = kInfinity;
-      }
+// Step 5's covariance of the intrinsics, into result->param_std and
+// param_covariance.
+void ComputeCovariance(const Refinement& refinement, const Totals& totals, Solution* solution,
+                       CalibrationResult* result) {
+  const int num_params = geometry::NumParams(refinement.model);
+  const Eigen::MatrixXd& free_directions = refinement.free_directions;
+  double* intrinsics = solution->intrinsics.data();
+  result->param_std.assign(size_t(num_params), 0.0);
+  const int free_params = int(free_directions.cols()) + kPoseSize * totals.active_views;
+  const int dof = 2 * totals.used - free_params;
+  ceres::Covariance::Options covariance_options;
+  // The information matrix of the least-squares fit, not Huber-reweighted.
+  covariance_options.apply_loss_function = false;
+  ceres::Covariance covariance(covariance_options);
+  const std::vector<std::pair<const double*, const double*>> blocks = {{intrinsics, intrinsics}};
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> unscaled(num_params,
+                                                                                  num_params);
+  if (dof > 0 && covariance.Compute(blocks, solution->problem.get()) &&
+      covariance.GetCovarianceBlock(intrinsics, intrinsics, unscaled.data())) {
+    const double sigma2 = totals.squared / dof;
+    result->param_covariance = sigma2 * unscaled;
+    for (int i = 0; i < num_params; ++i) {
+      result->param_std[size_t(i)] = std::sqrt(std::max(0.0, result->param_covariance(i, i)));
+    }
+  } else {
+    // Rank-deficient: some free combination of intrinsics is unobserved.
+    for (int i = 0; i < num_params; ++i) {
+      if (free_directions.row(i).squaredNorm() > 0) result->param_std[size_t(i)] = kInfinity;
     }
   }
-  result.solve_seconds =
+}
+
+}  // namespace
+
+absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
+                                            std::span<const ViewObservations> observations,
+                                            int width, int height,
+                                            const CalibrationOptions& options) {
+  const auto start_time = std::chrono::steady_clock::now();
+  if (absl::Status status = CheckOptions(options, width, height); !status.ok()) return status;
+  absl::StatusOr<std::vector<View>> collected = CollectCorners(target, observations);
+  if (!collected.ok()) return collected.status();
+  const geometry::ModelId model = options.model;
+  const size_t min_views = options.fix_principal_point ? 1 : 2;
+
+  // 1. Homographies of the views with enough corners.
+  absl::StatusOr<Homographies> homographies =
+      FitHomographies(*collected, observations, min_views, options);
+  if (!homographies.ok()) return homographies.status();
+
+  // 2. Initial intrinsics (poses follow from them in Refine).
+  std::array<double, 16> start{};
+  if (options.initial_camera) {
+    start = options.initial_camera->params;
+  } else {
+    absl::StatusOr<std::array<double, 16>> closed_form =
+        ClosedFormIntrinsics(*homographies, width, height, options, /*centred=*/false);
+    if (!closed_form.ok()) return closed_form.status();
+    start = *closed_form;
+  }
+  const double aspect_ratio = start[1] / start[0];
+
+  // 3-4. Refinement with outlier rounds, again from a centred start when the
+  // principal point ends far off the centre.
+  const Refinement refinement{
+      model,
+      options,
+      *homographies,
+      FreeDirections(geometry::NumParams(model), options, aspect_ratio),
+      SolverOptions(options),
+      min_views,
+  };
+  int iterations = 0;
+  Solution solution;
+  solution.views = *collected;
+  if (absl::Status refined = Refine(refinement, start, &solution, &iterations); !refined.ok()) {
+    return refined;
+  }
+  RetryFromCentre(refinement, *collected, width, height, &solution, &iterations);
+
+  // 5. Results.
+  Totals totals;
+  absl::StatusOr<CalibrationResult> result =
+      Summarize(model, width, height, solution, observations, &totals);
+  if (!result.ok()) return result.status();
+  result->iterations = iterations;
+  if (options.compute_covariance) ComputeCovariance(refinement, totals, &solution, &*result);
+  result->solve_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
   return result;
 }
