@@ -21,3 +21,7 @@ target_link_libraries(iris_calib PUBLIC iris::drivers)
 target_sources(iris_calib PRIVATE
   detect/sharpness.cc detect/apriltag.cc detect/aprilgrid.cc detect/charuco.cc)
 target_link_libraries(iris_calib PRIVATE PkgConfig::APRILTAG iris::opencv_aruco)
+
+# Views in, calibration out (pipeline/), and the rules for a good view
+# (select/) that live sessions apply and `iris calibrate` warns by.
+target_sources(iris_calib PRIVATE pipeline/calibrate_views.cc select/view_selector.cc)

@@ -9,6 +9,10 @@ iris_add_test(NAME reprojection_cost_test SRCS reprojection_cost_test.cc
   DEPS iris::geometry Ceres::ceres)
 target_include_directories(reprojection_cost_test PRIVATE ${PROJECT_SOURCE_DIR}/calib/solve)
 iris_add_test(NAME quality_test SRCS quality_test.cc synthetic_views.cc DEPS iris::calib)
+iris_add_test(NAME calibrate_views_test SRCS calibrate_views_test.cc synthetic_views.cc
+  DEPS iris::calib)
+iris_add_test(NAME view_selector_test SRCS view_selector_test.cc synthetic_views.cc
+  DEPS iris::calib)
 iris_add_test(NAME export_test SRCS export_test.cc
   DEPS iris::test_support iris::calib iris::opencv yaml-cpp nlohmann_json::nlohmann_json)
 iris_add_test(NAME undistort_test SRCS undistort_test.cc DEPS iris::calib iris::opencv)
