@@ -3,17 +3,13 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <cmath>
-#include <opencv2/calib3d.hpp>
+#include <cassert>
 #include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "iris/drivers/convert.h"
 
 namespace iris::session {
 namespace {
-
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 calib::GreyImage GreyOf(const drivers::Frame& mono) {
   return {mono.width, mono.height, mono.stride, mono.data.get()};
@@ -158,12 +154,9 @@ absl::StatusOr<std::unique_ptr<CalibrationSession>> CalibrationSession::Create(
         fmt::format("views: min {}, target {}, max {}: expected 1 <= min <= target <= max",
                     options.min_views, options.target_views, options.max_views));
   }
-  const CaptureCriteria& c = options.criteria;
-  if (c.grid_cols < 1 || c.grid_rows < 1 || !(c.max_still_motion_px > 0) ||
-      !(c.max_edge_blur_px >= 0)) {
+  if (absl::Status valid = calib::CheckSelectionCriteria(options.criteria); !valid.ok()) {
     return absl::InvalidArgumentError(
-        "capture criteria: the grid needs at least one cell, the stillness bound must be "
-        "positive and the blur bound >= 0");
+        fmt::format("capture criteria: {}", std::string(valid.message())));
   }
   // The detector tells whether it knows this kind of target: ask it on a
   // blank image, where the only acceptable answer is "not found".
@@ -180,7 +173,7 @@ absl::StatusOr<std::unique_ptr<CalibrationSession>> CalibrationSession::Create(
 CalibrationSession::CalibrationSession(SessionOptions options) : options_(std::move(options)) {
   width_ = options_.width;
   height_ = options_.height;
-  cell_counts_.assign(size_t(options_.criteria.grid_cols * options_.criteria.grid_rows), 0);
+  if (width_ > 0) StartSelector();
   // Live frames: the fast detector only (a moving board fails it quickly),
   // and blur judged here so the reason can say so.
   live_detect_.sector_based_fallback = false;
@@ -189,47 +182,17 @@ CalibrationSession::CalibrationSession(SessionOptions options) : options_(std::m
   // (CaptureFrame and AddImage apply the same blur bound.)
 }
 
-CalibrationSession::AcceptedView CalibrationSession::Describe(
-    std::vector<calib::CornerObservation> corners, int width, int height) const {
-  AcceptedView view;
-  std::vector<cv::Point2f> pixels;
-  std::vector<cv::Point3f> in_board;
-  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
-  for (const calib::CornerObservation& corner : corners) {
-    sum += corner.pixel;
-    pixels.emplace_back(float(corner.pixel.x()), float(corner.pixel.y()));
-    const auto p = options_.target.CornerInBoard(corner.corner_id);
-    in_board.emplace_back(float(p[0]), float(p[1]), float(p[2]));
-  }
-  view.centre = corners.empty() ? Eigen::Vector2d::Zero() : Eigen::Vector2d(sum / corners.size());
-  if (pixels.size() >= 3) {
-    std::vector<cv::Point2f> hull;
-    cv::convexHull(pixels, hull);
-    view.size_px = std::sqrt(cv::contourArea(hull));
-  }
-  view.normal = Eigen::Vector3d(0, 0, 1);
-  if (pixels.size() >= 4) {
-    double f = double(width), cx = (width - 1) / 2.0, cy = (height - 1) / 2.0;
-    double fy = f;
-    if (options_.calibration.initial_camera) {
-      const auto params = options_.calibration.initial_camera->Params();
-      f = params[0], fy = params[1], cx = params[2], cy = params[3];
-    }
-    const cv::Matx33d k(f, 0, cx, 0, fy, cy, 0, 0, 1);
-    cv::Vec3d rvec, tvec;
-    if (cv::solvePnP(in_board, pixels, k, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) {
-      cv::Matx33d rotation;
-      cv::Rodrigues(rvec, rotation);
-      view.normal = Eigen::Vector3d(rotation(0, 2), rotation(1, 2), rotation(2, 2));
-    }
-  }
-  view.tilt_deg = std::acos(std::clamp(std::abs(view.normal.z()), 0.0, 1.0)) * kRadToDeg;
-  view.observations.corners = std::move(corners);
-  return view;
+void CalibrationSession::StartSelector() {
+  absl::StatusOr<calib::ViewSelector> selector = calib::ViewSelector::Create(
+      options_.target, width_, height_, options_.criteria, options_.calibration.initial_camera);
+  // Create checked the criteria and the size is positive.
+  assert(selector.ok());
+  selector_.emplace(*std::move(selector));
 }
 
-std::optional<CalibrationSession::Detected> CalibrationSession::Detect(
-    const calib::GreyImage& image, bool fallback, ViewEvent* event) const {
+std::optional<calib::TargetDetection> CalibrationSession::Detect(const calib::GreyImage& image,
+                                                                 bool fallback,
+                                                                 ViewEvent* event) const {
   absl::StatusOr<calib::TargetDetection> found =
       calib::DetectTarget(options_.target, image, fallback ? still_detect_ : live_detect_);
   if (!found.ok()) {
@@ -237,18 +200,16 @@ std::optional<CalibrationSession::Detected> CalibrationSession::Detect(
                       fmt::format("target not found: {}", std::string(found.status().message())));
     return std::nullopt;
   }
-  Detected detected;
-  detected.view = Describe(found->corners, image.width, image.height);
-  detected.detection = *std::move(found);
-  event->corners = int(detected.detection.corners.size());
-  event->edge_blur_px = detected.detection.edge_blur_px;
-  return detected;
+  event->corners = int(found->corners.size());
+  event->edge_blur_px = found->edge_blur_px;
+  return *std::move(found);
 }
 
 absl::Status CalibrationSession::CheckSize(int width, int height, ViewEvent* event) {
   if (width_ == 0 && height_ == 0) {
     width_ = width;
     height_ = height;
+    StartSelector();
     return absl::OkStatus();
   }
   if (width == width_ && height == height_) return absl::OkStatus();
@@ -258,65 +219,16 @@ absl::Status CalibrationSession::CheckSize(int width, int height, ViewEvent* eve
   return absl::InvalidArgumentError(event->message);
 }
 
-int CalibrationSession::NewCells(const AcceptedView& view) const {
-  const CaptureCriteria& c = options_.criteria;
-  std::vector<bool> hit(cell_counts_.size(), false);
-  int fresh = 0;
-  for (const calib::CornerObservation& corner : view.observations.corners) {
-    const int col =
-        std::clamp(int((corner.pixel.x() + 0.5) * c.grid_cols / width_), 0, c.grid_cols - 1);
-    const int row =
-        std::clamp(int((corner.pixel.y() + 0.5) * c.grid_rows / height_), 0, c.grid_rows - 1);
-    const size_t cell = size_t(row * c.grid_cols + col);
-    if (cell_counts_[cell] == 0 && !hit[cell]) ++fresh;
-    hit[cell] = true;
-  }
-  return fresh;
-}
-
-std::string CalibrationSession::WhyDuplicate(const AcceptedView& view, int* new_cells) const {
-  const CaptureCriteria& c = options_.criteria;
-  *new_cells = NewCells(view);
-  if (*new_cells >= c.min_new_cells) return "";
-  const double side = double(std::max(width_, height_));
-  for (size_t i = 0; i < accepted_.size(); ++i) {
-    const AcceptedView& other = accepted_[i];
-    const double moved = (view.centre - other.centre).norm() / side;
-    const double turned =
-        std::acos(std::clamp(view.normal.dot(other.normal), -1.0, 1.0)) * kRadToDeg;
-    const double scale = other.size_px > 0 ? std::abs(view.size_px / other.size_px - 1) : 1.0;
-    if (moved <= c.min_centre_move && turned <= c.min_tilt_change_deg &&
-        scale <= c.min_scale_change) {
-      return fmt::format(
-          "too like {}: centre moved {:.0f}% of the image (needs {:.0f}%), tilt changed "
-          "{:.1f} deg (needs {:.0f}), size changed {:.0f}% (needs {:.0f}%); move, tilt or bring "
-          "the board nearer or farther",
-          other.observations.name, 100 * moved, 100 * c.min_centre_move, turned,
-          c.min_tilt_change_deg, 100 * scale, 100 * c.min_scale_change);
-    }
-  }
-  return "";
-}
-
-void CalibrationSession::Accept(AcceptedView view, ViewEvent* event) {
-  const int new_cells = NewCells(view);
-  const CaptureCriteria& c = options_.criteria;
-  for (const calib::CornerObservation& corner : view.observations.corners) {
-    const int col =
-        std::clamp(int((corner.pixel.x() + 0.5) * c.grid_cols / width_), 0, c.grid_cols - 1);
-    const int row =
-        std::clamp(int((corner.pixel.y() + 0.5) * c.grid_rows / height_), 0, c.grid_rows - 1);
-    ++cell_counts_[size_t(row * c.grid_cols + col)];
-  }
-  if (view.observations.name.empty()) {
-    view.observations.name = fmt::format("view {}", accepted_.size() + 1);
-  }
+void CalibrationSession::Accept(std::string name, std::vector<calib::CornerObservation> corners,
+                                ViewEvent* event) {
+  if (name.empty()) name = fmt::format("view {}", accepted_.size() + 1);
+  const calib::TakenView& taken = selector_->Take(name, corners);
   event->accepted = true;
   event->code = "accepted";
-  event->name = view.observations.name;
+  event->name = name;
   event->message = fmt::format("{} corners, tilt {:.0f} deg, {} new coverage cell(s)",
-                               view.observations.corners.size(), view.tilt_deg, new_cells);
-  accepted_.push_back(std::move(view));
+                               corners.size(), taken.shape.tilt_deg, taken.new_cells);
+  accepted_.push_back({std::move(name), std::move(corners)});
   // New data: the last solution no longer describes the session.
   solved_.reset();
   if (state_ == SessionState::kSolved || state_ == SessionState::kCommitted) {
@@ -348,7 +260,7 @@ std::optional<ViewEvent> CalibrationSession::OfferFrame(const drivers::Frame& fr
   ViewEvent event;
   event.name = fmt::format("frame {}", frame.sequence);
   absl::StatusOr<drivers::Frame> mono = drivers::ToMono8(frame);
-  std::optional<Detected> detected;
+  std::optional<calib::TargetDetection> detected;
   if (mono.ok()) detected = Detect(GreyOf(*mono), /*fallback=*/false, &event);
 
   std::lock_guard lock(mutex_);
@@ -365,59 +277,34 @@ std::optional<ViewEvent> CalibrationSession::OfferFrame(const drivers::Frame& fr
   } else if (!CheckSize(mono->width, mono->height, &event).ok()) {
     detected.reset();
   }
-  std::map<int, Eigen::Vector2d> corners;
   if (detected) {
-    for (const auto& corner : detected->detection.corners) corners[corner.corner_id] = corner.pixel;
-  }
-  if (!detected) {
-    previous_corners_.clear();
-    ++rejections_since_view_[event.code];
-    Record(event);
-    return event;
-  }
-  // Still: compared with the previous frame, over the corners both saw.
-  double motion = std::numeric_limits<double>::infinity();
-  size_t common = 0;
-  if (!previous_corners_.empty()) {
-    motion = 0;
-    for (const auto& [id, pixel] : corners) {
-      const auto it = previous_corners_.find(id);
-      if (it == previous_corners_.end()) continue;
-      ++common;
-      motion = std::max(motion, (pixel - it->second).norm());
-    }
-    if (2 * common < corners.size()) motion = std::numeric_limits<double>::infinity();
-  }
-  previous_corners_ = std::move(corners);
-  const CaptureCriteria& c = options_.criteria;
-  int new_cells = 0;
-  std::string duplicate;
-  if (!(motion < c.max_still_motion_px)) {
-    event = Rejected(event.name, "moving",
-                     std::isfinite(motion)
-                         ? fmt::format("corners moved {:.2f} px since the last frame (at most "
-                                       "{:.2f}); hold the board still",
-                                       motion, c.max_still_motion_px)
-                         : "the board was not seen in the last frame; hold it still",
-                     event.corners);
-  } else if (c.max_edge_blur_px > 0 && detected->detection.edge_blur_px > c.max_edge_blur_px) {
-    event = Rejected(event.name, "blurred",
-                     fmt::format("edges blurred by {:.2f} px (at most {:.2f}); focus, or give "
-                                 "more light for a shorter exposure",
-                                 detected->detection.edge_blur_px, c.max_edge_blur_px),
-                     event.corners);
-  } else if (int(accepted_.size()) >= options_.max_views) {
-    event = Rejected(event.name, "too_many_views",
-                     fmt::format("the session holds {} views, its maximum", accepted_.size()),
-                     event.corners);
-  } else if (duplicate = WhyDuplicate(detected->view, &new_cells); !duplicate.empty()) {
-    event = Rejected(event.name, "duplicate", duplicate, event.corners);
-  } else {
-    Accept(std::move(detected->view), &event);
+    JudgeOffered(*std::move(detected), &event);
+  } else if (selector_) {
+    selector_->LoseSight();
   }
   if (!event.accepted) ++rejections_since_view_[event.code];
   Record(event);
   return event;
+}
+
+void CalibrationSession::JudgeOffered(calib::TargetDetection detection, ViewEvent* event) {
+  const calib::ViewVerdict verdict =
+      selector_->JudgeFrame(detection.corners, detection.edge_blur_px);
+  // The session's own limit goes between the selector's sharpness and
+  // novelty tests, as a full session is no reason to move the board.
+  if (verdict.check == calib::ViewCheck::kMoving) {
+    *event = Rejected(event->name, "moving", verdict.message, event->corners);
+  } else if (verdict.check == calib::ViewCheck::kBlurred) {
+    *event = Rejected(event->name, "blurred", verdict.message, event->corners);
+  } else if (int(accepted_.size()) >= options_.max_views) {
+    *event = Rejected(event->name, "too_many_views",
+                      fmt::format("the session holds {} views, its maximum", accepted_.size()),
+                      event->corners);
+  } else if (verdict.check == calib::ViewCheck::kRepeat) {
+    *event = Rejected(event->name, "duplicate", verdict.message, event->corners);
+  } else {
+    Accept("", std::move(detection.corners), event);
+  }
 }
 
 absl::StatusOr<ViewEvent> CalibrationSession::CaptureFrame(const drivers::Frame& frame) {
@@ -473,30 +360,25 @@ absl::StatusOr<ViewEvent> CalibrationSession::AddImage(const calib::GreyImage& i
   }
   ViewEvent event;
   event.name = name.empty() ? "capture" : name;  // an accepted capture becomes "view N"
-  std::optional<Detected> detected = Detect(image, /*fallback=*/true, &event);
+  std::optional<calib::TargetDetection> detected = Detect(image, /*fallback=*/true, &event);
   std::lock_guard lock(mutex_);
   if (state_ == SessionState::kClosed)
     return absl::FailedPreconditionError("the session is closed");
-  const double max_blur = options_.criteria.max_edge_blur_px;
   if (!CheckSize(image.width, image.height, &event).ok()) {
     detected.reset();
-  } else if (detected && max_blur > 0 && detected->detection.edge_blur_px > max_blur) {
-    event = Rejected(event.name, "blurred",
-                     fmt::format("edges blurred by {:.2f} px (at most {:.2f}); focus, or give "
-                                 "more light for a shorter exposure",
-                                 detected->detection.edge_blur_px, max_blur),
-                     event.corners);
-    detected.reset();
-  } else if (detected && int(accepted_.size()) >= options_.max_views) {
-    event = Rejected(event.name, "too_many_views",
-                     fmt::format("the session holds {} views, its maximum", accepted_.size()),
-                     event.corners);
-    detected.reset();
+  } else if (detected) {
+    if (calib::ViewVerdict sharp = selector_->JudgeSharpness(detected->edge_blur_px);
+        sharp.check != calib::ViewCheck::kGood) {
+      event = Rejected(event.name, "blurred", sharp.message, event.corners);
+      detected.reset();
+    } else if (int(accepted_.size()) >= options_.max_views) {
+      event = Rejected(event.name, "too_many_views",
+                       fmt::format("the session holds {} views, its maximum", accepted_.size()),
+                       event.corners);
+      detected.reset();
+    }
   }
-  if (detected) {
-    detected->view.observations.name = std::move(name);
-    Accept(std::move(detected->view), &event);
-  }
+  if (detected) Accept(std::move(name), std::move(detected->corners), &event);
   Record(event);
   return event;
 }
@@ -514,13 +396,16 @@ SessionProgress CalibrationSession::ProgressLocked() const {
   progress.min_views = options_.min_views;
   progress.enough_views = progress.views_accepted >= options_.target_views;
   progress.frames_offered = frames_offered_;
-  progress.coverage.cols = options_.criteria.grid_cols;
-  progress.coverage.rows = options_.criteria.grid_rows;
-  progress.coverage.counts = cell_counts_;
-  const auto covered =
-      std::count_if(cell_counts_.begin(), cell_counts_.end(), [](int count) { return count > 0; });
-  progress.coverage.covered_fraction = double(covered) / double(cell_counts_.size());
-  for (const AcceptedView& view : accepted_) progress.tilt_deg.push_back(view.tilt_deg);
+  if (selector_) {
+    progress.coverage = selector_->Coverage();
+    for (const calib::TakenView& view : selector_->taken()) {
+      progress.tilt_deg.push_back(view.shape.tilt_deg);
+    }
+  } else {  // no image yet: an empty grid
+    progress.coverage.cols = options_.criteria.grid_cols;
+    progress.coverage.rows = options_.criteria.grid_rows;
+    progress.coverage.counts.assign(size_t(progress.coverage.cols * progress.coverage.rows), 0);
+  }
   progress.last_event = last_event_;
   progress.rejections_since_view = rejections_since_view_;
   if (since_view_start_ns_) {
@@ -562,7 +447,7 @@ absl::StatusOr<SolveOutput> CalibrationSession::Solve() {
           "rejected (target {})",
           options_.min_views, accepted_.size(), rejected_, options_.target_views));
     }
-    for (const AcceptedView& view : accepted_) output.views.push_back(view.observations);
+    output.views = accepted_;
     width = width_;
     height = height_;
     previous_state = state_;
@@ -570,24 +455,26 @@ absl::StatusOr<SolveOutput> CalibrationSession::Solve() {
     ++revision_;
     changed_.notify_all();
   }
-  absl::StatusOr<calib::CalibrationResult> result =
-      calib::Calibrate(options_.target, output.views, width, height, options_.calibration);
-  absl::StatusOr<calib::QualityReport> quality =
-      result.ok() ? calib::AssessCalibration(options_.target, output.views, *result)
-                  : absl::StatusOr<calib::QualityReport>(result.status());
+  std::vector<calib::CalibrationView> views;
+  for (const calib::ViewObservations& view : output.views) {
+    views.push_back(calib::CalibrationView::Found(view));
+  }
+  const geometry::ModelId model = options_.calibration.model;
+  absl::StatusOr<calib::ViewsCalibration> calibration = calib::CalibrateViews(
+      options_.target, views, width, height, {&model, 1}, options_.calibration);
 
   std::lock_guard lock(mutex_);
   ++revision_;
   changed_.notify_all();
   if (state_ == SessionState::kClosed)
     return absl::FailedPreconditionError("the session is closed");
-  if (!quality.ok()) {
+  if (!calibration.ok()) {
     state_ = solved_ ? previous_state : SessionState::kCollecting;
-    return quality.status();
+    return calibration.status();
   }
-  output.result = *std::move(result);
-  output.quality = *std::move(quality);
-  output.record = calib::MakeCalibrationRecord(output.result, &output.quality);
+  output.result = std::move(calibration->result);
+  output.quality = std::move(calibration->quality);
+  output.record = std::move(calibration->record);
   output.record.camera_name = options_.serial.empty() ? "camera" : options_.serial;
   if (output.views.size() == accepted_.size()) {
     solved_ = output;

@@ -3,27 +3,19 @@
 // report, and committed to the store. No gRPC here: the service wraps it, and
 // tests drive it with frames directly.
 //
-// Camera frames (OfferFrame) are captured automatically when a view is
-//   - found: the detector accepts the target (calib::DetectTarget);
-//   - sharp: the detector's edge blur (a Gaussian sigma, px) is at most
-//     CaptureCriteria::max_edge_blur_px;
-//   - still: every corner moved less than max_still_motion_px since the
-//     previous frame offered (so the first frame of a pose is never taken);
-//   - new: for every accepted view, the board centre moved more than
-//     min_centre_move of the image's larger side, or its normal turned more
-//     than min_tilt_change_deg, or its apparent size changed by more than
-//     min_scale_change; or the view puts corners in at least min_new_cells
-//     coverage cells that hold none yet.
-// Otherwise the frame is rejected with a stable code ("not_found",
+// Camera frames (OfferFrame) are captured automatically when the detector
+// finds the target (calib::DetectTarget) and the view is still, sharp and new
+// by SessionOptions::criteria: the rules of calib::ViewSelector
+// (view_selector.h), applied against the previous frame offered and the
+// views accepted so far (its guessed camera is calibration.initial_camera
+// when given). Otherwise the frame is rejected with a stable code ("not_found",
 // "blurred", "moving", "duplicate", "wrong_size", "too_many_views") and a
 // message saying what to do. Auto capture stops once target_views are in,
 // and pauses from Solve on (a new view from CaptureFrame or AddImage makes
 // the session collect again). CaptureFrame (on request) and AddImage take
 // any view whose target is found and sharp, without the still/new tests.
 //
-// Poses for the "new" test come from a guessed pinhole camera (the initial
-// camera when given, else f = image width, centred), good enough to compare
-// views with each other.
+// Solve runs calib::CalibrateViews (calibrate_views.h) on the accepted views.
 //
 // Thread-safe: one thread may offer frames while others read progress,
 // solve or close. Detection runs outside the session's lock.
@@ -49,25 +41,16 @@
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 #include "iris/calib/calibrate.h"
+#include "iris/calib/calibrate_views.h"
 #include "iris/calib/detect.h"
 #include "iris/calib/export.h"
 #include "iris/calib/quality.h"
+#include "iris/calib/view_selector.h"
 #include "iris/drivers/frame.h"
 #include "iris/geometry/target.h"
 #include "iris/store/calibration_store.h"
 
 namespace iris::session {
-
-struct CaptureCriteria {
-  double max_edge_blur_px = 1.5;     // sharp: detector's edge blur sigma, px
-  double max_still_motion_px = 0.5;  // still: largest corner motion since the last frame
-  double min_centre_move = 0.10;     // new: fraction of max(width, height)
-  double min_tilt_change_deg = 10;   // new: angle between board normals
-  double min_scale_change = 0.25;    // new: |size ratio - 1| of the board's outline
-  int min_new_cells = 2;             // new: previously empty coverage cells it fills
-  int grid_cols = 8;                 // the coverage grid (as calib::QualityOptions)
-  int grid_rows = 6;
-};
 
 struct SessionOptions {
   geometry::TargetSpec target;
@@ -75,11 +58,11 @@ struct SessionOptions {
   // Image size; 0 x 0: taken from the first frame or image.
   int width = 0;
   int height = 0;
-  bool auto_capture = true;  // OfferFrame captures; else only CaptureFrame and AddImage
-  int target_views = 15;     // auto capture stops here; enough_views from here
-  int min_views = 3;         // Solve needs this many accepted views
-  int max_views = 200;       // no view is accepted beyond this
-  CaptureCriteria criteria;
+  bool auto_capture = true;           // OfferFrame captures; else only CaptureFrame and AddImage
+  int target_views = 15;              // auto capture stops here; enough_views from here
+  int min_views = 3;                  // Solve needs this many accepted views
+  int max_views = 200;                // no view is accepted beyond this
+  calib::SelectionCriteria criteria;  // what auto capture takes (view_selector.h)
   // Where Commit files the result: the camera's serial (required to commit)
   // and irisd's id for it (informational).
   std::string serial;
@@ -166,9 +149,10 @@ class CalibrationSession {
   // or `timeout` passes; returns the progress then.
   SessionProgress WaitForChange(uint64_t seen_revision, absl::Duration timeout) const;
 
-  // Calibrates from the accepted views and assesses the result.
+  // Calibrates from the accepted views and assesses the result
+  // (calib::CalibrateViews with the one model of options.calibration).
   // FailedPrecondition (with the counts) before min_views accepted views,
-  // while another Solve runs, or when closed; calib::Calibrate's errors.
+  // while another Solve runs, or when closed; calib::CalibrateViews's errors.
   absl::StatusOr<SolveOutput> Solve();
   // The last Solve's output, if no view was added since.
   std::optional<SolveOutput> Solved() const;
@@ -185,28 +169,16 @@ class CalibrationSession {
   static constexpr int64_t kMaxImagePixels = 100'000'000;
 
  private:
-  struct AcceptedView {
-    calib::ViewObservations observations;
-    Eigen::Vector2d centre;  // mean corner, px
-    Eigen::Vector3d normal;  // board z axis in the guessed camera frame
-    double size_px = 0;      // sqrt of the outline's area
-    double tilt_deg = 0;
-  };
-  struct Detected {
-    calib::TargetDetection detection;
-    AcceptedView view;
-  };
-
   explicit CalibrationSession(SessionOptions options);
   // Detects (outside the lock). nullopt with *event filled when not found.
-  std::optional<Detected> Detect(const calib::GreyImage& image, bool fallback,
-                                 ViewEvent* event) const;
-  AcceptedView Describe(std::vector<calib::CornerObservation> corners, int width, int height) const;
+  std::optional<calib::TargetDetection> Detect(const calib::GreyImage& image, bool fallback,
+                                               ViewEvent* event) const;
   // Under the lock.
   absl::Status CheckSize(int width, int height, ViewEvent* event);
-  std::string WhyDuplicate(const AcceptedView& view, int* new_cells) const;
-  int NewCells(const AcceptedView& view) const;
-  void Accept(AcceptedView view, ViewEvent* event);
+  void StartSelector();  // once the image size is known
+  // Auto capture's verdict on a found target, and the view taken if good.
+  void JudgeOffered(calib::TargetDetection detection, ViewEvent* event);
+  void Accept(std::string name, std::vector<calib::CornerObservation> corners, ViewEvent* event);
   void Record(const ViewEvent& event);  // counts, revision, notify
   SessionProgress ProgressLocked() const;
 
@@ -220,18 +192,17 @@ class CalibrationSession {
   uint64_t revision_ = 1;
   int width_ = 0;
   int height_ = 0;
-  std::vector<AcceptedView> accepted_;
+  std::vector<calib::ViewObservations> accepted_;
+  // Judges views against each other; from the first image size on.
+  std::optional<calib::ViewSelector> selector_;
   int rejected_ = 0;
   std::map<std::string, int> rejections_;
   uint64_t frames_offered_ = 0;
-  std::vector<int> cell_counts_;
   std::optional<ViewEvent> last_event_;
   // Camera frames since the last accepted view, for the hint.
   std::map<std::string, int> rejections_since_view_;
   std::optional<int64_t> since_view_start_ns_;  // host time of the first such frame
   int64_t latest_frame_ns_ = 0;
-  // The previous offered frame's corners (by id), for the stillness test.
-  std::map<int, Eigen::Vector2d> previous_corners_;
   std::optional<SolveOutput> solved_;
   int committed_version_ = 0;
 };
