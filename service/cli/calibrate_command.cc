@@ -10,7 +10,6 @@
 #include <ctime>
 #include <filesystem>
 #include <iostream>
-#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
 #include <string>
@@ -18,9 +17,11 @@
 
 #include "commands.h"
 #include "iris/calib/calibrate.h"
+#include "iris/calib/calibrate_views.h"
 #include "iris/calib/detect.h"
 #include "iris/calib/export.h"
 #include "iris/calib/quality.h"
+#include "iris/calib/view_selector.h"
 #include "iris/geometry/camera_models.h"
 #include "iris/geometry/target.h"
 #include "live_calibrate.h"
@@ -168,43 +169,164 @@ std::optional<Failure> CheckOutputs(const CalibrateOptions& options) {
   return std::nullopt;
 }
 
-struct Image {
-  std::string name;
-  std::optional<calib::ViewObservations> view;  // empty when rejected
-  std::string reason;
+// What the run works from, once the flags and the target are read.
+struct Inputs {
+  std::vector<fs::path> paths;  // the images, in name order
+  geometry::TargetSpec target;
+  std::vector<geometry::ModelId> models;  // simplest first
+  calib::CalibrationOptions calibration;
 };
 
-void PrintSummary(const std::string& images_dir, const geometry::TargetSpec& target,
-                  const std::vector<Image>& images, const calib::CalibrationResult& result,
-                  const calib::QualityReport& quality, const std::string& model_note) {
-  const auto names = calib::ParameterNames(result.camera.model);
-  const int rejected = int(
-      std::count_if(images.begin(), images.end(), [](const Image& image) { return !image.view; }));
-  int solver_rejected = 0;
-  std::map<std::string, const calib::ViewResult*> by_name;
-  for (const calib::ViewResult& view : result.views) {
-    by_name[view.name] = &view;
-    solver_rejected += view.corners_used == 0;
+std::optional<Failure> LoadInputs(const CalibrateOptions& options, Inputs* inputs) {
+  if (auto failure = ListImages(options.images_dir, &inputs->paths)) return failure;
+  if (auto failure = CheckOutputs(options)) return failure;
+
+  const std::string target_path = !options.target_path.empty()
+                                      ? options.target_path
+                                      : (fs::path(options.images_dir) / "target.yaml").string();
+  if (options.target_path.empty() && !fs::exists(target_path)) {
+    return Failure{2, fmt::format("no --target given and {} does not exist (iris grab writes it "
+                                  "for sim cameras)",
+                                  target_path)};
   }
-  std::string out = fmt::format("images   {} in {}\ntarget   {}\n", images.size(), images_dir,
-                                DescribeTarget(target));
-  out += fmt::format("views    {} used, {} rejected\n", quality.views_used,
-                     rejected + solver_rejected);
-  for (const Image& image : images) {
-    if (!image.view) {
-      out += fmt::format("  {:<24} rejected: {}\n", image.name, image.reason);
-      continue;
+  absl::StatusOr<geometry::TargetSpec> target = geometry::LoadTargetYaml(target_path);
+  if (!target.ok()) {
+    return Failure{
+        2, fmt::format("target {}: {}", target_path, std::string(target.status().message()))};
+  }
+  inputs->target = *std::move(target);
+
+  absl::StatusOr<std::vector<geometry::ModelId>> models = ParseModels(options.model);
+  if (!models.ok()) {
+    return Failure{
+        2, fmt::format("--model {}: {}", options.model, std::string(models.status().message()))};
+  }
+  inputs->models = *std::move(models);
+  calib::CalibrationOptions& calibration = inputs->calibration;
+  calibration.model = inputs->models.front();
+  calibration.fix_principal_point = options.fix_principal_point;
+  calibration.fix_aspect_ratio = options.fix_aspect_ratio;
+  absl::StatusOr<std::vector<int>> fixed = FixedDistortion(options.fixed_terms, inputs->models);
+  if (!fixed.ok()) return Failure{2, std::string(fixed.status().message())};
+  calibration.fixed_distortion = *fixed;
+  return std::nullopt;
+}
+
+// The images read and searched for the target: one view per image, in
+// folder order.
+struct Detected {
+  std::vector<calib::CalibrationView> views;
+  int width = 0;  // of every readable image
+  int height = 0;
+};
+
+// Detection, with progress: a few hundred ms per image when the fallback
+// detector has to run.
+std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs& inputs,
+                                   Detected* detected) {
+  calib::DetectOptions detect;
+  detect.sector_based_fallback = options.sector_based;
+  const bool interactive = isatty(STDERR_FILENO);
+  const std::vector<fs::path>& paths = inputs.paths;
+  std::string first_image;
+  int found = 0;
+  for (size_t i = 0; i < paths.size(); ++i) {
+    const std::string name = paths[i].filename().string();
+    const cv::Mat grey = cv::imread(paths[i].string(), cv::IMREAD_GRAYSCALE);
+    if (grey.empty()) {
+      detected->views.push_back(calib::CalibrationView::Rejected(
+          name, "cannot be read as an image (corrupt, truncated or not an image)"));
+    } else if (detected->width == 0) {
+      detected->width = grey.cols;
+      detected->height = grey.rows;
+      first_image = paths[i].string();
+    } else if (grey.cols != detected->width || grey.rows != detected->height) {
+      if (interactive) std::cerr << "\n";
+      return Failure{2, fmt::format("{} is {}x{} but {} is {}x{}: all images must come from one "
+                                    "camera at one resolution",
+                                    paths[i].string(), grey.cols, grey.rows, first_image,
+                                    detected->width, detected->height)};
     }
-    const calib::ViewResult& view = *by_name.at(image.name);
-    if (view.corners_used == 0) {
-      out += fmt::format("  {:<24} rejected by the solver: too few usable corners\n", image.name);
+    if (!grey.empty()) {
+      const calib::GreyImage image{grey.cols, grey.rows, int(grey.step), grey.data};
+      absl::StatusOr<calib::TargetDetection> detection =
+          calib::DetectTarget(inputs.target, image, detect);
+      if (detection.ok()) {
+        detected->views.push_back(
+            calib::CalibrationView::Found({name, std::move(detection->corners)}));
+        ++found;
+      } else {
+        detected->views.push_back(
+            calib::CalibrationView::Rejected(name, std::string(detection.status().message())));
+      }
+    }
+    const std::string progress =
+        fmt::format("detecting [{}/{}] {} target(s) found", i + 1, paths.size(), found);
+    if (interactive) {
+      std::cerr << "\r" << progress << std::flush;
+    } else if ((i + 1) % 10 == 0 || i + 1 == paths.size()) {
+      std::cerr << progress << "\n";
+    }
+  }
+  if (interactive) std::cerr << "\n";
+  return std::nullopt;
+}
+
+// "img_03.png repeats the view of img_02.png" for each found view that the
+// live session's "new" test would take for a repeat of an earlier one.
+std::vector<std::string> RepeatedViews(const geometry::TargetSpec& target,
+                                       const Detected& detected) {
+  absl::StatusOr<calib::ViewSelector> selector =
+      calib::ViewSelector::Create(target, detected.width, detected.height);
+  if (!selector.ok()) return {};
+  std::vector<std::string> repeats;
+  for (const calib::CalibrationView& view : detected.views) {
+    if (!view.found) continue;
+    const std::vector<calib::CornerObservation>& corners = view.observations.corners;
+    if (std::optional<calib::ViewRepeat> repeat = selector->FindRepeat(corners)) {
+      repeats.push_back(fmt::format("{} repeats the view of {}", view.observations.name,
+                                    selector->taken()[repeat->taken].name));
+    }
+    selector->Take(view.observations.name, corners);
+  }
+  return repeats;
+}
+
+// The images: used, or rejected by the detector or by the solver, and the
+// near-duplicates among them.
+std::string DescribeViews(const std::string& images_dir, const geometry::TargetSpec& target,
+                          const Detected& detected, const calib::ViewsCalibration& calibration) {
+  const std::vector<calib::ViewRecord>& records = calibration.record.views;
+  const int rejected = int(std::count_if(
+      records.begin(), records.end(), [](const calib::ViewRecord& view) { return view.rejected; }));
+  std::string out = fmt::format("images   {} in {}\ntarget   {}\n", detected.views.size(),
+                                images_dir, DescribeTarget(target));
+  out += fmt::format("views    {} used, {} rejected\n", calibration.quality.views_used, rejected);
+  // One record per view, in the same order (CalibrateViews).
+  for (size_t i = 0; i < records.size(); ++i) {
+    const calib::ViewRecord& view = records[i];
+    if (!detected.views[i].found) {
+      out += fmt::format("  {:<24} rejected: {}\n", view.name, view.reason);
+    } else if (view.rejected) {
+      out += fmt::format("  {:<24} rejected by the solver: too few usable corners\n", view.name);
     } else {
-      out += fmt::format("  {:<24} {:3d} corners{}  rms {:.3f} px\n", image.name, view.corners_used,
+      out += fmt::format("  {:<24} {:3d} corners{}  rms {:.3f} px\n", view.name, view.corners,
                          view.outliers > 0 ? fmt::format(" ({} outliers)", view.outliers) : "",
                          view.rms_px);
     }
   }
-  out += fmt::format("model    {}{}\n", geometry::ModelName(result.camera.model), model_note);
+  for (const std::string& repeat : RepeatedViews(target, detected)) {
+    out += fmt::format("  warning: {}\n", repeat);
+  }
+  return out;
+}
+
+// The lens, its uncertainty, and how well the views support it.
+std::string DescribeFit(const calib::CalibrationResult& result, const calib::QualityReport& quality,
+                        const std::string& model_note) {
+  const auto names = calib::ParameterNames(result.camera.model);
+  std::string out =
+      fmt::format("model    {}{}\n", geometry::ModelName(result.camera.model), model_note);
   out += fmt::format("rms      {:.4f} px over {} corners, {} outlier(s)\n", result.rms_px,
                      result.corners_used, result.outliers);
   const auto params = result.camera.Params();
@@ -248,147 +370,19 @@ void PrintSummary(const std::string& images_dir, const geometry::TargetSpec& tar
       out += fmt::format("  {}: {}\n", warning.code, warning.message);
     }
   }
-  std::cout << out;
+  return out;
 }
 
-int RunCalibrate(const CalibrateOptions& options) {
-  std::vector<fs::path> paths;
-  if (auto failure = ListImages(options.images_dir, &paths)) return Report(*failure);
-  if (auto failure = CheckOutputs(options)) return Report(*failure);
-
-  const std::string target_path = !options.target_path.empty()
-                                      ? options.target_path
-                                      : (fs::path(options.images_dir) / "target.yaml").string();
-  if (options.target_path.empty() && !fs::exists(target_path)) {
-    return Report({2, fmt::format("no --target given and {} does not exist (iris grab writes it "
-                                  "for sim cameras)",
-                                  target_path)});
-  }
-  absl::StatusOr<geometry::TargetSpec> target = geometry::LoadTargetYaml(target_path);
-  if (!target.ok()) {
-    return Report(
-        {2, fmt::format("target {}: {}", target_path, std::string(target.status().message()))});
-  }
-
-  absl::StatusOr<std::vector<geometry::ModelId>> models = ParseModels(options.model);
-  if (!models.ok()) {
-    return Report(
-        {2, fmt::format("--model {}: {}", options.model, std::string(models.status().message()))});
-  }
-  calib::CalibrationOptions calibration;
-  calibration.model = models->front();
-  calibration.fix_principal_point = options.fix_principal_point;
-  calibration.fix_aspect_ratio = options.fix_aspect_ratio;
-  absl::StatusOr<std::vector<int>> fixed = FixedDistortion(options.fixed_terms, *models);
-  if (!fixed.ok()) return Report({2, std::string(fixed.status().message())});
-  calibration.fixed_distortion = *fixed;
-
-  // Detection, with progress: a few hundred ms per image when the fallback
-  // detector has to run.
-  calib::DetectOptions detect;
-  detect.sector_based_fallback = options.sector_based;
-  const bool interactive = isatty(STDERR_FILENO);
-  std::vector<Image> images;
-  std::vector<calib::ViewObservations> views;
-  int width = 0, height = 0;
-  std::string first_image;
-  for (size_t i = 0; i < paths.size(); ++i) {
-    Image& image = images.emplace_back();
-    image.name = paths[i].filename().string();
-    const cv::Mat grey = cv::imread(paths[i].string(), cv::IMREAD_GRAYSCALE);
-    if (grey.empty()) {
-      image.reason = "cannot be read as an image (corrupt, truncated or not an image)";
-    } else if (width == 0) {
-      width = grey.cols;
-      height = grey.rows;
-      first_image = paths[i].string();
-    } else if (grey.cols != width || grey.rows != height) {
-      if (interactive) std::cerr << "\n";
-      return Report(
-          {2, fmt::format("{} is {}x{} but {} is {}x{}: all images must come from one "
-                          "camera at one resolution",
-                          paths[i].string(), grey.cols, grey.rows, first_image, width, height)});
-    }
-    if (!grey.empty()) {
-      const calib::GreyImage view_image{grey.cols, grey.rows, int(grey.step), grey.data};
-      absl::StatusOr<calib::TargetDetection> detection =
-          calib::DetectTarget(*target, view_image, detect);
-      if (detection.ok()) {
-        image.view = calib::ViewObservations{image.name, std::move(detection->corners)};
-        views.push_back(*image.view);
-      } else {
-        image.reason = std::string(detection.status().message());
-      }
-    }
-    const std::string progress =
-        fmt::format("detecting [{}/{}] {} target(s) found", i + 1, paths.size(), views.size());
-    if (interactive) {
-      std::cerr << "\r" << progress << std::flush;
-    } else if ((i + 1) % 10 == 0 || i + 1 == paths.size()) {
-      std::cerr << progress << "\n";
-    }
-  }
-  if (interactive) std::cerr << "\n";
-
-  const size_t min_views = options.fix_principal_point ? 1 : 2;
-  if (views.size() < min_views) {
-    std::string reasons;
-    for (const Image& image : images) {
-      if (!image.view) reasons += fmt::format("\n  {}: {}", image.name, image.reason);
-    }
-    return Report(
-        {2, fmt::format("{}: too few usable views: the target was found in {} of {} "
-                        "image(s), at least {} needed{}",
-                        options.images_dir, views.size(), images.size(), min_views, reasons)});
-  }
-
-  calib::CalibrationResult result;
-  std::string model_note;
-  if (models->size() == 1) {
-    absl::StatusOr<calib::CalibrationResult> solved =
-        calib::Calibrate(*target, views, width, height, calibration);
-    if (!solved.ok()) {
-      const int code = solved.status().code() == absl::StatusCode::kInternal ? 1 : 2;
-      return Report({code, fmt::format("{}: {}", options.images_dir,
-                                       std::string(solved.status().message()))});
-    }
-    result = *std::move(solved);
-  } else {
-    absl::StatusOr<calib::ModelChoice> choice =
-        calib::ChooseModel(*target, views, width, height, *models, calibration);
-    if (!choice.ok()) {
-      const int code = choice.status().code() == absl::StatusCode::kInternal ? 1 : 2;
-      return Report({code, fmt::format("{}: {}", options.images_dir,
-                                       std::string(choice.status().message()))});
-    }
-    result = choice->result();
-    model_note = fmt::format(" (of {}: {})", options.model, choice->reason);
-  }
-  absl::StatusOr<calib::QualityReport> quality = calib::AssessCalibration(*target, views, result);
-  if (!quality.ok()) return Report({1, std::string(quality.status().message())});
-  PrintSummary(options.images_dir, *target, images, result, *quality, model_note);
-
-  // The record lists every image, in folder order.
-  calib::CalibrationRecord solved = calib::MakeCalibrationRecord(result, &*quality);
-  calib::CalibrationRecord record = solved;
-  record.views.clear();
-  record.calibration_time = UtcNow();
-  record.camera_name = options.camera_name;
-  size_t next_solved = 0;
-  for (const Image& image : images) {
-    if (image.view) {
-      record.views.push_back(solved.views[next_solved++]);
-    } else {
-      record.views.push_back({.name = image.name, .rejected = true, .reason = image.reason});
-    }
-  }
+// The record to every file asked for, and which were written.
+std::optional<Failure> WriteOutputs(const CalibrateOptions& options,
+                                    const calib::CalibrationRecord& record) {
   std::vector<std::string> written;
   for (const auto& [path, write] : {std::pair(&options.out_yaml, &calib::WriteOpenCvYaml),
                                     std::pair(&options.out_json, &calib::WriteJson),
                                     std::pair(&options.out_ros, &calib::WriteRosYaml)}) {
     if (path->empty()) continue;
     if (absl::Status status = write(record, *path); !status.ok()) {
-      return Report({1, std::string(status.message())});
+      return Failure{1, std::string(status.message())};
     }
     written.push_back(*path);
   }
@@ -399,6 +393,34 @@ int RunCalibrate(const CalibrateOptions& options) {
     for (const std::string& path : written) list += (list.empty() ? "" : ", ") + path;
     std::cout << "wrote    " << list << "\n";
   }
+  return std::nullopt;
+}
+
+int RunCalibrate(const CalibrateOptions& options) {
+  Inputs inputs;
+  if (auto failure = LoadInputs(options, &inputs)) return Report(*failure);
+  Detected detected;
+  if (auto failure = DetectViews(options, inputs, &detected)) return Report(*failure);
+
+  absl::StatusOr<calib::ViewsCalibration> calibration =
+      calib::CalibrateViews(inputs.target, detected.views, detected.width, detected.height,
+                            inputs.models, inputs.calibration);
+  if (!calibration.ok()) {
+    const int code = calibration.status().code() == absl::StatusCode::kInternal ? 1 : 2;
+    return Report({code, fmt::format("{}: {}", options.images_dir,
+                                     std::string(calibration.status().message()))});
+  }
+  const std::string model_note =
+      calibration->model_choice
+          ? fmt::format(" (of {}: {})", options.model, calibration->model_choice->reason)
+          : "";
+  std::cout << DescribeViews(options.images_dir, inputs.target, detected, *calibration)
+            << DescribeFit(calibration->result, calibration->quality, model_note);
+
+  calib::CalibrationRecord& record = calibration->record;
+  record.calibration_time = UtcNow();
+  record.camera_name = options.camera_name;
+  if (auto failure = WriteOutputs(options, record)) return Report(*failure);
   return 0;
 }
 

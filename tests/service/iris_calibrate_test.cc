@@ -275,6 +275,19 @@ TEST_F(IrisCalibrateSim, SkipsACorruptImageWithTheReason) {
   EXPECT_TRUE(Contains(result.output, "views    6 used, 1 rejected")) << result.output;
 }
 
+TEST_F(IrisCalibrateSim, WarnsAboutAnImageThatRepeatsAnother) {
+  TempDir dir;
+  CopyFrames(5, dir);
+  fs::copy_file(dir.File(FrameName(2)), dir.File("frame_000002_copy.png"));
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_TRUE(Contains(result.output,
+                       "warning: frame_000002_copy.png repeats the view of " + FrameName(2) + "\n"))
+      << result.output;
+  // A warning only: the copy is calibrated with the others.
+  EXPECT_TRUE(Contains(result.output, "views    6 used, 0 rejected")) << result.output;
+}
+
 TEST_F(IrisCalibrateSim, RefusesImagesOfDifferentSizes) {
   TempDir dir;
   CopyFrames(3, dir);
