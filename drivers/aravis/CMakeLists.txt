@@ -11,7 +11,14 @@ set_target_properties(PkgConfig::ARAVIS PROPERTIES
   INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${_iris_aravis_includes}")
 
 iris_add_library(NAME iris_aravis ALIAS iris::aravis
-  SRCS aravis_backend.cc aravis_camera.cc errors.cc fake_gv_camera.cc frame_ids.cc
-       pixel_formats.cc
+  SRCS aravis_backend.cc aravis_camera.cc errors.cc frame_ids.cc pixel_formats.cc
   PUBLIC_DEPS iris::drivers absl::status absl::statusor absl::time
+  PRIVATE_DEPS PkgConfig::ARAVIS fmt::fmt)
+
+# Aravis's GigE Vision fake on a local address, for tests and demos; the
+# backend never links it.
+iris_add_library(NAME iris_aravis_fake ALIAS iris::aravis_fake
+  SRCS testing/fake_gv_camera.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/testing/include
+  PUBLIC_DEPS iris::aravis absl::statusor
   PRIVATE_DEPS PkgConfig::ARAVIS fmt::fmt)

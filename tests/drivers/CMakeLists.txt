@@ -11,11 +11,12 @@ if(IRIS_WITH_ARAVIS)
   # Discovery reaches every fake on the host, and a GigE Vision fake binds
   # 127.0.0.1:3956: these run one at a time.
   iris_add_test(NAME aravis_fake_test SRCS aravis_fake_test.cc DEPS iris::aravis TIMEOUT 120)
-  iris_add_test(NAME aravis_gv_test SRCS aravis_gv_test.cc DEPS iris::aravis TIMEOUT 120)
-  iris_add_test(NAME aravis_gv_recovery_test SRCS aravis_gv_recovery_test.cc DEPS iris::test_support iris::aravis
+  iris_add_test(NAME aravis_gv_test SRCS aravis_gv_test.cc DEPS iris::aravis iris::aravis_fake
     TIMEOUT 120)
+  iris_add_test(NAME aravis_gv_recovery_test SRCS aravis_gv_recovery_test.cc
+    DEPS iris::test_support iris::aravis iris::aravis_fake TIMEOUT 120)
   iris_add_test(NAME aravis_gv_calibration_test SRCS aravis_gv_calibration_test.cc
-    DEPS iris::aravis iris::sim iris::calib iris::opencv TIMEOUT 120)
+    DEPS iris::aravis iris::aravis_fake iris::sim iris::calib iris::opencv TIMEOUT 120)
   set_tests_properties(aravis_fake_test aravis_gv_test aravis_gv_recovery_test
     aravis_gv_calibration_test PROPERTIES RESOURCE_LOCK aravis_loopback)
 endif()

@@ -18,7 +18,7 @@
 #include "iris/calib/calibrate.h"
 #include "iris/calib/detect.h"
 #include "iris/drivers/aravis/aravis_backend.h"
-#include "iris/drivers/aravis/fake_gv_camera.h"
+#include "iris/drivers/aravis/testing/fake_gv_camera.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/sim/renderer.h"
 #include "iris/sim/scene.h"

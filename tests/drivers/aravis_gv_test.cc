@@ -14,7 +14,7 @@
 #include "absl/time/time.h"
 #include "aravis_testing.h"
 #include "iris/drivers/aravis/aravis_backend.h"
-#include "iris/drivers/aravis/fake_gv_camera.h"
+#include "iris/drivers/aravis/testing/fake_gv_camera.h"
 #include "iris/drivers/frame_source.h"
 #include "iris/drivers/grabber.h"
 

@@ -1,4 +1,4 @@
-#include "iris/drivers/aravis/fake_gv_camera.h"
+#include "iris/drivers/aravis/testing/fake_gv_camera.h"
 
 #include <arpa/inet.h>
 #include <arv.h>
