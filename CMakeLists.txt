@@ -46,6 +46,7 @@ add_library(iris::opencv_aruco ALIAS iris_opencv_aruco)
 add_subdirectory(geometry)
 add_subdirectory(drivers)
 add_subdirectory(sim)
+add_subdirectory(backends)  # the list of backends, above drivers/ and sim/
 add_subdirectory(calib)
 add_subdirectory(proto)
 add_subdirectory(service)

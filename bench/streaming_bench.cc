@@ -32,7 +32,7 @@
 
 #include "camera_manager.h"
 #include "camera_service.h"
-#include "iris/drivers/backends.h"
+#include "iris/backends/backends.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/drivers/frame.h"
 #include "iris/sim/scene.h"

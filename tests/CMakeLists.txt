@@ -2,6 +2,7 @@ add_subdirectory(support)
 add_subdirectory(geometry)
 add_subdirectory(drivers)
 add_subdirectory(sim)
+add_subdirectory(backends)
 add_subdirectory(calib)
 add_subdirectory(service)
 

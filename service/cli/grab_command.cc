@@ -10,8 +10,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "commands.h"
+#include "iris/backends/backends.h"
 #include "iris/calib/export.h"
-#include "iris/drivers/backends.h"
 #include "iris/drivers/convert.h"
 #include "iris/drivers/grabber.h"
 #include "iris/sim/renderer.h"

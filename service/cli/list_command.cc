@@ -7,7 +7,7 @@
 #include <set>
 
 #include "commands.h"
-#include "iris/drivers/backends.h"
+#include "iris/backends/backends.h"
 
 namespace iris::cli {
 namespace {

@@ -20,7 +20,7 @@
 #include "camera_service.h"
 #include "current_calibration.h"
 #include "intrinsics_service.h"
-#include "iris/drivers/backends.h"
+#include "iris/backends/backends.h"
 #include "server.h"
 
 namespace iris::service {

@@ -20,7 +20,7 @@
 
 #include "camera_manager.h"
 #include "grpc/health/v1/health.grpc.pb.h"
-#include "iris/drivers/backends.h"
+#include "iris/backends/backends.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/drivers/frame.h"
 #include "iris/sim/scene.h"

@@ -4,7 +4,6 @@ iris_add_test(NAME v4l2_emulation_test SRCS v4l2_emulation_test.cc
   DEPS iris::v4l2_emulation TIMEOUT 60)
 iris_add_test(NAME v4l2_backend_test SRCS v4l2_backend_test.cc
   DEPS iris::v4l2_emulation TIMEOUT 60)
-iris_add_test(NAME v4l2_registry_test SRCS v4l2_registry_test.cc DEPS iris::camera_backends)
 iris_add_test(NAME v4l2_streaming_test SRCS v4l2_streaming_test.cc
   DEPS iris::v4l2_emulation TIMEOUT 60)
 iris_add_test(NAME v4l2_controls_test SRCS v4l2_controls_test.cc

@@ -2,7 +2,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "iris/drivers/backends.h"
+#include "iris/backends/backends.h"
 
 namespace iris::drivers {
 namespace {

@@ -1,4 +1,4 @@
-#include "iris/drivers/backends.h"
+#include "iris/backends/backends.h"
 
 #include "iris/sim/sim_camera.h"
 #if IRIS_HAVE_ARAVIS
