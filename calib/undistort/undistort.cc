@@ -4,17 +4,15 @@
 
 #include <algorithm>
 #include <cmath>
-#include <condition_variable>
 #include <cstring>
 #include <functional>
 #include <limits>
-#include <mutex>
 #include <numbers>
 #include <string>
-#include <thread>
 #include <utility>
 
 #include "absl/status/status.h"
+#include "iris/drivers/worker_pool.h"
 #include "remap_kernels.h"
 
 namespace iris::calib {
@@ -102,88 +100,6 @@ struct UndistortMap::EdgeTap {
   uint8_t fy;
   uint8_t right;  // 1 when x0 + 1 is inside, else the right taps repeat x0
   uint8_t down;   // likewise for y0 + 1
-};
-
-// Helper threads kept between frames. Work is handed out in chunks under a
-// mutex, so a helper the scheduler wakes late only takes what is left and
-// the caller never waits for one that has not started. One Apply at a time
-// uses the helpers; a concurrent one runs alone.
-class UndistortMap::Helpers {
- public:
-  Helpers() = default;
-  ~Helpers() {
-    {
-      std::lock_guard lock(mutex_);
-      stop_ = true;
-    }
-    wake_.notify_all();
-    for (auto& thread : threads_) thread.join();
-  }
-
-  // Calls chunk(c) once for every c in [0, chunks), on the caller and up to
-  // `helpers` helper threads; returns when all calls have returned.
-  void Run(int helpers, int chunks, const std::function<void(int)>& chunk) {
-    std::unique_lock run_lock(run_mutex_, std::try_to_lock);
-    if (helpers <= 0 || !run_lock.owns_lock()) {
-      for (int c = 0; c < chunks; ++c) chunk(c);
-      return;
-    }
-    std::unique_lock lock(mutex_);
-    while (int(threads_.size()) < helpers) {
-      const int index = int(threads_.size());
-      threads_.emplace_back([this, index] { Loop(index); });
-    }
-    chunk_ = &chunk;
-    next_ = 0;
-    chunks_ = chunks;
-    active_helpers_ = helpers;
-    ++generation_;
-    lock.unlock();
-    wake_.notify_all();
-    lock.lock();
-    RunChunks(lock);
-    idle_.wait(lock, [&] { return in_flight_ == 0; });
-    chunk_ = nullptr;
-    chunks_ = 0;
-  }
-
- private:
-  // Claims and runs chunks until none are left; `lock` holds mutex_.
-  void RunChunks(std::unique_lock<std::mutex>& lock) {
-    while (next_ < chunks_) {
-      const int c = next_++;
-      const std::function<void(int)>* chunk = chunk_;
-      ++in_flight_;
-      lock.unlock();
-      (*chunk)(c);
-      lock.lock();
-      if (--in_flight_ == 0 && next_ >= chunks_) idle_.notify_all();
-    }
-  }
-
-  void Loop(int index) {
-    uint64_t seen = 0;
-    std::unique_lock lock(mutex_);
-    for (;;) {
-      wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
-      if (stop_) return;
-      seen = generation_;
-      if (index < active_helpers_) RunChunks(lock);
-    }
-  }
-
-  std::mutex run_mutex_;
-  std::mutex mutex_;
-  std::condition_variable wake_;
-  std::condition_variable idle_;
-  std::vector<std::thread> threads_;
-  const std::function<void(int)>* chunk_ = nullptr;
-  int next_ = 0;
-  int chunks_ = 0;
-  int in_flight_ = 0;
-  int active_helpers_ = 0;
-  uint64_t generation_ = 0;
-  bool stop_ = false;
 };
 
 absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& source,
@@ -304,7 +220,7 @@ absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& sourc
       geometry::ModelName(source.model), source.width, source.height));
 }
 
-UndistortMap::UndistortMap() : helpers_(std::make_unique<Helpers>()) {}
+UndistortMap::UndistortMap() : helpers_(std::make_unique<drivers::WorkerPool>()) {}
 UndistortMap::UndistortMap(UndistortMap&&) noexcept = default;
 UndistortMap& UndistortMap::operator=(UndistortMap&&) noexcept = default;
 UndistortMap::~UndistortMap() = default;

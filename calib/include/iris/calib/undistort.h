@@ -34,6 +34,10 @@
 #include "iris/drivers/frame.h"
 #include "iris/geometry/camera_models.h"
 
+namespace iris::drivers {
+class WorkerPool;
+}  // namespace iris::drivers
+
 namespace iris::calib {
 
 struct UndistortedCameraOptions {
@@ -127,7 +131,6 @@ class UndistortMap {
  private:
   struct Run;
   struct EdgeTap;
-  class Helpers;
 
   UndistortMap();
   void ApplyRows(const uint8_t* src, int bytes_per_pixel, bool use_simd, int row_begin, int row_end,
@@ -138,10 +141,10 @@ class UndistortMap {
   // Per output row y, its runs are runs_[row_runs_[y] .. row_runs_[y + 1]).
   std::vector<Run> runs_;
   std::vector<int32_t> row_runs_;
-  std::vector<uint32_t> entries_;   // interior pixels, in output order
-  std::vector<EdgeTap> edge_taps_;  // border pixels, in output order
-  std::vector<int64_t> row_cost_;   // prefix sums of the work per row, for splitting
-  std::unique_ptr<Helpers> helpers_;
+  std::vector<uint32_t> entries_;                 // interior pixels, in output order
+  std::vector<EdgeTap> edge_taps_;                // border pixels, in output order
+  std::vector<int64_t> row_cost_;                 // prefix sums of the work per row, for splitting
+  std::unique_ptr<drivers::WorkerPool> helpers_;  // null once moved from
 };
 
 }  // namespace iris::calib
