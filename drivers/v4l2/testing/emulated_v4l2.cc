@@ -540,297 +540,335 @@ struct EmulatedV4l2::State {
     return 0;
   }
 
+  // One handler per request, with the lock held. `video` is false for a
+  // metadata node; `file` is the caller's open file.
+
+  static int QueryCap(const Device& device, bool video, v4l2_capability* cap) {
+    *cap = {};
+    CopyString(cap->driver, device.spec.driver);
+    CopyString(cap->card, device.spec.card);
+    CopyString(cap->bus_info, device.spec.bus_info);
+    cap->version = (6 << 16) | (1 << 8);
+    cap->device_caps =
+        (video ? V4L2_CAP_VIDEO_CAPTURE : V4L2_CAP_META_CAPTURE) | V4L2_CAP_STREAMING;
+    // The whole device's, as uvcvideo reports: video and metadata.
+    cap->capabilities =
+        V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_META_CAPTURE | V4L2_CAP_STREAMING | V4L2_CAP_DEVICE_CAPS;
+    return 0;
+  }
+
+  static int EnumFmt(const Device& device, bool video, v4l2_fmtdesc* desc) {
+    if (!video || desc->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (desc->index >= device.spec.formats.size()) return EINVAL;
+    const uint32_t index = desc->index;
+    const uint32_t code = device.spec.formats[index].fourcc;
+    *desc = {};
+    desc->index = index;
+    desc->type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    desc->pixelformat = code;
+    desc->flags = IsCompressed(code) ? V4L2_FMT_FLAG_COMPRESSED : 0;
+    CopyString(desc->description, LookupFourcc(code)->description);
+    return 0;
+  }
+
+  static int EnumFrameSizes(const Device& device, bool video, v4l2_frmsizeenum* size) {
+    const EmulatedFormat* format = video ? device.Format(size->pixel_format) : nullptr;
+    if (format == nullptr) return EINVAL;
+    if (format->stepwise) {
+      if (size->index != 0) return EINVAL;
+      size->type = V4L2_FRMSIZE_TYPE_STEPWISE;
+      const auto& s = *format->stepwise;
+      size->stepwise = {uint32_t(s.min_width),  uint32_t(s.max_width),  uint32_t(s.step_width),
+                        uint32_t(s.min_height), uint32_t(s.max_height), uint32_t(s.step_height)};
+      return 0;
+    }
+    if (size->index >= format->sizes.size()) return EINVAL;
+    size->type = V4L2_FRMSIZE_TYPE_DISCRETE;
+    size->discrete = {uint32_t(format->sizes[size->index].first),
+                      uint32_t(format->sizes[size->index].second)};
+    return 0;
+  }
+
+  static int EnumFrameIntervals(const Device& device, bool video, v4l2_frmivalenum* interval) {
+    const EmulatedFormat* format = video ? device.Format(interval->pixel_format) : nullptr;
+    if (format == nullptr || !OffersSize(*format, int(interval->width), int(interval->height))) {
+      return EINVAL;
+    }
+    if (interval->index >= format->fps.size()) return EINVAL;
+    interval->type = V4L2_FRMIVAL_TYPE_DISCRETE;
+    interval->discrete = {1, uint32_t(format->fps[interval->index])};
+    return 0;
+  }
+
+  static int GFmt(const Device& device, bool video, v4l2_format* f) {
+    if (!video || f->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    f->fmt.pix = {};
+    f->fmt.pix.pixelformat = device.fourcc;
+    f->fmt.pix.width = uint32_t(device.width);
+    f->fmt.pix.height = uint32_t(device.height);
+    f->fmt.pix.field = V4L2_FIELD_NONE;
+    f->fmt.pix.colorspace = V4L2_COLORSPACE_SRGB;
+    f->fmt.pix.bytesperline = device.bytesperline;
+    f->fmt.pix.sizeimage = device.sizeimage;
+    return 0;
+  }
+
+  // VIDIOC_TRY_FMT (`set` false) and VIDIOC_S_FMT.
+  int SFmt(Device& device, bool video, bool set, v4l2_format* f) const {
+    if (!video) return EINVAL;
+    if (int err = TryFormat(device, f); err != 0) return err;
+    if (!set) return 0;
+    if (!device.buffers.empty()) return EBUSY;  // vb2_is_busy
+    device.fourcc = f->fmt.pix.pixelformat;
+    device.width = int(f->fmt.pix.width);
+    device.height = int(f->fmt.pix.height);
+    device.bytesperline = f->fmt.pix.bytesperline;
+    device.sizeimage = f->fmt.pix.sizeimage;
+    const EmulatedFormat* format = device.Format(device.fourcc);
+    const int fps = int(std::lround(1.0 / (PeriodNs(device.interval) * 1e-9)));
+    if (std::find(format->fps.begin(), format->fps.end(), fps) == format->fps.end()) {
+      device.interval = {1, uint32_t(format->fps.front())};
+    }
+    return 0;
+  }
+
+  // VIDIOC_G_PARM (`set` false) and VIDIOC_S_PARM.
+  static int Parm(Device& device, bool video, bool set, v4l2_streamparm* parm) {
+    if (!video || parm->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (set) {
+      if (!device.spec.timeperframe) return ENOTTY;
+      const v4l2_fract asked = parm->parm.capture.timeperframe;
+      const EmulatedFormat* format = device.Format(device.fourcc);
+      if (asked.numerator != 0 && asked.denominator != 0) {
+        const double asked_s = double(asked.numerator) / asked.denominator;
+        int best = format->fps.front();
+        for (int fps : format->fps) {
+          if (std::abs(1.0 / fps - asked_s) < std::abs(1.0 / best - asked_s)) best = fps;
+        }
+        device.interval = {1, uint32_t(best)};
+      } else {
+        device.interval = {1, uint32_t(format->fps.front())};
+      }
+    }
+    parm->parm.capture = {};
+    parm->parm.capture.capability = device.spec.timeperframe ? V4L2_CAP_TIMEPERFRAME : 0;
+    parm->parm.capture.timeperframe = device.interval;
+    parm->parm.capture.readbuffers = 0;
+    return 0;
+  }
+
+  static int ReqBufs(Device& device, const File* file, bool video, v4l2_requestbuffers* req) {
+    if (!video || req->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (req->memory != V4L2_MEMORY_MMAP) return EINVAL;
+    req->capabilities = V4L2_BUF_CAP_SUPPORTS_MMAP | V4L2_BUF_CAP_SUPPORTS_ORPHANED_BUFS;
+    if (device.owner != nullptr && device.owner != file) return EBUSY;
+    if (device.streaming) return EBUSY;
+    FreeBuffers(device);  // still-mapped buffers are orphaned
+    if (req->count == 0) {
+      device.owner = nullptr;
+      return 0;
+    }
+    const uint32_t count = std::clamp<uint32_t>(req->count, uint32_t(device.spec.min_buffers),
+                                                uint32_t(device.spec.max_buffers));
+    uint32_t offset = 0;
+    for (uint32_t i = 0; i < count; ++i) {
+      Buffer b;
+      b.memory = std::make_shared<Memory>(device.sizeimage);
+      b.offset = offset;
+      b.length = device.sizeimage;
+      offset += uint32_t(b.memory->length);
+      device.buffers.push_back(std::move(b));
+    }
+    device.owner = file;
+    req->count = count;
+    return 0;
+  }
+
+  int QueryBuf(const Device& device, bool video, v4l2_buffer* b) const {
+    if (!video || b->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (b->index >= device.buffers.size()) return EINVAL;
+    FillBuffer(device, b->index, b, mappings);
+    return 0;
+  }
+
+  int QBuf(Device& device, const File* file, bool video, v4l2_buffer* b) const {
+    if (!video || b->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (b->memory != V4L2_MEMORY_MMAP) return EINVAL;
+    if (device.owner != nullptr && device.owner != file) return EBUSY;
+    if (b->index >= device.buffers.size()) return EINVAL;
+    Buffer& buffer = device.buffers[b->index];
+    if (buffer.state != BufferState::kDequeued) return EINVAL;  // already queued
+    buffer.state = BufferState::kQueued;
+    buffer.flags = 0;
+    device.queued.push_back(b->index);
+    FillBuffer(device, b->index, b, mappings);
+    return 0;
+  }
+
+  // Blocks on `lock` until a buffer is done, unless the file is nonblocking.
+  int DQBuf(std::unique_lock<std::mutex>& lock, Device& device, const File& file, bool video,
+            v4l2_buffer* b) {
+    if (!video || b->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (b->memory != V4L2_MEMORY_MMAP) return EINVAL;
+    if (device.owner != nullptr && device.owner != &file) return EBUSY;
+    while (true) {
+      if (device.unplugged) return ENODEV;
+      if (!device.streaming) return EINVAL;
+      if (!device.done.empty()) break;
+      if (file.nonblocking) return EAGAIN;
+      changed.wait(lock);
+    }
+    const uint32_t index = device.done.front();
+    device.done.pop_front();
+    device.buffers[index].state = BufferState::kDequeued;
+    FillBuffer(device, index, b, mappings);
+    return 0;
+  }
+
+  int StreamOn(Device& device, const std::shared_ptr<File>& file, bool video, const int* type) {
+    if (!video || *type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (device.owner == nullptr || device.buffers.empty()) return EINVAL;  // no REQBUFS
+    if (device.owner != file.get()) return EBUSY;
+    if (device.streaming) return 0;
+    device.streaming = true;
+    const uint64_t generation = ++device.generation;
+    device.next_sequence = 0;
+    device.next_due_ns = NowNs() + PeriodNs(device.interval);
+    device.producer =
+        std::thread([this, shared = file->device, generation] { Produce(shared, generation); });
+    return 0;
+  }
+
+  int StreamOff(Device& device, const File* file, bool video, const int* type, Joins& joins) {
+    if (!video || *type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
+    if (device.owner != nullptr && device.owner != file) return EBUSY;
+    StopStreaming(device, joins);
+    return 0;
+  }
+
+  int QueryCtrl(const Device& device, v4l2_queryctrl* q) const {
+    const EmulatedControl* found = nullptr;
+    if (q->id & V4L2_CTRL_FLAG_NEXT_CTRL) {
+      const uint32_t after = q->id & ~(V4L2_CTRL_FLAG_NEXT_CTRL | V4L2_CTRL_FLAG_NEXT_COMPOUND);
+      for (const EmulatedControl& c : device.spec.controls) {
+        if (c.id > after && (found == nullptr || c.id < found->id)) found = &c;
+      }
+    } else {
+      found = device.Control(q->id);
+    }
+    if (found == nullptr) return EINVAL;
+    *q = {};
+    q->id = found->id;
+    q->type = found->type;
+    CopyString(q->name, found->name);
+    q->minimum = found->minimum;
+    q->maximum = found->maximum;
+    q->step = found->type == V4L2_CTRL_TYPE_MENU ? 1 : found->step;
+    q->default_value = found->default_value;
+    q->flags = ControlFlags(device, *found);
+    return 0;
+  }
+
+  static int QueryMenu(const Device& device, v4l2_querymenu* menu) {
+    const EmulatedControl* c = device.Control(menu->id);
+    if (c == nullptr || c->type != V4L2_CTRL_TYPE_MENU) return EINVAL;
+    const int32_t item = int32_t(menu->index);
+    if (item < c->minimum || item > c->maximum) return EINVAL;
+    if (item < 64 && (c->menu_skip & (uint64_t(1) << item))) return EINVAL;
+    const uint32_t id = menu->id, index = menu->index;
+    *menu = {};
+    menu->id = id;
+    menu->index = index;
+    // v4l2_querymenu is packed: no reference to its name.
+    __u8 name[sizeof(menu->name)];
+    CopyString(name, size_t(item) < c->menu_names.size() ? c->menu_names[size_t(item)]
+                                                         : fmt::format("Item {}", item));
+    std::memcpy(&menu->name, name, sizeof(name));
+    return 0;
+  }
+
+  int GCtrl(Device& device, v4l2_control* ctl) const {
+    const EmulatedControl* c = device.Control(ctl->id);
+    if (c == nullptr) return EINVAL;
+    ctl->value = c->id == V4L2_CID_FOCUS_ABSOLUTE && device.AutoFocusOn() ? HuntedFocus(device, *c)
+                                                                          : device.controls[c->id];
+    return 0;
+  }
+
+  int SCtrl(Device& device, v4l2_control* ctl) const {
+    const EmulatedControl* c = device.Control(ctl->id);
+    if (c == nullptr) return EINVAL;
+    if (c->flags & V4L2_CTRL_FLAG_READ_ONLY) return EACCES;
+    int32_t value = ctl->value;
+    switch (c->type) {
+      case V4L2_CTRL_TYPE_BOOLEAN:
+        value = value != 0;
+        break;
+      case V4L2_CTRL_TYPE_MENU:
+        if (value < c->minimum || value > c->maximum) return ERANGE;
+        if (value < 64 && (c->menu_skip & (uint64_t(1) << value))) return EINVAL;
+        break;
+      default:
+        value = RoundToRange(value, *c);
+        break;
+    }
+    if (c->id == V4L2_CID_FOCUS_AUTO && value == 0 && device.AutoFocusOn()) {
+      // The lens stays where the autofocus left it.
+      if (const EmulatedControl* focus = device.Control(V4L2_CID_FOCUS_ABSOLUTE)) {
+        device.controls[focus->id] = HuntedFocus(device, *focus);
+      }
+    }
+    device.controls[c->id] = value;
+    ctl->value = value;
+    return 0;
+  }
+
   int Ioctl(std::unique_lock<std::mutex>& lock, int fd, unsigned long request, void* arg,
             Joins& joins) {
     auto it = files.find(fd);
     if (it == files.end()) return EBADF;
-    std::shared_ptr<File> file = it->second;
+    std::shared_ptr<File> file = it->second;  // keeps the device while DQBUF waits
     Device& device = *file->device;
     if (device.unplugged) return ENODEV;
     const bool video = !device.spec.metadata_node;
 
     switch (request) {
-      case VIDIOC_QUERYCAP: {
-        auto* cap = static_cast<v4l2_capability*>(arg);
-        *cap = {};
-        CopyString(cap->driver, device.spec.driver);
-        CopyString(cap->card, device.spec.card);
-        CopyString(cap->bus_info, device.spec.bus_info);
-        cap->version = (6 << 16) | (1 << 8);
-        cap->device_caps =
-            (video ? V4L2_CAP_VIDEO_CAPTURE : V4L2_CAP_META_CAPTURE) | V4L2_CAP_STREAMING;
-        // The whole device's, as uvcvideo reports: video and metadata.
-        cap->capabilities = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_META_CAPTURE | V4L2_CAP_STREAMING |
-                            V4L2_CAP_DEVICE_CAPS;
-        return 0;
-      }
-      case VIDIOC_ENUM_FMT: {
-        auto* desc = static_cast<v4l2_fmtdesc*>(arg);
-        if (!video || desc->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (desc->index >= device.spec.formats.size()) return EINVAL;
-        const uint32_t index = desc->index;
-        const uint32_t code = device.spec.formats[index].fourcc;
-        *desc = {};
-        desc->index = index;
-        desc->type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-        desc->pixelformat = code;
-        desc->flags = IsCompressed(code) ? V4L2_FMT_FLAG_COMPRESSED : 0;
-        CopyString(desc->description, LookupFourcc(code)->description);
-        return 0;
-      }
-      case VIDIOC_ENUM_FRAMESIZES: {
-        auto* size = static_cast<v4l2_frmsizeenum*>(arg);
-        const EmulatedFormat* format = video ? device.Format(size->pixel_format) : nullptr;
-        if (format == nullptr) return EINVAL;
-        if (format->stepwise) {
-          if (size->index != 0) return EINVAL;
-          size->type = V4L2_FRMSIZE_TYPE_STEPWISE;
-          const auto& s = *format->stepwise;
-          size->stepwise = {uint32_t(s.min_width),  uint32_t(s.max_width),
-                            uint32_t(s.step_width), uint32_t(s.min_height),
-                            uint32_t(s.max_height), uint32_t(s.step_height)};
-          return 0;
-        }
-        if (size->index >= format->sizes.size()) return EINVAL;
-        size->type = V4L2_FRMSIZE_TYPE_DISCRETE;
-        size->discrete = {uint32_t(format->sizes[size->index].first),
-                          uint32_t(format->sizes[size->index].second)};
-        return 0;
-      }
-      case VIDIOC_ENUM_FRAMEINTERVALS: {
-        auto* interval = static_cast<v4l2_frmivalenum*>(arg);
-        const EmulatedFormat* format = video ? device.Format(interval->pixel_format) : nullptr;
-        if (format == nullptr ||
-            !OffersSize(*format, int(interval->width), int(interval->height))) {
-          return EINVAL;
-        }
-        if (interval->index >= format->fps.size()) return EINVAL;
-        interval->type = V4L2_FRMIVAL_TYPE_DISCRETE;
-        interval->discrete = {1, uint32_t(format->fps[interval->index])};
-        return 0;
-      }
-      case VIDIOC_G_FMT: {
-        auto* f = static_cast<v4l2_format*>(arg);
-        if (!video || f->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        f->fmt.pix = {};
-        f->fmt.pix.pixelformat = device.fourcc;
-        f->fmt.pix.width = uint32_t(device.width);
-        f->fmt.pix.height = uint32_t(device.height);
-        f->fmt.pix.field = V4L2_FIELD_NONE;
-        f->fmt.pix.colorspace = V4L2_COLORSPACE_SRGB;
-        f->fmt.pix.bytesperline = device.bytesperline;
-        f->fmt.pix.sizeimage = device.sizeimage;
-        return 0;
-      }
+      case VIDIOC_QUERYCAP:
+        return QueryCap(device, video, static_cast<v4l2_capability*>(arg));
+      case VIDIOC_ENUM_FMT:
+        return EnumFmt(device, video, static_cast<v4l2_fmtdesc*>(arg));
+      case VIDIOC_ENUM_FRAMESIZES:
+        return EnumFrameSizes(device, video, static_cast<v4l2_frmsizeenum*>(arg));
+      case VIDIOC_ENUM_FRAMEINTERVALS:
+        return EnumFrameIntervals(device, video, static_cast<v4l2_frmivalenum*>(arg));
+      case VIDIOC_G_FMT:
+        return GFmt(device, video, static_cast<v4l2_format*>(arg));
       case VIDIOC_TRY_FMT:
-      case VIDIOC_S_FMT: {
-        auto* f = static_cast<v4l2_format*>(arg);
-        if (!video) return EINVAL;
-        if (int err = TryFormat(device, f); err != 0) return err;
-        if (request == VIDIOC_TRY_FMT) return 0;
-        if (!device.buffers.empty()) return EBUSY;  // vb2_is_busy
-        device.fourcc = f->fmt.pix.pixelformat;
-        device.width = int(f->fmt.pix.width);
-        device.height = int(f->fmt.pix.height);
-        device.bytesperline = f->fmt.pix.bytesperline;
-        device.sizeimage = f->fmt.pix.sizeimage;
-        const EmulatedFormat* format = device.Format(device.fourcc);
-        const int fps = int(std::lround(1.0 / (PeriodNs(device.interval) * 1e-9)));
-        if (std::find(format->fps.begin(), format->fps.end(), fps) == format->fps.end()) {
-          device.interval = {1, uint32_t(format->fps.front())};
-        }
-        return 0;
-      }
+      case VIDIOC_S_FMT:
+        return SFmt(device, video, request == VIDIOC_S_FMT, static_cast<v4l2_format*>(arg));
       case VIDIOC_G_PARM:
-      case VIDIOC_S_PARM: {
-        auto* parm = static_cast<v4l2_streamparm*>(arg);
-        if (!video || parm->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (request == VIDIOC_S_PARM) {
-          if (!device.spec.timeperframe) return ENOTTY;
-          const v4l2_fract asked = parm->parm.capture.timeperframe;
-          const EmulatedFormat* format = device.Format(device.fourcc);
-          if (asked.numerator != 0 && asked.denominator != 0) {
-            const double asked_s = double(asked.numerator) / asked.denominator;
-            int best = format->fps.front();
-            for (int fps : format->fps) {
-              if (std::abs(1.0 / fps - asked_s) < std::abs(1.0 / best - asked_s)) best = fps;
-            }
-            device.interval = {1, uint32_t(best)};
-          } else {
-            device.interval = {1, uint32_t(format->fps.front())};
-          }
-        }
-        parm->parm.capture = {};
-        parm->parm.capture.capability = device.spec.timeperframe ? V4L2_CAP_TIMEPERFRAME : 0;
-        parm->parm.capture.timeperframe = device.interval;
-        parm->parm.capture.readbuffers = 0;
-        return 0;
-      }
-      case VIDIOC_REQBUFS: {
-        auto* req = static_cast<v4l2_requestbuffers*>(arg);
-        if (!video || req->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (req->memory != V4L2_MEMORY_MMAP) return EINVAL;
-        req->capabilities = V4L2_BUF_CAP_SUPPORTS_MMAP | V4L2_BUF_CAP_SUPPORTS_ORPHANED_BUFS;
-        if (device.owner != nullptr && device.owner != file.get()) return EBUSY;
-        if (device.streaming) return EBUSY;
-        FreeBuffers(device);  // still-mapped buffers are orphaned
-        if (req->count == 0) {
-          device.owner = nullptr;
-          return 0;
-        }
-        const uint32_t count = std::clamp<uint32_t>(req->count, uint32_t(device.spec.min_buffers),
-                                                    uint32_t(device.spec.max_buffers));
-        uint32_t offset = 0;
-        for (uint32_t i = 0; i < count; ++i) {
-          Buffer b;
-          b.memory = std::make_shared<Memory>(device.sizeimage);
-          b.offset = offset;
-          b.length = device.sizeimage;
-          offset += uint32_t(b.memory->length);
-          device.buffers.push_back(std::move(b));
-        }
-        device.owner = file.get();
-        req->count = count;
-        return 0;
-      }
-      case VIDIOC_QUERYBUF: {
-        auto* b = static_cast<v4l2_buffer*>(arg);
-        if (!video || b->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (b->index >= device.buffers.size()) return EINVAL;
-        FillBuffer(device, b->index, b, mappings);
-        return 0;
-      }
-      case VIDIOC_QBUF: {
-        auto* b = static_cast<v4l2_buffer*>(arg);
-        if (!video || b->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (b->memory != V4L2_MEMORY_MMAP) return EINVAL;
-        if (device.owner != nullptr && device.owner != file.get()) return EBUSY;
-        if (b->index >= device.buffers.size()) return EINVAL;
-        Buffer& buffer = device.buffers[b->index];
-        if (buffer.state != BufferState::kDequeued) return EINVAL;  // already queued
-        buffer.state = BufferState::kQueued;
-        buffer.flags = 0;
-        device.queued.push_back(b->index);
-        FillBuffer(device, b->index, b, mappings);
-        return 0;
-      }
-      case VIDIOC_DQBUF: {
-        auto* b = static_cast<v4l2_buffer*>(arg);
-        if (!video || b->type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (b->memory != V4L2_MEMORY_MMAP) return EINVAL;
-        if (device.owner != nullptr && device.owner != file.get()) return EBUSY;
-        while (true) {
-          if (device.unplugged) return ENODEV;
-          if (!device.streaming) return EINVAL;
-          if (!device.done.empty()) break;
-          if (file->nonblocking) return EAGAIN;
-          changed.wait(lock);
-        }
-        const uint32_t index = device.done.front();
-        device.done.pop_front();
-        device.buffers[index].state = BufferState::kDequeued;
-        FillBuffer(device, index, b, mappings);
-        return 0;
-      }
-      case VIDIOC_STREAMON: {
-        const int* type = static_cast<const int*>(arg);
-        if (!video || *type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (device.owner == nullptr || device.buffers.empty()) return EINVAL;  // no REQBUFS
-        if (device.owner != file.get()) return EBUSY;
-        if (device.streaming) return 0;
-        device.streaming = true;
-        const uint64_t generation = ++device.generation;
-        device.next_sequence = 0;
-        device.next_due_ns = NowNs() + PeriodNs(device.interval);
-        device.producer =
-            std::thread([this, shared = file->device, generation] { Produce(shared, generation); });
-        return 0;
-      }
-      case VIDIOC_STREAMOFF: {
-        const int* type = static_cast<const int*>(arg);
-        if (!video || *type != V4L2_BUF_TYPE_VIDEO_CAPTURE) return EINVAL;
-        if (device.owner != nullptr && device.owner != file.get()) return EBUSY;
-        StopStreaming(device, joins);
-        return 0;
-      }
-      case VIDIOC_QUERYCTRL: {
-        auto* q = static_cast<v4l2_queryctrl*>(arg);
-        const EmulatedControl* found = nullptr;
-        if (q->id & V4L2_CTRL_FLAG_NEXT_CTRL) {
-          const uint32_t after = q->id & ~(V4L2_CTRL_FLAG_NEXT_CTRL | V4L2_CTRL_FLAG_NEXT_COMPOUND);
-          for (const EmulatedControl& c : device.spec.controls) {
-            if (c.id > after && (found == nullptr || c.id < found->id)) found = &c;
-          }
-        } else {
-          found = device.Control(q->id);
-        }
-        if (found == nullptr) return EINVAL;
-        *q = {};
-        q->id = found->id;
-        q->type = found->type;
-        CopyString(q->name, found->name);
-        q->minimum = found->minimum;
-        q->maximum = found->maximum;
-        q->step = found->type == V4L2_CTRL_TYPE_MENU ? 1 : found->step;
-        q->default_value = found->default_value;
-        q->flags = ControlFlags(device, *found);
-        return 0;
-      }
-      case VIDIOC_QUERYMENU: {
-        auto* menu = static_cast<v4l2_querymenu*>(arg);
-        const EmulatedControl* c = device.Control(menu->id);
-        if (c == nullptr || c->type != V4L2_CTRL_TYPE_MENU) return EINVAL;
-        const int32_t item = int32_t(menu->index);
-        if (item < c->minimum || item > c->maximum) return EINVAL;
-        if (item < 64 && (c->menu_skip & (uint64_t(1) << item))) return EINVAL;
-        const uint32_t id = menu->id, index = menu->index;
-        *menu = {};
-        menu->id = id;
-        menu->index = index;
-        // v4l2_querymenu is packed: no reference to its name.
-        __u8 name[sizeof(menu->name)];
-        CopyString(name, size_t(item) < c->menu_names.size() ? c->menu_names[size_t(item)]
-                                                             : fmt::format("Item {}", item));
-        std::memcpy(&menu->name, name, sizeof(name));
-        return 0;
-      }
-      case VIDIOC_G_CTRL: {
-        auto* ctl = static_cast<v4l2_control*>(arg);
-        const EmulatedControl* c = device.Control(ctl->id);
-        if (c == nullptr) return EINVAL;
-        ctl->value = c->id == V4L2_CID_FOCUS_ABSOLUTE && device.AutoFocusOn()
-                         ? HuntedFocus(device, *c)
-                         : device.controls[c->id];
-        return 0;
-      }
-      case VIDIOC_S_CTRL: {
-        auto* ctl = static_cast<v4l2_control*>(arg);
-        const EmulatedControl* c = device.Control(ctl->id);
-        if (c == nullptr) return EINVAL;
-        if (c->flags & V4L2_CTRL_FLAG_READ_ONLY) return EACCES;
-        int32_t value = ctl->value;
-        switch (c->type) {
-          case V4L2_CTRL_TYPE_BOOLEAN:
-            value = value != 0;
-            break;
-          case V4L2_CTRL_TYPE_MENU:
-            if (value < c->minimum || value > c->maximum) return ERANGE;
-            if (value < 64 && (c->menu_skip & (uint64_t(1) << value))) return EINVAL;
-            break;
-          default:
-            value = RoundToRange(value, *c);
-            break;
-        }
-        if (c->id == V4L2_CID_FOCUS_AUTO && value == 0 && device.AutoFocusOn()) {
-          // The lens stays where the autofocus left it.
-          if (const EmulatedControl* focus = device.Control(V4L2_CID_FOCUS_ABSOLUTE)) {
-            device.controls[focus->id] = HuntedFocus(device, *focus);
-          }
-        }
-        device.controls[c->id] = value;
-        ctl->value = value;
-        return 0;
-      }
+      case VIDIOC_S_PARM:
+        return Parm(device, video, request == VIDIOC_S_PARM, static_cast<v4l2_streamparm*>(arg));
+      case VIDIOC_REQBUFS:
+        return ReqBufs(device, file.get(), video, static_cast<v4l2_requestbuffers*>(arg));
+      case VIDIOC_QUERYBUF:
+        return QueryBuf(device, video, static_cast<v4l2_buffer*>(arg));
+      case VIDIOC_QBUF:
+        return QBuf(device, file.get(), video, static_cast<v4l2_buffer*>(arg));
+      case VIDIOC_DQBUF:
+        return DQBuf(lock, device, *file, video, static_cast<v4l2_buffer*>(arg));
+      case VIDIOC_STREAMON:
+        return StreamOn(device, file, video, static_cast<const int*>(arg));
+      case VIDIOC_STREAMOFF:
+        return StreamOff(device, file.get(), video, static_cast<const int*>(arg), joins);
+      case VIDIOC_QUERYCTRL:
+        return QueryCtrl(device, static_cast<v4l2_queryctrl*>(arg));
+      case VIDIOC_QUERYMENU:
+        return QueryMenu(device, static_cast<v4l2_querymenu*>(arg));
+      case VIDIOC_G_CTRL:
+        return GCtrl(device, static_cast<v4l2_control*>(arg));
+      case VIDIOC_S_CTRL:
+        return SCtrl(device, static_cast<v4l2_control*>(arg));
       default:
         return ENOTTY;
     }
