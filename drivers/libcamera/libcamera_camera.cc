@@ -193,118 +193,12 @@ class LibcameraSource final : public FrameSource {
   absl::Status Start(const StreamConfig& config) override {
     Stop();
     if (disconnected_.load()) return LostError();
-    std::unique_ptr<lc::CameraConfiguration> configuration =
-        compat::GenerateConfiguration(*camera_, options_.role);
-    if (configuration == nullptr || configuration->empty()) {
-      return absl::FailedPreconditionError(
-          fmt::format("camera {} has no configuration for the requested role", info_.uri));
-    }
-    compat::KeepSensorOrientation(*configuration);
-    lc::StreamConfiguration& stream_config = configuration->at(0);
-    std::vector<LibcameraFormat> offered;
-    for (const lc::PixelFormat& f : stream_config.formats().pixelformats()) {
-      offered.push_back({f.fourcc(), f.modifier()});
-    }
-    absl::StatusOr<const LibcameraFormatInfo*> chosen = ChooseLibcameraFormat(
-        config.format, offered,
-        {stream_config.pixelFormat.fourcc(), stream_config.pixelFormat.modifier()}, info_.uri);
-    if (!chosen.ok()) return chosen.status();
-    stream_config.pixelFormat =
-        lc::PixelFormat((*chosen)->format.fourcc, (*chosen)->format.modifier);
-    if (config.width > 0) stream_config.size.width = unsigned(config.width);
-    if (config.height > 0) stream_config.size.height = unsigned(config.height);
-    if (options_.buffers > 0) stream_config.bufferCount = unsigned(options_.buffers);
-
-    const lc::CameraConfiguration::Status validation = configuration->validate();
-    if (validation == lc::CameraConfiguration::Invalid) {
-      return absl::InvalidArgumentError(
-          fmt::format("camera {} cannot stream {}; libcamera rejects the configuration {}",
-                      info_.uri, (*chosen)->name, stream_config.toString()));
-    }
-    const LibcameraFormat granted{stream_config.pixelFormat.fourcc(),
-                                  stream_config.pixelFormat.modifier()};
-    const LibcameraFormatInfo* format = FindLibcameraFormat(granted);
-    const std::string adjustment = DescribeAdjustment(
-        config, granted, int(stream_config.size.width), int(stream_config.size.height));
-    if (format == nullptr) {
-      return absl::InvalidArgumentError(fmt::format(
-          "camera {}: libcamera adjusted the configuration to {}, which Iris does not take; it "
-          "offers {}",
-          info_.uri, stream_config.toString(), DescribeOffered(offered)));
-    }
-    if (validation == lc::CameraConfiguration::Adjusted && !adjustment.empty()) {
-      if (options_.exact) {
-        return absl::InvalidArgumentError(
-            fmt::format("camera {} cannot stream as asked (exact=1): libcamera adjusted {}",
-                        info_.uri, adjustment));
-      }
-      ++configs_adjusted_;
-    }
-    if (int error = camera_->configure(configuration.get()); error < 0) {
-      return StatusFromErrno(
-          error, fmt::format("configuring camera {} as {}", info_.uri, stream_config.toString()));
-    }
-
-    lc::Stream* stream = stream_config.stream();
-    auto allocator = std::make_unique<lc::FrameBufferAllocator>(camera_);
-    if (int error = allocator->allocate(stream); error < 0) {
-      return StatusFromErrno(error, fmt::format("allocating buffers for camera {}", info_.uri));
-    }
-    std::vector<std::unique_ptr<lc::Request>> requests;
-    std::map<const lc::FrameBuffer*, std::shared_ptr<compat::MappedPlanes>> mappings;
-    for (const std::unique_ptr<lc::FrameBuffer>& buffer : allocator->buffers(stream)) {
-      absl::StatusOr<std::shared_ptr<compat::MappedPlanes>> mapped =
-          compat::MappedPlanes::Map(*buffer);
-      if (!mapped.ok()) return mapped.status();
-      mappings[buffer.get()] = *std::move(mapped);
-      std::unique_ptr<lc::Request> request = camera_->createRequest(requests.size());
-      if (request == nullptr || request->addBuffer(stream, buffer.get()) < 0) {
-        return absl::InternalError(fmt::format("camera {}: cannot make a request", info_.uri));
-      }
-      requests.push_back(std::move(request));
-    }
-
-    auto link = std::make_shared<RequestLink>();
-    lc::ControlList start_controls(camera_->controls());
-    {
-      std::lock_guard control_lock(control_mutex_);
-      std::lock_guard lock(link_->mutex);
-      start_controls.merge(link_->pending);  // controls set while stopped
-      link_->pending.clear();
-    }
-    if (int error = camera_->start(&start_controls); error < 0) {
-      return StatusFromErrno(error, fmt::format("starting camera {}", info_.uri));
-    }
-    link->camera = camera_;
-    {
-      std::lock_guard lock(done_mutex_);
-      done_.clear();
-    }
-    stream_ = stream;
-    format_ = format;
-    width_ = int(stream_config.size.width);
-    height_ = int(stream_config.size.height);
-    stride_ = int(stream_config.stride);
-    allocator_ = std::move(allocator);
-    requests_ = std::move(requests);
-    mappings_ = std::move(mappings);
-    {
-      std::lock_guard lock(control_mutex_);
-      {
-        // Controls set since start_controls was made go with the next request.
-        std::lock_guard old_lock(link_->mutex);
-        link->pending.merge(link_->pending);
-        link_->pending.clear();
-      }
-      link_ = std::move(link);
-      active_ = {format->delivers, width_, height_, 0};
-      if (auto it = values_.find(std::string(controls::kFrameRate)); it != values_.end()) {
-        active_.fps = it->second;
-      }
-    }
-    started_ = true;
-    sequence_high_ = 0;
-    last_sequence_low_.reset();
+    absl::StatusOr<Configured> configured = Configure(config);
+    if (!configured.ok()) return configured.status();
+    absl::StatusOr<StreamBuffers> buffers = AllocateBuffers(configured->stream);
+    if (!buffers.ok()) return buffers.status();
+    if (absl::Status status = StartCamera(); !status.ok()) return status;
+    AdoptStream(*configured, *std::move(buffers));
     for (const std::unique_ptr<lc::Request>& request : requests_) {
       if (int error = camera_->queueRequest(request.get()); error < 0) {
         Stop();
@@ -440,6 +334,157 @@ class LibcameraSource final : public FrameSource {
     lc::Request* request = nullptr;
     int64_t host_ns = 0;
   };
+
+  // A configuration the camera has taken.
+  struct Configured {
+    std::unique_ptr<lc::CameraConfiguration> configuration;
+    const LibcameraFormatInfo* format = nullptr;  // what libcamera granted
+    lc::Stream* stream = nullptr;
+    int width = 0, height = 0, stride = 0;
+  };
+
+  // The stream's buffers, mapped, each in a request of its own.
+  struct StreamBuffers {
+    std::unique_ptr<lc::FrameBufferAllocator> allocator;
+    std::vector<std::unique_ptr<lc::Request>> requests;
+    std::map<const lc::FrameBuffer*, std::shared_ptr<compat::MappedPlanes>> mappings;
+  };
+
+  // Start, step 1: the role's configuration with the asked format and size,
+  // validated (an adjustment fails under exact=1) and applied.
+  absl::StatusOr<Configured> Configure(const StreamConfig& config) {
+    std::unique_ptr<lc::CameraConfiguration> configuration =
+        compat::GenerateConfiguration(*camera_, options_.role);
+    if (configuration == nullptr || configuration->empty()) {
+      return absl::FailedPreconditionError(
+          fmt::format("camera {} has no configuration for the requested role", info_.uri));
+    }
+    compat::KeepSensorOrientation(*configuration);
+    lc::StreamConfiguration& stream_config = configuration->at(0);
+    std::vector<LibcameraFormat> offered;
+    for (const lc::PixelFormat& f : stream_config.formats().pixelformats()) {
+      offered.push_back({f.fourcc(), f.modifier()});
+    }
+    absl::StatusOr<const LibcameraFormatInfo*> chosen = ChooseLibcameraFormat(
+        config.format, offered,
+        {stream_config.pixelFormat.fourcc(), stream_config.pixelFormat.modifier()}, info_.uri);
+    if (!chosen.ok()) return chosen.status();
+    stream_config.pixelFormat =
+        lc::PixelFormat((*chosen)->format.fourcc, (*chosen)->format.modifier);
+    if (config.width > 0) stream_config.size.width = unsigned(config.width);
+    if (config.height > 0) stream_config.size.height = unsigned(config.height);
+    if (options_.buffers > 0) stream_config.bufferCount = unsigned(options_.buffers);
+
+    const lc::CameraConfiguration::Status validation = configuration->validate();
+    if (validation == lc::CameraConfiguration::Invalid) {
+      return absl::InvalidArgumentError(
+          fmt::format("camera {} cannot stream {}; libcamera rejects the configuration {}",
+                      info_.uri, (*chosen)->name, stream_config.toString()));
+    }
+    const LibcameraFormat granted{stream_config.pixelFormat.fourcc(),
+                                  stream_config.pixelFormat.modifier()};
+    const LibcameraFormatInfo* format = FindLibcameraFormat(granted);
+    const std::string adjustment = DescribeAdjustment(
+        config, granted, int(stream_config.size.width), int(stream_config.size.height));
+    if (format == nullptr) {
+      return absl::InvalidArgumentError(fmt::format(
+          "camera {}: libcamera adjusted the configuration to {}, which Iris does not take; it "
+          "offers {}",
+          info_.uri, stream_config.toString(), DescribeOffered(offered)));
+    }
+    if (validation == lc::CameraConfiguration::Adjusted && !adjustment.empty()) {
+      if (options_.exact) {
+        return absl::InvalidArgumentError(
+            fmt::format("camera {} cannot stream as asked (exact=1): libcamera adjusted {}",
+                        info_.uri, adjustment));
+      }
+      ++configs_adjusted_;
+    }
+    if (int error = camera_->configure(configuration.get()); error < 0) {
+      return StatusFromErrno(
+          error, fmt::format("configuring camera {} as {}", info_.uri, stream_config.toString()));
+    }
+    Configured configured;
+    configured.format = format;
+    configured.stream = stream_config.stream();
+    configured.width = int(stream_config.size.width);
+    configured.height = int(stream_config.size.height);
+    configured.stride = int(stream_config.stride);
+    configured.configuration = std::move(configuration);
+    return configured;
+  }
+
+  // Start, step 2: allocates, maps and wraps the configured stream's buffers.
+  absl::StatusOr<StreamBuffers> AllocateBuffers(lc::Stream* stream) {
+    StreamBuffers buffers;
+    buffers.allocator = std::make_unique<lc::FrameBufferAllocator>(camera_);
+    if (int error = buffers.allocator->allocate(stream); error < 0) {
+      return StatusFromErrno(error, fmt::format("allocating buffers for camera {}", info_.uri));
+    }
+    for (const std::unique_ptr<lc::FrameBuffer>& buffer : buffers.allocator->buffers(stream)) {
+      absl::StatusOr<std::shared_ptr<compat::MappedPlanes>> mapped =
+          compat::MappedPlanes::Map(*buffer);
+      if (!mapped.ok()) return mapped.status();
+      buffers.mappings[buffer.get()] = *std::move(mapped);
+      std::unique_ptr<lc::Request> request = camera_->createRequest(buffers.requests.size());
+      if (request == nullptr || request->addBuffer(stream, buffer.get()) < 0) {
+        return absl::InternalError(fmt::format("camera {}: cannot make a request", info_.uri));
+      }
+      buffers.requests.push_back(std::move(request));
+    }
+    return buffers;
+  }
+
+  // Start, step 3: starts the camera with the controls set while stopped.
+  absl::Status StartCamera() {
+    lc::ControlList start_controls(camera_->controls());
+    {
+      std::lock_guard control_lock(control_mutex_);
+      std::lock_guard lock(link_->mutex);
+      start_controls.merge(link_->pending);  // controls set while stopped
+      link_->pending.clear();
+    }
+    if (int error = camera_->start(&start_controls); error < 0) {
+      return StatusFromErrno(error, fmt::format("starting camera {}", info_.uri));
+    }
+    return absl::OkStatus();
+  }
+
+  // Start, step 4: the started stream becomes this source's, with a new
+  // request link; the requests are queued next.
+  void AdoptStream(const Configured& configured, StreamBuffers buffers) {
+    auto link = std::make_shared<RequestLink>();
+    link->camera = camera_;
+    {
+      std::lock_guard lock(done_mutex_);
+      done_.clear();
+    }
+    stream_ = configured.stream;
+    format_ = configured.format;
+    width_ = configured.width;
+    height_ = configured.height;
+    stride_ = configured.stride;
+    allocator_ = std::move(buffers.allocator);
+    requests_ = std::move(buffers.requests);
+    mappings_ = std::move(buffers.mappings);
+    {
+      std::lock_guard lock(control_mutex_);
+      {
+        // Controls set since StartCamera took them go with the next request.
+        std::lock_guard old_lock(link_->mutex);
+        link->pending.merge(link_->pending);
+        link_->pending.clear();
+      }
+      link_ = std::move(link);
+      active_ = {format_->delivers, width_, height_, 0};
+      if (auto it = values_.find(std::string(controls::kFrameRate)); it != values_.end()) {
+        active_.fps = it->second;
+      }
+    }
+    started_ = true;
+    sequence_high_ = 0;
+    last_sequence_low_.reset();
+  }
 
   absl::Status LostError() const {
     return absl::UnavailableError(
