@@ -86,6 +86,102 @@ std::vector<float> GaussianTaps(double sigma) {
   return taps;
 }
 
+// Blurs each row of the w x h image `in` into `out` with the (odd-length)
+// Gaussian `taps`, replicating the edge pixels.
+void BlurRows(const std::vector<float>& taps, int w, int h, const float* in_image,
+              float* out_image) {
+  const int radius = int(taps.size()) / 2;
+  internal::ParallelRows(h, [&](int row_begin, int row_end) {
+    for (int y = row_begin; y < row_end; ++y) {
+      const float* in = &in_image[size_t(y) * w];
+      float* out = &out_image[size_t(y) * w];
+      const int inner_end = std::max(radius, w - radius);
+      // Tap by tap over the row's interior: a loop the compiler vectorises.
+      std::fill(out + radius, out + inner_end, 0.0f);
+      for (int k = -radius; k <= radius; ++k) {
+        const float tap = taps[k + radius];
+        const float* shifted = in + k;
+        for (int x = radius; x < inner_end; ++x) out[x] += tap * shifted[x];
+      }
+      // The ends, replicating the edge pixels.
+      auto clamped = [&](int x) {
+        float sum = 0;
+        for (int k = -radius; k <= radius; ++k)
+          sum += taps[k + radius] * in[std::clamp(x + k, 0, w - 1)];
+        return sum;
+      };
+      for (int x = 0; x < std::min(radius, w); ++x) out[x] = clamped(x);
+      for (int x = inner_end; x < w; ++x) out[x] = clamped(x);
+    }
+  });
+}
+
+// Linear sensor: grey = white * albedo * light, light = vignetting *
+// exposure / 10 ms * gain. White paper at 10 ms collects `full_well`
+// electrons, so the photon noise variance in grey levels is
+// grey * (white / full_well) * gain.
+struct Sensor {
+  Sensor(const SimScene& scene, const Exposure& exposure) {
+    const double gain = std::pow(10.0, exposure.gain_db / 20);
+    scale = float(scene.white * (exposure.exposure_us / 10000) * gain);
+    shot_per_level = scene.shot_noise ? float(scene.white / scene.full_well * gain) : 0.0f;
+    read_variance = float(scene.read_noise * scene.read_noise);
+    noisy = shot_per_level > 0 || read_variance > 0;
+  }
+
+  float scale;
+  float shot_per_level;
+  float read_variance;
+  bool noisy;
+};
+
+// The sensor pass over the w x h image `source` (row-blurred albedo): the
+// column blur, light, noise and quantisation into Mono8, or Mono16 (65535 is
+// 255, keeping the levels' fractions) with `stride` = 2 * w.
+void ExposeRows(const SimScene& scene, const Sensor& sensor, const std::vector<float>& taps,
+                const float* source, const float* vignette, uint64_t sequence, bool mono16,
+                int stride, uint8_t* pixels) {
+  const int w = scene.camera.width, h = scene.camera.height;
+  const int radius = int(taps.size()) / 2;
+  internal::ParallelRows(h, [&](int row_begin, int row_end) {
+    std::vector<float> level(size_t(w), 0.0f);
+    for (int y = row_begin; y < row_end; ++y) {
+      if (radius > 0) {
+        std::fill(level.begin(), level.end(), 0.0f);
+        for (int k = -radius; k <= radius; ++k) {
+          const float tap = taps[k + radius];
+          const float* in = source + size_t(std::clamp(y + k, 0, h - 1)) * w;
+          for (int x = 0; x < w; ++x) level[x] += tap * in[x];
+        }
+      } else {
+        std::copy(source + size_t(y) * w, source + size_t(y + 1) * w, level.begin());
+      }
+      const float* light = &vignette[size_t(y) * w];
+      for (int x = 0; x < w; ++x) level[x] *= sensor.scale * light[x];
+      if (sensor.noisy) {
+        // One generator per row: the image does not depend on the thread split.
+        internal::FastNormal normal(
+            internal::StreamSeed(scene.seed, internal::Stream::kNoise, sequence, uint64_t(y)));
+        for (int x = 0; x < w; ++x) {
+          const float variance =
+              sensor.read_variance + sensor.shot_per_level * std::max(level[x], 0.0f);
+          level[x] += std::sqrt(variance) * normal.Next();
+        }
+      }
+      uint8_t* out = pixels + size_t(y) * size_t(stride);
+      if (mono16) {
+        for (int x = 0; x < w; ++x) {
+          const auto value = uint16_t(std::clamp(level[x], 0.0f, 255.0f) * 257.0f + 0.5f);
+          out[2 * x] = uint8_t(value & 0xFF);  // little-endian
+          out[2 * x + 1] = uint8_t(value >> 8);
+        }
+      } else {
+        for (int x = 0; x < w; ++x) out[x] = uint8_t(std::clamp(level[x], 0.0f, 255.0f) + 0.5f);
+      }
+    }
+  });
+}
+
 }  // namespace
 
 Renderer::Renderer(SimScene scene) : scene_(std::move(scene)) {}
@@ -285,42 +381,9 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
   const int radius = int(taps.size()) / 2;
   if (radius > 0) {
     blurred_rows.resize(albedo.size());
-    internal::ParallelRows(h, [&](int row_begin, int row_end) {
-      for (int y = row_begin; y < row_end; ++y) {
-        const float* in = &albedo[size_t(y) * w];
-        float* out = &blurred_rows[size_t(y) * w];
-        const int inner_end = std::max(radius, w - radius);
-        // Tap by tap over the row's interior: a loop the compiler vectorises.
-        std::fill(out + radius, out + inner_end, 0.0f);
-        for (int k = -radius; k <= radius; ++k) {
-          const float tap = taps[k + radius];
-          const float* shifted = in + k;
-          for (int x = radius; x < inner_end; ++x) out[x] += tap * shifted[x];
-        }
-        // The ends, replicating the edge pixels.
-        auto clamped = [&](int x) {
-          float sum = 0;
-          for (int k = -radius; k <= radius; ++k)
-            sum += taps[k + radius] * in[std::clamp(x + k, 0, w - 1)];
-          return sum;
-        };
-        for (int x = 0; x < std::min(radius, w); ++x) out[x] = clamped(x);
-        for (int x = inner_end; x < w; ++x) out[x] = clamped(x);
-      }
-    });
+    BlurRows(taps, w, h, albedo.data(), blurred_rows.data());
   }
   const float* source = radius > 0 ? blurred_rows.data() : albedo.data();
-
-  // Linear sensor: grey = white * albedo * light, light = vignetting *
-  // exposure / 10 ms * gain. White paper at 10 ms collects `full_well`
-  // electrons, so the photon noise variance in grey levels is
-  // grey * (white / full_well) * gain.
-  const double gain = std::pow(10.0, exposure.gain_db / 20);
-  const float scale = float(scene_.white * (exposure.exposure_us / 10000) * gain);
-  const float shot_per_level =
-      scene_.shot_noise ? float(scene_.white / scene_.full_well * gain) : 0.0f;
-  const float read_variance = float(scene_.read_noise * scene_.read_noise);
-  const bool noisy = shot_per_level > 0 || read_variance > 0;
 
   // Mono16 keeps the levels' fractions: 65535 is 255.
   const bool mono16 = scene_.format == drivers::PixelFormat::kMono16;
@@ -331,42 +394,8 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
           ? pool->Acquire(size)
           : std::shared_ptr<uint8_t>(new uint8_t[size], std::default_delete<uint8_t[]>());
   uint8_t* pixels = buffer.get();
-  internal::ParallelRows(h, [&](int row_begin, int row_end) {
-    std::vector<float> level(size_t(w), 0.0f);
-    for (int y = row_begin; y < row_end; ++y) {
-      if (radius > 0) {
-        std::fill(level.begin(), level.end(), 0.0f);
-        for (int k = -radius; k <= radius; ++k) {
-          const float tap = taps[k + radius];
-          const float* in = source + size_t(std::clamp(y + k, 0, h - 1)) * w;
-          for (int x = 0; x < w; ++x) level[x] += tap * in[x];
-        }
-      } else {
-        std::copy(source + size_t(y) * w, source + size_t(y + 1) * w, level.begin());
-      }
-      const float* light = &vignette_[size_t(y) * w];
-      for (int x = 0; x < w; ++x) level[x] *= scale * light[x];
-      if (noisy) {
-        // One generator per row: the image does not depend on the thread split.
-        internal::FastNormal normal(
-            internal::StreamSeed(scene_.seed, internal::Stream::kNoise, sequence, uint64_t(y)));
-        for (int x = 0; x < w; ++x) {
-          const float variance = read_variance + shot_per_level * std::max(level[x], 0.0f);
-          level[x] += std::sqrt(variance) * normal.Next();
-        }
-      }
-      uint8_t* out = pixels + size_t(y) * size_t(stride);
-      if (mono16) {
-        for (int x = 0; x < w; ++x) {
-          const auto value = uint16_t(std::clamp(level[x], 0.0f, 255.0f) * 257.0f + 0.5f);
-          out[2 * x] = uint8_t(value & 0xFF);  // little-endian
-          out[2 * x + 1] = uint8_t(value >> 8);
-        }
-      } else {
-        for (int x = 0; x < w; ++x) out[x] = uint8_t(std::clamp(level[x], 0.0f, 255.0f) + 0.5f);
-      }
-    }
-  });
+  ExposeRows(scene_, Sensor(scene_, exposure), taps, source, vignette_.data(), sequence, mono16,
+             stride, pixels);
   if (scene_.jpeg_quality > 0 && !mono16) {
     [[maybe_unused]] const bool coded = internal::JpegRoundTrip(scene_.jpeg_quality, w, h, pixels);
     assert(coded);  // OpenCV encodes and decodes any Mono8 image

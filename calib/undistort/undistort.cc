@@ -102,8 +102,10 @@ struct UndistortMap::EdgeTap {
   uint8_t down;   // likewise for y0 + 1
 };
 
-absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& source,
-                                                   const UndistortedCameraOptions& options) {
+namespace {
+
+absl::Status CheckUndistortedCameraOptions(const geometry::Camera& source,
+                                           const UndistortedCameraOptions& options) {
   if (!(options.balance >= 0 && options.balance <= 1)) {
     return absl::InvalidArgumentError(
         fmt::format("balance must be in [0, 1], got {}", options.balance));
@@ -117,23 +119,31 @@ absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& sourc
     return absl::InvalidArgumentError(
         fmt::format("source camera has no size ({}x{})", source.width, source.height));
   }
-  const int width = options.width > 0 ? options.width : source.width;
-  const int height = options.height > 0 ? options.height : source.height;
+  return absl::OkStatus();
+}
 
+// Where the rays through the source's border cross z = 1: the rectangle that
+// holds them all (outer), and the one inside every edge (inner).
+struct BorderBounds {
+  double outer_x0, outer_x1, outer_y0, outer_y1;
+  double inner_x0, inner_x1, inner_y0, inner_y1;
+};
+
+absl::StatusOr<BorderBounds> BoundsOfBorderRays(const geometry::Camera& source) {
   // Rays through the border of the source image, edge by edge.
   const BorderSamples border = SampleBorder(source.width, source.height);
-  double outer_x0 = std::numeric_limits<double>::infinity(), outer_x1 = -outer_x0;
-  double outer_y0 = outer_x0, outer_y1 = -outer_x0;
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  BorderBounds bounds{kInf, -kInf, kInf, -kInf, -kInf, kInf, -kInf, kInf};
   auto unproject_edge = [&](const std::vector<std::array<double, 2>>& pixels, const char* name,
                             std::vector<Ray>* rays) -> absl::Status {
     for (const auto& pixel : pixels) {
       const auto ray = source.CamFromImg(pixel);
       if (!ray) continue;
       rays->push_back({(*ray)[0], (*ray)[1]});
-      outer_x0 = std::min(outer_x0, (*ray)[0]);
-      outer_x1 = std::max(outer_x1, (*ray)[0]);
-      outer_y0 = std::min(outer_y0, (*ray)[1]);
-      outer_y1 = std::max(outer_y1, (*ray)[1]);
+      bounds.outer_x0 = std::min(bounds.outer_x0, (*ray)[0]);
+      bounds.outer_x1 = std::max(bounds.outer_x1, (*ray)[0]);
+      bounds.outer_y0 = std::min(bounds.outer_y0, (*ray)[1]);
+      bounds.outer_y1 = std::max(bounds.outer_y1, (*ray)[1]);
     }
     if (2 * rays->size() < pixels.size()) {
       return absl::InvalidArgumentError(fmt::format(
@@ -153,67 +163,97 @@ absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& sourc
   }
   // The rectangle inside every edge (OpenCV's inner rectangle, from every
   // border pixel rather than a 9x9 grid).
-  double inner_x0 = -std::numeric_limits<double>::infinity(), inner_x1 = -inner_x0;
-  double inner_y0 = inner_x0, inner_y1 = inner_x1;
-  for (const Ray& ray : left) inner_x0 = std::max(inner_x0, ray.x);
-  for (const Ray& ray : right) inner_x1 = std::min(inner_x1, ray.x);
-  for (const Ray& ray : top) inner_y0 = std::max(inner_y0, ray.y);
-  for (const Ray& ray : bottom) inner_y1 = std::min(inner_y1, ray.y);
-  if (!(inner_x1 > inner_x0 && inner_y1 > inner_y0)) {
-    return absl::InvalidArgumentError(
-        fmt::format("the undistorted {} image has no inner rectangle (x {}..{}, y {}..{} at "
-                    "z = 1); check the distortion terms",
-                    geometry::ModelName(source.model), inner_x0, inner_x1, inner_y0, inner_y1));
+  for (const Ray& ray : left) bounds.inner_x0 = std::max(bounds.inner_x0, ray.x);
+  for (const Ray& ray : right) bounds.inner_x1 = std::min(bounds.inner_x1, ray.x);
+  for (const Ray& ray : top) bounds.inner_y0 = std::max(bounds.inner_y0, ray.y);
+  for (const Ray& ray : bottom) bounds.inner_y1 = std::min(bounds.inner_y1, ray.y);
+  if (!(bounds.inner_x1 > bounds.inner_x0 && bounds.inner_y1 > bounds.inner_y0)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "the undistorted {} image has no inner rectangle (x {}..{}, y {}..{} at z = 1); check "
+        "the distortion terms",
+        geometry::ModelName(source.model), bounds.inner_x0, bounds.inner_x1, bounds.inner_y0,
+        bounds.inner_y1));
   }
+  return bounds;
+}
 
-  // Focal length fx of the output (fy = aspect * fx): the smallest view that
-  // still fits inside the inner rectangle, the largest that holds the outer.
-  const double aspect = source.params[1] / source.params[0];
-  const double f_inner =
-      std::max(width / (inner_x1 - inner_x0), height / (aspect * (inner_y1 - inner_y0)));
-  const double f_outer =
-      std::min(width / (outer_x1 - outer_x0), height / (aspect * (outer_y1 - outer_y0)));
-  const double b = options.balance;
-  double f = 1 / ((1 - b) / f_inner + b / f_outer);
-  const double centre_x = (1 - b) * (inner_x0 + inner_x1) / 2 + b * (outer_x0 + outer_x1) / 2;
-  const double centre_y = (1 - b) * (inner_y0 + inner_y1) / 2 + b * (outer_y0 + outer_y1) / 2;
+// The output's pinhole camera at focal length fx = `focal` (fy = aspect * fx),
+// looking at (centre_x, centre_y) at z = 1.
+struct OutputView {
+  int width;
+  int height;
+  double aspect;
+  double centre_x;
+  double centre_y;
 
-  auto camera_for = [&](double focal) {
+  absl::StatusOr<geometry::Camera> At(double focal) const {
     const double fy = aspect * focal;
     const std::array<double, 0> no_distortion{};
     return geometry::Camera::Create(geometry::ModelId::kPinhole, width, height, focal, fy,
                                     (width - 1) / 2.0 - focal * centre_x,
                                     (height - 1) / 2.0 - fy * centre_y, no_distortion);
-  };
-  if (b > 0) return camera_for(f);
+  }
+};
+
+// Whether every point of `output_border` (of `camera`'s image) maps inside
+// the source's image area.
+bool BorderMapsInsideSource(const geometry::Camera& source, const geometry::Camera& camera,
+                            const BorderSamples& output_border) {
+  constexpr double kTolerancePx = 1e-6;
+  for (const auto* edge :
+       {&output_border.top, &output_border.bottom, &output_border.left, &output_border.right}) {
+    for (const auto& pixel : *edge) {
+      const std::array<double, 3> ray = {(pixel[0] - camera.params[2]) / camera.params[0],
+                                         (pixel[1] - camera.params[3]) / camera.params[1], 1};
+      const auto in_source = source.ImgFromCam(ray);
+      if (!in_source || !((*in_source)[0] >= -0.5 - kTolerancePx) ||
+          !((*in_source)[0] <= source.width - 0.5 + kTolerancePx) ||
+          !((*in_source)[1] >= -0.5 - kTolerancePx) ||
+          !((*in_source)[1] <= source.height - 0.5 + kTolerancePx)) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+absl::StatusOr<geometry::Camera> UndistortedCamera(const geometry::Camera& source,
+                                                   const UndistortedCameraOptions& options) {
+  if (absl::Status status = CheckUndistortedCameraOptions(source, options); !status.ok()) {
+    return status;
+  }
+  const int width = options.width > 0 ? options.width : source.width;
+  const int height = options.height > 0 ? options.height : source.height;
+  const absl::StatusOr<BorderBounds> bounds = BoundsOfBorderRays(source);
+  if (!bounds.ok()) return bounds.status();
+  const BorderBounds& r = *bounds;
+
+  // Focal length fx of the output (fy = aspect * fx): the smallest view that
+  // still fits inside the inner rectangle, the largest that holds the outer.
+  const double aspect = source.params[1] / source.params[0];
+  const double f_inner =
+      std::max(width / (r.inner_x1 - r.inner_x0), height / (aspect * (r.inner_y1 - r.inner_y0)));
+  const double f_outer =
+      std::min(width / (r.outer_x1 - r.outer_x0), height / (aspect * (r.outer_y1 - r.outer_y0)));
+  const double b = options.balance;
+  double f = 1 / ((1 - b) / f_inner + b / f_outer);
+  const OutputView view{
+      width, height, aspect,
+      (1 - b) * (r.inner_x0 + r.inner_x1) / 2 + b * (r.outer_x0 + r.outer_x1) / 2,
+      (1 - b) * (r.inner_y0 + r.inner_y1) / 2 + b * (r.outer_y0 + r.outer_y1) / 2};
+  if (b > 0) return view.At(f);
 
   // Balance 0 promises no black pixel: the whole output area must map inside
   // the source's. Where the edges' innermost points do not bound the
   // inscribed rectangle (tangential or uneven distortion), zoom in until it
   // does.
   const BorderSamples output_border = SampleBorder(width, height);
-  constexpr double kTolerancePx = 1e-6;
   for (int attempt = 0; attempt < 1000; ++attempt, f *= 1.001) {
-    auto camera = camera_for(f);
+    auto camera = view.At(f);
     if (!camera.ok()) return camera.status();
-    bool inside = true;
-    for (const auto* edge :
-         {&output_border.top, &output_border.bottom, &output_border.left, &output_border.right}) {
-      for (const auto& pixel : *edge) {
-        const std::array<double, 3> ray = {(pixel[0] - camera->params[2]) / camera->params[0],
-                                           (pixel[1] - camera->params[3]) / camera->params[1], 1};
-        const auto in_source = source.ImgFromCam(ray);
-        if (!in_source || !((*in_source)[0] >= -0.5 - kTolerancePx) ||
-            !((*in_source)[0] <= source.width - 0.5 + kTolerancePx) ||
-            !((*in_source)[1] >= -0.5 - kTolerancePx) ||
-            !((*in_source)[1] <= source.height - 0.5 + kTolerancePx)) {
-          inside = false;
-          break;
-        }
-      }
-      if (!inside) break;
-    }
-    if (inside) return camera;
+    if (BorderMapsInsideSource(source, *camera, output_border)) return camera;
   }
   return absl::InvalidArgumentError(fmt::format(
       "found no undistorted {} view of {}x{} without black pixels; check the distortion terms",
@@ -232,8 +272,9 @@ absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source
   return Create(source, *output);
 }
 
-absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source,
-                                                  const geometry::Camera& output) {
+namespace {
+
+absl::Status CheckMapCameras(const geometry::Camera& source, const geometry::Camera& output) {
   if (output.model != geometry::ModelId::kPinhole) {
     return absl::InvalidArgumentError(fmt::format("the undistorted camera must be pinhole, got {}",
                                                   geometry::ModelName(output.model)));
@@ -253,64 +294,52 @@ absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source
     return absl::InvalidArgumentError(
         fmt::format("a {}x{} source is too large to undistort", source.width, source.height));
   }
+  return absl::OkStatus();
+}
 
-  UndistortMap map;
-  map.source_ = source;
-  map.output_ = output;
-  const int width = source.width;
-  const int height = source.height;
+// The fold radius of `source` within the rays the output's corners ask for:
+// rays beyond the corners are never asked for; beyond the fold radius they
+// would alias pixels nearer the centre.
+double FoldRadiusForOutput(const geometry::Camera& source, const geometry::Camera& output) {
   const double ofx = output.params[0], ofy = output.params[1];
   const double ocx = output.params[2], ocy = output.params[3];
-
-  // Rays beyond the output's corners are never asked for; beyond the fold
-  // radius they would alias pixels nearer the centre.
   double max_radius = 0;
   for (double u : {-0.5, output.width - 0.5}) {
     for (double v : {-0.5, output.height - 0.5}) {
       max_radius = std::max(max_radius, std::hypot((u - ocx) / ofx, (v - ocy) / ofy));
     }
   }
-  const double fold_radius = geometry::VisitModel(source.model, [&](auto model) {
+  return geometry::VisitModel(source.model, [&](auto model) {
     return FoldRadius<decltype(model)>(source.params.data(), 1.01 * max_radius);
   });
-  const double fold_radius2 = fold_radius * fold_radius;
+}
 
-  map.row_runs_.reserve(size_t(output.height) + 1);
-  map.row_cost_.reserve(size_t(output.height) + 1);
-  map.row_runs_.push_back(0);
-  map.row_cost_.push_back(0);
-  struct Pending {
-    int32_t index;
-    int fx, fy;
-  };
-  std::vector<Pending> pending;  // the open interior run, before its base is known
-  geometry::VisitModel(source.model, [&](auto model) {
-    using Model = decltype(model);
+}  // namespace
+
+// Appends a map's runs row by row, output pixel by output pixel, merging
+// neighbours handled alike into one run.
+class UndistortMap::Builder {
+ public:
+  explicit Builder(UndistortMap& map) : map_(map) {
+    map_.row_runs_.reserve(size_t(map_.output_.height) + 1);
+    map_.row_cost_.reserve(size_t(map_.output_.height) + 1);
+    map_.row_runs_.push_back(0);
+    map_.row_cost_.push_back(0);
+  }
+
+  // Every output row, through the source's model.
+  template <typename Model>
+  void AddRows(double fold_radius) {
+    const geometry::Camera& source = map_.source_;
+    const geometry::Camera& output = map_.output_;
+    const int width = source.width;
+    const int height = source.height;
+    const int64_t source_pixels = int64_t(width) * height;
+    const double ofx = output.params[0], ofy = output.params[1];
+    const double ocx = output.params[2], ocy = output.params[3];
+    const double fold_radius2 = fold_radius * fold_radius;
     for (int y = 0; y < output.height; ++y) {
-      int64_t cost = 0;
-      Run run{0, 0, RunKind::kBlack, 0, 0};
-      int32_t run_min = 0, run_max = 0;
-      auto close_run = [&](int x_end) {
-        run.x_end = x_end;
-        if (run.x_end == run.x_begin) return;
-        const int64_t n = run.x_end - run.x_begin;
-        if (run.kind == RunKind::kInterior) {
-          run.base = run_min;
-          run.data = int32_t(map.entries_.size());
-          for (const Pending& p : pending) {
-            map.entries_.push_back(internal::PackEntry(uint32_t(p.index - run_min), p.fx, p.fy));
-          }
-          pending.clear();
-          cost += n * kInteriorCost;
-        } else {
-          cost += n * (run.kind == RunKind::kBorder ? kBorderCost : kBlackCost);
-        }
-        map.runs_.push_back(run);
-      };
-      auto open_run = [&](int x, RunKind kind) {
-        close_run(x);
-        run = Run{x, x, kind, int32_t(map.edge_taps_.size()), 0};
-      };
+      BeginRow();
       for (int x = 0; x < output.width; ++x) {
         const double ray_x = (x - ocx) / ofx, ray_y = (y - ocy) / ofy;
         double pixel[2] = {-1e9, -1e9};
@@ -320,7 +349,7 @@ absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source
                           pixel[0] >= -0.5 && pixel[0] <= width - 0.5 && pixel[1] >= -0.5 &&
                           pixel[1] <= height - 0.5;
         if (!seen) {
-          if (run.kind != RunKind::kBlack) open_run(x, RunKind::kBlack);
+          AddBlack(x);
           continue;
         }
         // Round to 1/32 px as cv::convertMaps does (nearest, ties to even).
@@ -329,32 +358,102 @@ absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source
         const int64_t bottom_right_tap = (y0 + 1) * width + x0;
         if (x0 >= 0 && x0 + 1 < width && y0 >= 0 && y0 + 1 < height &&
             bottom_right_tap + internal::kReadSlackPixels <= source_pixels) {
-          const auto index = int32_t(y0 * width + x0);
-          if (run.kind != RunKind::kInterior ||
-              std::max(run_max, index) - std::min(run_min, index) >
-                  int32_t(internal::kOffsetMask)) {
-            open_run(x, RunKind::kInterior);
-            run_min = run_max = index;
-          }
-          run_min = std::min(run_min, index);
-          run_max = std::max(run_max, index);
-          pending.push_back({index, int(ix & (kOne - 1)), int(iy & (kOne - 1))});
+          AddInterior(x, int32_t(y0 * width + x0), int(ix & (kOne - 1)), int(iy & (kOne - 1)));
           continue;
         }
         // Within the last half pixel of the border: repeat the outermost pixels.
         const int64_t cx = std::clamp<int64_t>(ix, 0, int64_t(width - 1) * kOne);
         const int64_t cy = std::clamp<int64_t>(iy, 0, int64_t(height - 1) * kOne);
         const int64_t cx0 = cx >> internal::kFractionBits, cy0 = cy >> internal::kFractionBits;
-        if (run.kind != RunKind::kBorder) open_run(x, RunKind::kBorder);
-        map.edge_taps_.push_back(EdgeTap{int32_t(cy0 * width + cx0), uint8_t(cx & (kOne - 1)),
-                                         uint8_t(cy & (kOne - 1)), uint8_t(cx0 + 1 < width),
-                                         uint8_t(cy0 + 1 < height)});
+        AddBorder(x, EdgeTap{int32_t(cy0 * width + cx0), uint8_t(cx & (kOne - 1)),
+                             uint8_t(cy & (kOne - 1)), uint8_t(cx0 + 1 < width),
+                             uint8_t(cy0 + 1 < height)});
       }
-      close_run(output.width);
-      map.row_runs_.push_back(int32_t(map.runs_.size()));
-      map.row_cost_.push_back(map.row_cost_.back() + cost);
+      EndRow();
     }
-  });
+  }
+
+ private:
+  // An interior pixel of the open run, before the run's base is known.
+  struct Pending {
+    int32_t index;
+    int fx, fy;
+  };
+
+  void BeginRow() {
+    cost_ = 0;
+    run_ = Run{0, 0, RunKind::kBlack, 0, 0};
+    run_min_ = run_max_ = 0;
+  }
+
+  void AddBlack(int x) {
+    if (run_.kind != RunKind::kBlack) OpenRun(x, RunKind::kBlack);
+  }
+
+  // Source pixel `index` (its top-left tap) with fractions fx, fy.
+  void AddInterior(int x, int32_t index, int fx, int fy) {
+    if (run_.kind != RunKind::kInterior ||
+        std::max(run_max_, index) - std::min(run_min_, index) > int32_t(internal::kOffsetMask)) {
+      OpenRun(x, RunKind::kInterior);
+      run_min_ = run_max_ = index;
+    }
+    run_min_ = std::min(run_min_, index);
+    run_max_ = std::max(run_max_, index);
+    pending_.push_back({index, fx, fy});
+  }
+
+  void AddBorder(int x, const EdgeTap& tap) {
+    if (run_.kind != RunKind::kBorder) OpenRun(x, RunKind::kBorder);
+    map_.edge_taps_.push_back(tap);
+  }
+
+  void EndRow() {
+    CloseRun(map_.output_.width);
+    map_.row_runs_.push_back(int32_t(map_.runs_.size()));
+    map_.row_cost_.push_back(map_.row_cost_.back() + cost_);
+  }
+
+  void OpenRun(int x, RunKind kind) {
+    CloseRun(x);
+    run_ = Run{x, x, kind, int32_t(map_.edge_taps_.size()), 0};
+  }
+
+  void CloseRun(int x_end) {
+    run_.x_end = x_end;
+    if (run_.x_end == run_.x_begin) return;
+    const int64_t n = run_.x_end - run_.x_begin;
+    if (run_.kind == RunKind::kInterior) {
+      run_.base = run_min_;
+      run_.data = int32_t(map_.entries_.size());
+      for (const Pending& p : pending_) {
+        map_.entries_.push_back(internal::PackEntry(uint32_t(p.index - run_min_), p.fx, p.fy));
+      }
+      pending_.clear();
+      cost_ += n * kInteriorCost;
+    } else {
+      cost_ += n * (run_.kind == RunKind::kBorder ? kBorderCost : kBlackCost);
+    }
+    map_.runs_.push_back(run_);
+  }
+
+  UndistortMap& map_;
+  std::vector<Pending> pending_;
+  Run run_{0, 0, RunKind::kBlack, 0, 0};
+  int32_t run_min_ = 0;
+  int32_t run_max_ = 0;
+  int64_t cost_ = 0;  // of the row so far
+};
+
+absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source,
+                                                  const geometry::Camera& output) {
+  if (absl::Status status = CheckMapCameras(source, output); !status.ok()) return status;
+  UndistortMap map;
+  map.source_ = source;
+  map.output_ = output;
+  const double fold_radius = FoldRadiusForOutput(source, output);
+  Builder builder(map);
+  geometry::VisitModel(source.model,
+                       [&](auto model) { builder.AddRows<decltype(model)>(fold_radius); });
   map.runs_.shrink_to_fit();
   map.entries_.shrink_to_fit();
   map.edge_taps_.shrink_to_fit();

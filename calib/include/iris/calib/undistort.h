@@ -131,6 +131,7 @@ class UndistortMap {
  private:
   struct Run;
   struct EdgeTap;
+  class Builder;
 
   UndistortMap();
   void ApplyRows(const uint8_t* src, int bytes_per_pixel, bool use_simd, int row_begin, int row_end,
