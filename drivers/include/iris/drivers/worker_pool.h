@@ -22,8 +22,8 @@
 //   WorkerPool pool;  // a member, kept from frame to frame
 //   pool.Run(/*helpers=*/1, /*chunks=*/rows, [&](int row) { RenderRow(row); });
 //
-// WARNING: a chunk must not throw (std::terminate), and must not destroy the
-// pool it runs on.
+// WARNING: a chunk must not throw (on a helper thread that ends the
+// process) and must not destroy the pool it runs on.
 #pragma once
 
 #include <condition_variable>
