@@ -30,14 +30,14 @@
 #include <thread>
 #include <vector>
 
-#include "camera_manager.h"
-#include "camera_service.h"
 #include "iris/drivers/backends.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/drivers/frame.h"
+#include "iris/server/camera_manager.h"
+#include "iris/server/camera_service.h"
+#include "iris/server/server.h"
 #include "iris/sim/scene.h"
 #include "iris/v1/camera.grpc.pb.h"
-#include "server.h"
 
 namespace iris::service {
 namespace {

@@ -15,11 +15,13 @@ iris_add_library(NAME iris_session ALIAS iris::session
   PRIVATE_DEPS fmt::fmt iris::opencv)
 
 # The gRPC server, as a library so that tests and tools can start it in
-# process; irisd is its main.
+# process; irisd is its main. Its public headers are the server, the cameras
+# and the services (server/include/iris/server/); the rest of server/ is
+# private.
 iris_add_library(NAME iris_server ALIAS iris::server
   SRCS server/server.cc server/auth.cc server/camera_manager.cc server/camera_service.cc
        server/proto_convert.cc
-  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server/include
   PUBLIC_DEPS iris::proto iris::drivers gRPC::grpc++ gRPC::grpc++_reflection
   PRIVATE_DEPS fmt::fmt OpenSSL::Crypto)
 # Frames (GrabFrame, StreamFrames): per-stream encoding, shared undistortion

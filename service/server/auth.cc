@@ -2,10 +2,18 @@
 
 #include <openssl/crypto.h>
 
+#include <string>
+
 namespace iris::service {
 
-grpc::Status TokenAuth::Check(const grpc::ServerContext& context) const {
-  if (!enabled()) return grpc::Status::OK;
+bool TokenAuth::Accepts(std::string_view authorization) const {
+  const std::string expected = "Bearer " + token_;
+  return authorization.size() == expected.size() &&
+         CRYPTO_memcmp(authorization.data(), expected.data(), expected.size()) == 0;
+}
+
+grpc::Status CheckToken(const TokenAuth& auth, const grpc::ServerContext& context) {
+  if (!auth.enabled()) return grpc::Status::OK;
   const auto& metadata = context.client_metadata();
   auto it = metadata.find("authorization");
   if (it == metadata.end()) {
@@ -13,11 +21,7 @@ grpc::Status TokenAuth::Check(const grpc::ServerContext& context) const {
         grpc::StatusCode::UNAUTHENTICATED,
         "this irisd requires a token: send metadata 'authorization: Bearer <token>'");
   }
-  const std::string expected = "Bearer " + token_;
-  const std::string_view given(it->second.data(), it->second.size());
-  // Constant-time comparison, so the token cannot be guessed byte by byte.
-  if (given.size() != expected.size() ||
-      CRYPTO_memcmp(given.data(), expected.data(), expected.size()) != 0) {
+  if (!auth.Accepts(std::string_view(it->second.data(), it->second.size()))) {
     return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "wrong token");
   }
   return grpc::Status::OK;

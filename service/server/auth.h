@@ -1,24 +1,15 @@
-// Bearer-token authentication: when irisd has a token, every call must carry
-// the metadata "authorization: Bearer <token>" or gets UNAUTHENTICATED.
-// Health checks and reflection stay open so that probes and generic clients
-// can find the server.
+// The gRPC side of TokenAuth (server.h): every handler calls CheckToken first.
 #pragma once
 
 #include <grpcpp/server_context.h>
+#include <grpcpp/support/status.h>
 
-#include <string>
+#include "iris/server/server.h"
 
 namespace iris::service {
 
-class TokenAuth {
- public:
-  explicit TokenAuth(std::string token) : token_(std::move(token)) {}
-
-  bool enabled() const { return !token_.empty(); }
-  grpc::Status Check(const grpc::ServerContext& context) const;
-
- private:
-  std::string token_;
-};
+// OK when `auth` needs no token or the call carries the right one, else
+// UNAUTHENTICATED saying what to send.
+grpc::Status CheckToken(const TokenAuth& auth, const grpc::ServerContext& context);
 
 }  // namespace iris::service

@@ -1,12 +1,13 @@
-#include "calibration_service.h"
+#include "iris/server/calibration_service.h"
 
 #include <fmt/format.h>
 
 #include <iostream>
 #include <random>
 
+#include "auth.h"
 #include "calibration_convert.h"
-#include "current_calibration.h"
+#include "iris/server/current_calibration.h"
 #include "status.h"
 
 namespace iris::service {
@@ -57,7 +58,7 @@ absl::StatusOr<std::shared_ptr<CalibrationServiceImpl::Entry>> CalibrationServic
 grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
                                                    const v1::CreateSessionRequest* request,
                                                    v1::Session* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<geometry::TargetSpec> target = TargetFromProto(request->target());
   if (!target.ok()) return ToGrpcStatus(target.status());
   absl::StatusOr<calib::CalibrationOptions> calibration = OptionsFromProto(request->options());
@@ -167,7 +168,7 @@ grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
                                                   const v1::WatchSessionRequest* request,
                                                   grpc::ServerWriter<v1::SessionProgress>* writer) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   const std::shared_ptr<session::CalibrationSession> session = (*entry)->session;
@@ -190,7 +191,7 @@ grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::Capture(grpc::ServerContext* context,
                                              const v1::CaptureRequest* request,
                                              v1::ViewEvent* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   if (!(*entry)->feed) {
@@ -207,7 +208,7 @@ grpc::Status CalibrationServiceImpl::Capture(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
                                               const v1::AddImageRequest* request,
                                               v1::ViewEvent* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   const std::string& bytes = request->image();
@@ -232,7 +233,7 @@ grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::Solve(grpc::ServerContext* context,
                                            const v1::SolveRequest* request,
                                            v1::CalibrationResult* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   absl::StatusOr<session::SolveOutput> solved = (*entry)->session->Solve();
@@ -245,7 +246,7 @@ grpc::Status CalibrationServiceImpl::Solve(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::Commit(grpc::ServerContext* context,
                                             const v1::CommitRequest* request,
                                             v1::Calibration* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   absl::StatusOr<store::StoredCalibration> stored = (*entry)->session->Commit(context_.store);
@@ -259,7 +260,7 @@ grpc::Status CalibrationServiceImpl::Commit(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::CloseSession(grpc::ServerContext* context,
                                                   const v1::CloseSessionRequest* request,
                                                   v1::CloseSessionResponse* /*response*/) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   std::shared_ptr<Entry> entry;
   {
     std::lock_guard lock(mutex_);

@@ -1,4 +1,4 @@
-#include "camera_manager.h"
+#include "iris/server/camera_manager.h"
 
 #include <fmt/format.h>
 

@@ -1,4 +1,4 @@
-#include "camera_service.h"
+#include "iris/server/camera_service.h"
 
 #include <fmt/format.h>
 
@@ -6,6 +6,9 @@
 #include <cmath>
 #include <string>
 
+#include "auth.h"
+#include "frame_encoding.h"
+#include "frame_streams.h"
 #include "proto_convert.h"
 #include "status.h"
 
@@ -56,6 +59,13 @@ grpc::Status StreamEnded(const ManagedCamera& camera, const absl::Status& reason
 
 }  // namespace
 
+CameraServiceImpl::CameraServiceImpl(ServiceContext context, CameraServiceOptions options)
+    : context_(std::move(context)),
+      streams_(std::make_unique<FrameStreams>(options.max_streams_per_camera,
+                                              options.stream_queue_frames)) {}
+
+CameraServiceImpl::~CameraServiceImpl() = default;
+
 std::optional<geometry::Camera> CameraServiceImpl::CalibrationOf(
     const ManagedCamera& camera) const {
   if (!context_.current_calibration) return std::nullopt;
@@ -77,7 +87,7 @@ void CameraServiceImpl::Describe(const ManagedCamera& camera, v1::Camera* out) c
 grpc::Status CameraServiceImpl::ListCameras(grpc::ServerContext* context,
                                             const v1::ListCamerasRequest* /*request*/,
                                             v1::ListCamerasResponse* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   for (const auto& camera : context_.cameras->cameras()) Describe(*camera, response->add_cameras());
   return grpc::Status::OK;
 }
@@ -85,7 +95,7 @@ grpc::Status CameraServiceImpl::ListCameras(grpc::ServerContext* context,
 grpc::Status CameraServiceImpl::GetCamera(grpc::ServerContext* context,
                                           const v1::GetCameraRequest* request,
                                           v1::CameraDescription* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   Describe(**camera, response->mutable_camera());
@@ -101,14 +111,14 @@ grpc::Status CameraServiceImpl::GetCamera(grpc::ServerContext* context,
   out->set_reconnects(stats.reconnects);
   out->set_fps(stats.fps);
   out->set_subscribers(int(grabber.SubscriberCount()));
-  out->set_streams(streams_.Streams(**camera));
+  out->set_streams(streams_->Streams(**camera));
   return grpc::Status::OK;
 }
 
 grpc::Status CameraServiceImpl::SetControl(grpc::ServerContext* context,
                                            const v1::SetControlRequest* request,
                                            v1::Control* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   drivers::Grabber& grabber = *(*camera)->grabber;
@@ -125,15 +135,15 @@ grpc::Status CameraServiceImpl::SetControl(grpc::ServerContext* context,
 
 absl::StatusOr<FrameSubscription> CameraServiceImpl::Subscribe(const ManagedCamera& camera,
                                                                const FrameSpec& spec) {
-  if (!spec.undistort) return streams_.SubscribeRaw(camera);
+  if (!spec.undistort) return streams_->SubscribeRaw(camera);
   const std::optional<geometry::Camera> lens = CalibrationOf(camera);
   if (!lens) {
     return absl::FailedPreconditionError(
         fmt::format("camera {} has no calibration; run a calibration session first", camera.id));
   }
   const std::array<int, 2> size = OutputSize(spec, lens->width, lens->height);
-  return streams_.SubscribeUndistorted(camera,
-                                       {*lens, size[0], size[1], spec.balance, spec.format});
+  return streams_->SubscribeUndistorted(camera,
+                                        {*lens, size[0], size[1], spec.balance, spec.format});
 }
 
 absl::Status CameraServiceImpl::ToMessage(const drivers::Frame& frame, const FrameSpec& spec,
@@ -157,7 +167,7 @@ absl::Status CameraServiceImpl::ToMessage(const drivers::Frame& frame, const Fra
 grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
                                           const v1::GrabFrameRequest* request,
                                           v1::Frame* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   auto spec = ParseFrameOptions(request->options());
@@ -203,7 +213,7 @@ grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
 grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
                                              const v1::StreamFramesRequest* request,
                                              grpc::ServerWriter<v1::Frame>* writer) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   auto spec = ParseFrameOptions(request->options());

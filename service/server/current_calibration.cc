@@ -1,4 +1,4 @@
-#include "current_calibration.h"
+#include "iris/server/current_calibration.h"
 
 #include <fmt/format.h>
 

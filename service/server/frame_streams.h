@@ -17,10 +17,10 @@
 #include <optional>
 
 #include "absl/status/statusor.h"
-#include "camera_manager.h"
 #include "iris/calib/undistort.h"
 #include "iris/drivers/grabber.h"
 #include "iris/geometry/camera_models.h"
+#include "iris/server/camera_manager.h"
 #include "undistorted_feed.h"
 
 namespace iris::service {

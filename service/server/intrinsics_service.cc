@@ -1,10 +1,11 @@
-#include "intrinsics_service.h"
+#include "iris/server/intrinsics_service.h"
 
 #include <fmt/format.h>
 
+#include "auth.h"
 #include "calibration_convert.h"
-#include "current_calibration.h"
 #include "iris/calib/export.h"
+#include "iris/server/current_calibration.h"
 #include "status.h"
 
 namespace iris::service {
@@ -56,7 +57,7 @@ absl::StatusOr<store::StoredCalibration> IntrinsicsServiceImpl::Lookup(
 grpc::Status IntrinsicsServiceImpl::GetCalibration(grpc::ServerContext* context,
                                                    const v1::GetCalibrationRequest* request,
                                                    v1::Calibration* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<store::StoredCalibration> stored = Lookup(*request);
   if (!stored.ok()) return ToGrpcStatus(stored.status());
   *response = ToProto(*stored);
@@ -66,7 +67,7 @@ grpc::Status IntrinsicsServiceImpl::GetCalibration(grpc::ServerContext* context,
 grpc::Status IntrinsicsServiceImpl::ListHistory(grpc::ServerContext* context,
                                                 const v1::ListHistoryRequest* request,
                                                 v1::ListHistoryResponse* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<store::CalibrationKey> key =
       KeyOf(request->camera_id(), request->serial(), request->width(), request->height());
   if (!key.ok()) return ToGrpcStatus(key.status());
@@ -84,7 +85,7 @@ grpc::Status IntrinsicsServiceImpl::ListHistory(grpc::ServerContext* context,
 grpc::Status IntrinsicsServiceImpl::ExportCalibration(grpc::ServerContext* context,
                                                       const v1::ExportCalibrationRequest* request,
                                                       v1::ExportCalibrationResponse* response) {
-  if (auto s = context_.auth->Check(*context); !s.ok()) return s;
+  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<store::StoredCalibration> stored = Lookup(request->which());
   if (!stored.ok()) return ToGrpcStatus(stored.status());
   switch (request->format()) {

@@ -15,13 +15,13 @@
 #include <sstream>
 #include <thread>
 
-#include "calibration_service.h"
-#include "camera_manager.h"
-#include "camera_service.h"
-#include "current_calibration.h"
-#include "intrinsics_service.h"
 #include "iris/drivers/backends.h"
-#include "server.h"
+#include "iris/server/calibration_service.h"
+#include "iris/server/camera_manager.h"
+#include "iris/server/camera_service.h"
+#include "iris/server/current_calibration.h"
+#include "iris/server/intrinsics_service.h"
+#include "iris/server/server.h"
 
 namespace iris::service {
 namespace {

@@ -1,8 +1,12 @@
-#include "server.h"
+#include "iris/server/server.h"
 
 #include <fmt/format.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+// grpc::Service, which the services' generated headers bring to every other
+// file; gRPC names this header for it (its impl/codegen twin is private).
+#include <grpcpp/impl/service_type.h>
 
 #include <fstream>
 #include <sstream>

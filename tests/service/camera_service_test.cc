@@ -1,6 +1,6 @@
 // CameraService end to end, in process: a real gRPC server on 127.0.0.1 with
 // simulated cameras, and clients over loopback.
-#include "camera_service.h"
+#include "iris/server/camera_service.h"
 
 #include <fmt/format.h>
 #include <gmock/gmock.h>
@@ -18,14 +18,14 @@
 #include <thread>
 #include <vector>
 
-#include "camera_manager.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "iris/drivers/backends.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/drivers/frame.h"
+#include "iris/server/camera_manager.h"
+#include "iris/server/server.h"
 #include "iris/sim/scene.h"
 #include "iris/v1/camera.grpc.pb.h"
-#include "server.h"
 
 namespace iris::service {
 namespace {

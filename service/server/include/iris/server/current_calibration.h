@@ -5,8 +5,8 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "camera_manager.h"
 #include "iris/geometry/camera_models.h"
+#include "iris/server/camera_manager.h"
 #include "iris/store/calibration_store.h"
 
 namespace iris::service {

@@ -2,8 +2,8 @@
 // serial and resolution, with history and exports for other tools.
 #pragma once
 
+#include "iris/server/server.h"
 #include "iris/v1/calibration.grpc.pb.h"
-#include "server.h"
 
 namespace iris::service {
 

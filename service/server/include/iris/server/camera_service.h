@@ -1,12 +1,23 @@
 // iris.v1.CameraService: cameras, controls and frames.
 #pragma once
 
-#include "frame_encoding.h"
-#include "frame_streams.h"
+#include <memory>
+#include <optional>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "iris/drivers/frame.h"
+#include "iris/geometry/camera_models.h"
+#include "iris/server/server.h"
 #include "iris/v1/camera.grpc.pb.h"
-#include "server.h"
 
 namespace iris::service {
+
+// Private to CameraServiceImpl: frame options (frame_encoding.h) and the
+// streams of each camera (frame_streams.h).
+struct FrameSpec;
+class FrameSubscription;
+class FrameStreams;
 
 struct CameraServiceOptions {
   // GrabFrame and StreamFrames calls open at once on one camera; more are
@@ -19,9 +30,8 @@ struct CameraServiceOptions {
 
 class CameraServiceImpl final : public v1::CameraService::Service {
  public:
-  explicit CameraServiceImpl(ServiceContext context, CameraServiceOptions options = {})
-      : context_(std::move(context)),
-        streams_(options.max_streams_per_camera, options.stream_queue_frames) {}
+  explicit CameraServiceImpl(ServiceContext context, CameraServiceOptions options = {});
+  ~CameraServiceImpl() override;
 
   grpc::Status ListCameras(grpc::ServerContext* context, const v1::ListCamerasRequest* request,
                            v1::ListCamerasResponse* response) override;
@@ -45,7 +55,7 @@ class CameraServiceImpl final : public v1::CameraService::Service {
                          const FrameSubscription& subscription, v1::Frame* out) const;
 
   ServiceContext context_;
-  FrameStreams streams_;
+  std::unique_ptr<FrameStreams> streams_;
 };
 
 }  // namespace iris::service

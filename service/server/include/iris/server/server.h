@@ -2,23 +2,46 @@
 // on one port.
 #pragma once
 
-#include <grpcpp/grpcpp.h>
-#include <grpcpp/impl/codegen/service_type.h>
-
 #include <atomic>
 #include <functional>
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "auth.h"
-#include "camera_manager.h"
+#include "absl/time/time.h"
 #include "iris/geometry/camera_models.h"
+#include "iris/server/camera_manager.h"
 #include "iris/store/calibration_store.h"
 
+// gRPC's own types, used here by pointer only: the services that include
+// their generated headers bring the definitions.
+namespace grpc {
+class Server;
+class Service;
+}  // namespace grpc
+
 namespace iris::service {
+
+// Bearer-token authentication: when irisd has a token, every call must carry
+// the metadata "authorization: Bearer <token>" or gets UNAUTHENTICATED.
+// Health checks and reflection stay open so that probes and generic clients
+// can find the server.
+class TokenAuth {
+ public:
+  explicit TokenAuth(std::string token) : token_(std::move(token)) {}
+
+  bool enabled() const { return !token_.empty(); }
+  // Whether the value of a call's "authorization" metadata is
+  // "Bearer <token>", compared in constant time so that the token cannot be
+  // guessed byte by byte.
+  bool Accepts(std::string_view authorization) const;
+
+ private:
+  std::string token_;
+};
 
 // Raised once, when the server begins to shut down. Handlers that wait in a
 // loop poll it, so that their calls end at once (UNAVAILABLE) instead of at
@@ -71,6 +94,8 @@ class IrisServer {
   static absl::StatusOr<std::unique_ptr<IrisServer>> Start(
       const ServerOptions& options, std::vector<std::unique_ptr<grpc::Service>> services);
   ~IrisServer();
+  IrisServer(const IrisServer&) = delete;
+  IrisServer& operator=(const IrisServer&) = delete;
 
   int port() const { return port_; }
   void Wait();

@@ -8,10 +8,10 @@
 #include <mutex>
 #include <string>
 
+#include "iris/server/server.h"
 #include "iris/session/calibration_session.h"
 #include "iris/session/camera_feed.h"
 #include "iris/v1/calibration.grpc.pb.h"
-#include "server.h"
 
 namespace iris::service {
 
