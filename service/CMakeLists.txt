@@ -40,14 +40,22 @@ iris_add_executable(NAME irisd
   SRCS server/irisd_main.cc
   DEPS iris::server iris::camera_backends CLI11::CLI11 yaml-cpp fmt::fmt)
 
+# The channel to irisd that the CLI's gRPC subcommands and the tests of the
+# binaries share: connection flags, bearer token, TLS, message limits.
+iris_add_library(NAME iris_client ALIAS iris::client
+  SRCS cli/client.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/cli/include
+  PUBLIC_DEPS gRPC::grpc++
+  PRIVATE_DEPS CLI11::CLI11 fmt::fmt)
+
 iris_add_executable(NAME iris
   SRCS cli/iris_main.cc cli/grab_command.cc cli/list_command.cc cli/calibrate_command.cc
   DEPS iris::camera_backends iris::sim iris::calib iris::drivers iris::opencv CLI11::CLI11
        nlohmann_json::nlohmann_json fmt::fmt)
 
-# Subcommands that talk to irisd over gRPC; client.h is their shared channel.
-target_sources(iris PRIVATE cli/client.cc cli/cameras_command.cc cli/stream_command.cc)
-target_link_libraries(iris PRIVATE iris::proto gRPC::grpc++)
+# Subcommands that talk to irisd over gRPC, through iris::client.
+target_sources(iris PRIVATE cli/cameras_command.cc cli/stream_command.cc)
+target_link_libraries(iris PRIVATE iris::client iris::proto gRPC::grpc++)
 # `iris calibrate --camera` (a live session) and `iris intrinsics`.
 target_sources(iris PRIVATE cli/live_calibrate.cc cli/intrinsics_command.cc)
 

@@ -7,8 +7,8 @@
 #include <iostream>
 #include <memory>
 
-#include "client.h"
 #include "commands.h"
+#include "iris/cli/client.h"
 #include "iris/v1/camera.grpc.pb.h"
 
 namespace iris::cli {

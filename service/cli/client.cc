@@ -1,4 +1,4 @@
-#include "client.h"
+#include "iris/cli/client.h"
 
 #include <fmt/format.h>
 #include <grpcpp/create_channel.h>

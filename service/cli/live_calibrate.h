@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "client.h"
+#include "iris/cli/client.h"
 
 namespace CLI {
 class App;

@@ -19,8 +19,8 @@
 #include <thread>
 #include <vector>
 
-#include "client.h"
 #include "commands.h"
+#include "iris/cli/client.h"
 #include "iris/drivers/convert.h"
 #include "iris/drivers/frame.h"
 #include "iris/v1/camera.grpc.pb.h"

@@ -11,10 +11,9 @@ add_dependencies(iris_calibrate_test iris)
 # subcommands of the CLI, and a Python client.
 iris_add_test(NAME camera_service_test SRCS camera_service_test.cc
   DEPS iris::server iris::camera_backends iris::sim iris::opencv fmt::fmt TIMEOUT 120)
-iris_add_test(NAME irisd_test SRCS irisd_test.cc ${PROJECT_SOURCE_DIR}/service/cli/client.cc
-  DEPS iris::test_support iris::proto gRPC::grpc++ CLI11::CLI11 iris::opencv fmt::fmt
+iris_add_test(NAME irisd_test SRCS irisd_test.cc
+  DEPS iris::test_support iris::client iris::proto gRPC::grpc++ iris::opencv fmt::fmt
   TIMEOUT 120)
-target_include_directories(irisd_test PRIVATE ${PROJECT_SOURCE_DIR}/service/cli)
 target_compile_definitions(irisd_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
                                               IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(irisd_test irisd iris)

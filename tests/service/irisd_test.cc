@@ -1,6 +1,6 @@
 // The irisd binary as a deployment runs it (free port, token, TLS), and the
 // gRPC subcommands of the iris CLI against it. Clients use the CLI's own
-// channel helper (service/cli/client.h).
+// channel helper (iris::client).
 #include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
@@ -13,8 +13,8 @@
 #include <string>
 #include <vector>
 
-#include "client.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "iris/cli/client.h"
 #include "iris/v1/camera.grpc.pb.h"
 #include "test_support.h"
 

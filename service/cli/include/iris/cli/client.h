@@ -1,6 +1,8 @@
-// gRPC client helpers shared by the `iris` subcommands that talk to irisd:
-// the connection flags, and a channel that sends the bearer token, speaks TLS
-// when asked, and accepts frames larger than gRPC's 4 MiB default.
+// The client side of irisd (iris::client), shared by the `iris` subcommands
+// that talk to it over gRPC and by the tests of the binaries: the connection
+// flags, and a channel that sends the bearer token, speaks TLS when asked,
+// and accepts frames larger than gRPC's 4 MiB default. AddClientOptions
+// takes a CLI11 command: its caller links CLI11.
 //
 //   ClientOptions client;
 //   AddClientOptions(cmd, &client);          // --server, --token-file, --tls-ca
