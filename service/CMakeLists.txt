@@ -36,9 +36,13 @@ target_sources(iris_server PRIVATE
   server/current_calibration.cc)
 target_link_libraries(iris_server PUBLIC iris::store iris::session)
 
+# irisd's settings: config file and command line merged (LoadDaemonConfig).
+target_sources(iris_server PRIVATE server/daemon_config.cc)
+target_link_libraries(iris_server PRIVATE yaml-cpp)
+
 iris_add_executable(NAME irisd
   SRCS server/irisd_main.cc
-  DEPS iris::server iris::camera_backends CLI11::CLI11 yaml-cpp fmt::fmt)
+  DEPS iris::server iris::camera_backends CLI11::CLI11 fmt::fmt)
 
 # The channel to irisd that the CLI's gRPC subcommands and the tests of the
 # binaries share: connection flags, bearer token, TLS, message limits.

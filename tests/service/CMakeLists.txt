@@ -11,6 +11,8 @@ add_dependencies(iris_calibrate_test iris)
 # subcommands of the CLI, and a Python client.
 iris_add_test(NAME camera_service_test SRCS camera_service_test.cc
   DEPS iris::server iris::camera_backends iris::sim iris::opencv fmt::fmt TIMEOUT 120)
+iris_add_test(NAME daemon_config_test SRCS daemon_config_test.cc
+  DEPS iris::server iris::test_support)
 iris_add_test(NAME irisd_test SRCS irisd_test.cc
   DEPS iris::test_support iris::client iris::proto gRPC::grpc++ iris::opencv fmt::fmt
   TIMEOUT 120)

@@ -1,0 +1,180 @@
+// irisd's settings in process: defaults, the config file, flags over it, and
+// the errors a person reads when the file or a value is wrong.
+#include "iris/server/daemon_config.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "test_support.h"
+
+namespace iris::service {
+namespace {
+
+using test_support::TempDir;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+constexpr const char* kFullConfig = R"(listen: 0.0.0.0:6000
+cameras:
+  - "sim:checkerboard?fps=30"
+  - "sim:aprilgrid"
+discover: true
+store: /var/lib/iris/store
+tls_cert: server.crt
+tls_key: server.key
+token_file: token
+max_streams_per_camera: 4
+stream_queue_frames: 8
+)";
+
+TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->listen, "127.0.0.1:50051");
+  EXPECT_TRUE(config->cameras.empty());
+  EXPECT_FALSE(config->discover);
+  EXPECT_EQ(config->store_dir, "iris-store");
+  EXPECT_EQ(config->tls_cert_file, "");
+  EXPECT_EQ(config->tls_key_file, "");
+  EXPECT_EQ(config->token_file, "");
+  EXPECT_EQ(config->max_streams_per_camera, CameraServiceOptions{}.max_streams_per_camera);
+  EXPECT_EQ(config->stream_queue_frames, CameraServiceOptions{}.stream_queue_frames);
+}
+
+TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = dir.File("irisd.yaml", kFullConfig)});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->listen, "0.0.0.0:6000");
+  EXPECT_THAT(config->cameras, ElementsAre("sim:checkerboard?fps=30", "sim:aprilgrid"));
+  EXPECT_TRUE(config->discover);
+  EXPECT_EQ(config->store_dir, "/var/lib/iris/store");
+  EXPECT_EQ(config->tls_cert_file, "server.crt");
+  EXPECT_EQ(config->tls_key_file, "server.key");
+  EXPECT_EQ(config->token_file, "token");
+  EXPECT_EQ(config->max_streams_per_camera, 4);
+  EXPECT_EQ(config->stream_queue_frames, 8);
+}
+
+TEST(LoadDaemonConfig, FlagsOverrideTheFileAndLeaveTheRest) {
+  TempDir dir("daemon_config");
+  DaemonFlags flags{.config_path = dir.File("irisd.yaml", kFullConfig)};
+  flags.listen = "127.0.0.1:0";
+  flags.cameras = {"sim:charuco"};
+  flags.discover = false;
+  flags.stream_queue_frames = 2;
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig(flags);
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->listen, "127.0.0.1:0");
+  EXPECT_THAT(config->cameras, ElementsAre("sim:charuco"));
+  EXPECT_FALSE(config->discover);
+  EXPECT_EQ(config->stream_queue_frames, 2);
+  EXPECT_EQ(config->store_dir, "/var/lib/iris/store");
+  EXPECT_EQ(config->max_streams_per_camera, 4);
+  EXPECT_EQ(config->token_file, "token");
+}
+
+TEST(LoadDaemonConfig, AMissingFileIsAnErrorNamingIt) {
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = "/nonexistent/irisd.yaml"});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("config /nonexistent/irisd.yaml"));
+}
+
+TEST(LoadDaemonConfig, BadYamlIsAnErrorNamingTheFile) {
+  TempDir dir("daemon_config");
+  const std::string path = dir.File("irisd.yaml", "listen: [127.0.0.1:50051\n");
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({.config_path = path});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("config " + path));
+}
+
+TEST(LoadDaemonConfig, AFileThatIsNotAMapIsAnError) {
+  TempDir dir("daemon_config");
+  const std::string path = dir.File("irisd.yaml", "- listen\n- cameras\n");
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({.config_path = path});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("expected a map"));
+}
+
+TEST(LoadDaemonConfig, AValueOfTheWrongTypeIsAnErrorNamingItsKey) {
+  TempDir dir("daemon_config");
+  const std::string path = dir.File("irisd.yaml", "max_streams_per_camera: many\n");
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({.config_path = path});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("config " + path + ": max_streams_per_camera"));
+
+  const std::string cameras = dir.File("cameras.yaml", "cameras:\n  uri: sim:checkerboard\n");
+  config = LoadDaemonConfig({.config_path = cameras});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("cameras"));
+}
+
+// As irisd always did: keys it does not know (say, of a newer version) are
+// passed over, not refused.
+TEST(LoadDaemonConfig, UnknownKeysAreIgnored) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig(
+      {.config_path = dir.File("irisd.yaml", "listen: 127.0.0.1:7000\nlog_level: debug\n")});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->listen, "127.0.0.1:7000");
+}
+
+TEST(LoadDaemonConfig, AnEmptyFileKeepsTheDefaults) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = dir.File("irisd.yaml", "")});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->listen, "127.0.0.1:50051");
+}
+
+TEST(LoadDaemonConfig, StreamQueueOutsideOneToSixtyFourIsRefusedFromFileOrFlag) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = dir.File("irisd.yaml", "stream_queue_frames: 65\n")});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("stream_queue_frames = 65: expected 1 to 64"));
+
+  config = LoadDaemonConfig({.stream_queue_frames = 0});
+  EXPECT_THAT(config.status().message(), HasSubstr("stream_queue_frames = 0: expected 1 to 64"));
+  // A good flag mends a bad file.
+  config = LoadDaemonConfig({.config_path = dir.File("irisd.yaml"), .stream_queue_frames = 64});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->stream_queue_frames, 64);
+}
+
+TEST(LoadDaemonConfig, NoStreamsPerCameraIsRefused) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = dir.File("irisd.yaml", "max_streams_per_camera: 0\n")});
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(),
+              HasSubstr("max_streams_per_camera = 0: expected at least 1"));
+}
+
+TEST(ReadTokenFile, TakesTheFirstLineWithoutTrailingSpace) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<std::string> token = ReadTokenFile(dir.File("token", "s3cret \t\nsecond\n"));
+  ASSERT_TRUE(token.ok()) << token.status();
+  EXPECT_EQ(*token, "s3cret");
+  token = ReadTokenFile("");
+  ASSERT_TRUE(token.ok()) << token.status();
+  EXPECT_EQ(*token, "");
+}
+
+TEST(ReadTokenFile, AMissingOrEmptyFileIsAnErrorNamingIt) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<std::string> token = ReadTokenFile("/nonexistent/token");
+  EXPECT_TRUE(absl::IsNotFound(token.status())) << token.status();
+  EXPECT_THAT(token.status().message(), HasSubstr("/nonexistent/token"));
+  const std::string empty = dir.File("token", "\n");
+  token = ReadTokenFile(empty);
+  EXPECT_TRUE(absl::IsInvalidArgument(token.status())) << token.status();
+  EXPECT_THAT(token.status().message(), HasSubstr(empty));
+}
+
+}  // namespace
+}  // namespace iris::service
