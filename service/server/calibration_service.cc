@@ -55,113 +55,165 @@ absl::StatusOr<std::shared_ptr<CalibrationServiceImpl::Entry>> CalibrationServic
   return it->second;
 }
 
+// A session slot (counted against max_sessions) and, for a camera session,
+// the camera, held while the session is being made. Destroyed before Commit,
+// it gives both back; Commit turns the slot into the session `id`, and the
+// camera stays busy until the session is closed.
+class CalibrationServiceImpl::Reservation {
+ public:
+  // FailedPrecondition when `camera` already has a session, ResourceExhausted
+  // when max_sessions are open or being made.
+  static absl::StatusOr<std::unique_ptr<Reservation>> Take(CalibrationServiceImpl* service,
+                                                           const ManagedCamera* camera,
+                                                           const std::string& id) {
+    std::lock_guard lock(service->mutex_);
+    if (camera != nullptr) {
+      if (const auto it = service->busy_cameras_.find(camera); it != service->busy_cameras_.end()) {
+        return absl::FailedPreconditionError(
+            fmt::format("camera {} already has calibration session {}: close it first", camera->id,
+                        it->second));
+      }
+    }
+    if (int(service->sessions_.size()) + service->pending_ >= service->options_.max_sessions) {
+      return absl::ResourceExhaustedError(
+          fmt::format("{} calibration sessions are open, the most this irisd holds: "
+                      "close one first",
+                      service->sessions_.size()));
+    }
+    if (camera != nullptr) service->busy_cameras_[camera] = id;
+    ++service->pending_;
+    return std::unique_ptr<Reservation>(new Reservation(service, camera));
+  }
+
+  ~Reservation() {
+    if (committed_) return;
+    std::lock_guard lock(service_->mutex_);
+    if (camera_ != nullptr) service_->busy_cameras_.erase(camera_);
+    --service_->pending_;
+  }
+  Reservation(const Reservation&) = delete;
+  Reservation& operator=(const Reservation&) = delete;
+
+  void Commit(std::shared_ptr<Entry> entry) {
+    std::lock_guard lock(service_->mutex_);
+    service_->sessions_[entry->id] = std::move(entry);
+    --service_->pending_;
+    committed_ = true;
+  }
+
+ private:
+  Reservation(CalibrationServiceImpl* service, const ManagedCamera* camera)
+      : service_(service), camera_(camera) {}
+
+  CalibrationServiceImpl* const service_;
+  const ManagedCamera* const camera_;
+  bool committed_ = false;
+};
+
+namespace {
+
+// The options a CreateSession request asks for, except the image size,
+// serial and camera id. InvalidArgument saying what is wrong.
+absl::StatusOr<session::SessionOptions> SessionOptionsOf(const v1::CreateSessionRequest& request) {
+  absl::StatusOr<geometry::TargetSpec> target = TargetFromProto(request.target());
+  if (!target.ok()) return target.status();
+  absl::StatusOr<calib::CalibrationOptions> calibration = OptionsFromProto(request.options());
+  if (!calibration.ok()) return calibration.status();
+  const int target_views =
+      request.target_views() == 0 ? kDefaultTargetViews : request.target_views();
+  if (target_views < kMinViews || target_views > kMaxTargetViews) {
+    return absl::InvalidArgumentError(fmt::format("target_views {}: expected {}..{} (0 for {})",
+                                                  target_views, kMinViews, kMaxTargetViews,
+                                                  kDefaultTargetViews));
+  }
+  session::SessionOptions options;
+  options.target = *target;
+  options.calibration = *calibration;
+  options.auto_capture = !request.has_auto_capture() || request.auto_capture();
+  options.target_views = target_views;
+  options.min_views = kMinViews;
+  options.max_views = kMaxTargetViews;
+  return options;
+}
+
+// Fills the image size, serial and camera id of `options`: from one frame of
+// `camera` (also proof that it works: UNAVAILABLE when none comes within
+// `timeout`), or for an image session (null camera) from the request.
+grpc::Status SizeSession(const ManagedCamera* camera, const v1::CreateSessionRequest& request,
+                         absl::Duration timeout, session::SessionOptions* options) {
+  if (camera == nullptr) {
+    options->width = request.width();
+    options->height = request.height();
+    options->serial = request.serial();
+    return grpc::Status::OK;
+  }
+  std::shared_ptr<drivers::FrameQueue> queue = camera->grabber->Subscribe();
+  absl::StatusOr<drivers::Frame> frame = queue->Next(timeout);
+  if (!frame.ok()) {
+    return Error(grpc::StatusCode::UNAVAILABLE,
+                 fmt::format("camera {} delivered no frame: {}", camera->id,
+                             std::string(frame.status().message())));
+  }
+  options->width = frame->width;
+  options->height = frame->height;
+  options->serial = SerialOf(*camera);
+  options->camera_id = camera->id;
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
+absl::StatusOr<const ManagedCamera*> CalibrationServiceImpl::CameraOf(
+    const v1::CreateSessionRequest& request) const {
+  if (!request.camera_id().empty()) {
+    absl::StatusOr<ManagedCamera*> found = context_.cameras->Find(request.camera_id());
+    if (!found.ok()) return found.status();
+    return *found;
+  }
+  if (request.width() < 0 || request.height() < 0 ||
+      (request.width() == 0) != (request.height() == 0)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "image size {}x{}: give both (positive) or neither", request.width(), request.height()));
+  }
+  return nullptr;
+}
+
 grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
                                                    const v1::CreateSessionRequest* request,
                                                    v1::Session* response) {
   if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
-  absl::StatusOr<geometry::TargetSpec> target = TargetFromProto(request->target());
-  if (!target.ok()) return ToGrpcStatus(target.status());
-  absl::StatusOr<calib::CalibrationOptions> calibration = OptionsFromProto(request->options());
-  if (!calibration.ok()) return ToGrpcStatus(calibration.status());
-  const int target_views =
-      request->target_views() == 0 ? kDefaultTargetViews : request->target_views();
-  if (target_views < kMinViews || target_views > kMaxTargetViews) {
-    return Error(grpc::StatusCode::INVALID_ARGUMENT,
-                 fmt::format("target_views {}: expected {}..{} (0 for {})", target_views, kMinViews,
-                             kMaxTargetViews, kDefaultTargetViews));
-  }
-
-  session::SessionOptions options;
-  options.target = *target;
-  options.calibration = *calibration;
-  options.auto_capture = !request->has_auto_capture() || request->auto_capture();
-  options.target_views = target_views;
-  options.min_views = kMinViews;
-  options.max_views = kMaxTargetViews;
-
-  const ManagedCamera* camera = nullptr;
-  if (!request->camera_id().empty()) {
-    absl::StatusOr<ManagedCamera*> found = context_.cameras->Find(request->camera_id());
-    if (!found.ok()) return ToGrpcStatus(found.status());
-    camera = *found;
-  } else if (request->width() < 0 || request->height() < 0 ||
-             (request->width() == 0) != (request->height() == 0)) {
-    return Error(grpc::StatusCode::INVALID_ARGUMENT,
-                 fmt::format("image size {}x{}: give both (positive) or neither", request->width(),
-                             request->height()));
-  }
+  absl::StatusOr<session::SessionOptions> options = SessionOptionsOf(*request);
+  if (!options.ok()) return ToGrpcStatus(options.status());
+  absl::StatusOr<const ManagedCamera*> camera = CameraOf(*request);
+  if (!camera.ok()) return ToGrpcStatus(camera.status());
 
   const std::string id = NewSessionId();
-  {
-    std::lock_guard lock(mutex_);
-    if (camera != nullptr) {
-      if (const auto it = busy_cameras_.find(camera); it != busy_cameras_.end()) {
-        return Error(grpc::StatusCode::FAILED_PRECONDITION,
-                     fmt::format("camera {} already has calibration session {}: close it first",
-                                 camera->id, it->second));
-      }
-    }
-    if (int(sessions_.size()) + pending_ >= options_.max_sessions) {
-      return Error(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                   fmt::format("{} calibration sessions are open, the most this irisd holds: "
-                               "close one first",
-                               sessions_.size()));
-    }
-    if (camera != nullptr) busy_cameras_[camera] = id;
-    ++pending_;
+  absl::StatusOr<std::unique_ptr<Reservation>> reservation = Reservation::Take(this, *camera, id);
+  if (!reservation.ok()) return ToGrpcStatus(reservation.status());
+  if (grpc::Status s = SizeSession(*camera, *request, options_.first_frame_timeout, &*options);
+      !s.ok()) {
+    return s;
   }
-  // From here on, any failure releases the camera and the slot.
-  auto release = [&] {
-    std::lock_guard lock(mutex_);
-    if (camera != nullptr) busy_cameras_.erase(camera);
-    --pending_;
-  };
-
-  if (camera != nullptr) {
-    // One frame first: the session's image size, and proof the camera works.
-    std::shared_ptr<drivers::FrameQueue> queue = camera->grabber->Subscribe();
-    absl::StatusOr<drivers::Frame> frame = queue->Next(options_.first_frame_timeout);
-    if (!frame.ok()) {
-      release();
-      return Error(grpc::StatusCode::UNAVAILABLE,
-                   fmt::format("camera {} delivered no frame: {}", camera->id,
-                               std::string(frame.status().message())));
-    }
-    options.width = frame->width;
-    options.height = frame->height;
-    options.serial = SerialOf(*camera);
-    options.camera_id = camera->id;
-  } else {
-    options.width = request->width();
-    options.height = request->height();
-    options.serial = request->serial();
-  }
-
   absl::StatusOr<std::unique_ptr<session::CalibrationSession>> created =
-      session::CalibrationSession::Create(options);
-  if (!created.ok()) {
-    release();
-    return ToGrpcStatus(created.status());
-  }
+      session::CalibrationSession::Create(*options);
+  if (!created.ok()) return ToGrpcStatus(created.status());
+
   auto entry = std::make_shared<Entry>();
   entry->id = id;
-  entry->camera = camera;
+  entry->camera = *camera;
   entry->session = std::move(*created);
-  if (camera != nullptr)
-    entry->feed = session::CameraFeed::Start(entry->session, camera->grabber.get());
-  {
-    std::lock_guard lock(mutex_);
-    sessions_[id] = entry;
-    --pending_;
+  if (*camera != nullptr) {
+    entry->feed = session::CameraFeed::Start(entry->session, (*camera)->grabber.get());
   }
+  (*reservation)->Commit(std::move(entry));
   std::cerr << fmt::format("irisd: calibration session {} on {} ({}x{}, {} views wanted)\n", id,
-                           camera != nullptr ? camera->id : "uploaded images", options.width,
-                           options.height, target_views);
+                           *camera != nullptr ? (*camera)->id : "uploaded images", options->width,
+                           options->height, options->target_views);
   response->set_session_id(id);
-  response->set_camera_id(camera != nullptr ? camera->id : "");
-  response->set_width(options.width);
-  response->set_height(options.height);
-  response->set_serial(options.serial);
+  response->set_camera_id(*camera != nullptr ? (*camera)->id : "");
+  response->set_width(options->width);
+  response->set_height(options->height);
+  response->set_serial(options->serial);
   return grpc::Status::OK;
 }
 

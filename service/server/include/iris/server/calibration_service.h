@@ -51,8 +51,14 @@ class CalibrationServiceImpl final : public v1::CalibrationService::Service {
     std::unique_ptr<session::CameraFeed> feed;  // camera sessions
   };
 
+  // A session slot and camera held while CreateSession makes the session.
+  class Reservation;
+
   // NotFound naming the id.
   absl::StatusOr<std::shared_ptr<Entry>> Find(const std::string& session_id) const;
+  // The camera a CreateSession request names (NotFound), or null for an
+  // image session (InvalidArgument for a half-given image size).
+  absl::StatusOr<const ManagedCamera*> CameraOf(const v1::CreateSessionRequest& request) const;
 
   const ServiceContext context_;
   const CalibrationServiceOptions options_;
