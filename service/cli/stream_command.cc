@@ -133,46 +133,16 @@ double Percentile(std::vector<double> values, double p) {
   return values[k];
 }
 
-int RunStream(const StreamOptions& options) {
-  static const std::map<std::string, v1::Encoding> kEncodings = {
-      {"raw", v1::ENCODING_RAW}, {"png", v1::ENCODING_PNG}, {"jpeg", v1::ENCODING_JPEG}};
-  if (!options.out_dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(options.out_dir, ec);
-    if (ec) {
-      std::cerr << fmt::format("iris stream: cannot create {}: {}\n", options.out_dir,
-                               ec.message());
-      return 2;
-    }
-  }
-  auto channel = MakeChannel(options.client);
-  if (channel == nullptr) return 2;
-  auto stub = v1::CameraService::NewStub(channel);
-
-  v1::StreamFramesRequest request;
-  request.set_camera_id(options.camera_id);
-  request.set_max_fps(options.max_fps);
-  v1::FrameOptions* frame_options = request.mutable_options();
-  frame_options->set_undistort(options.undistort);
-  frame_options->set_balance(options.balance);
-  frame_options->set_encoding(kEncodings.at(options.encoding));
-  frame_options->set_scale(options.scale);
-
-  grpc::ClientContext context;
-  CancelOnSignal cancel_on_signal(&context);
-  auto reader = stub->StreamFrames(&context, request);
-
-  const bool interactive = isatty(STDERR_FILENO);
-  const Clock::time_point start = Clock::now();
-  Clock::time_point last_report = start;
-  Clock::time_point first_frame;
+// What the frames received so far say: counts, gaps and latencies.
+struct StreamStats {
   uint64_t frames = 0, dropped = 0, missed = 0, bytes = 0;
   std::optional<uint64_t> last_sequence;
   std::vector<double> latencies_ms;
   int width = 0, height = 0;
-  v1::Frame frame;
-  while ((options.count == 0 || frames < uint64_t(options.count)) && reader->Read(&frame)) {
-    const int64_t received_ns = drivers::MonotonicNowNs();
+  Clock::time_point first_frame;
+
+  // Counts `frame`, which reached this process at `received_ns` (CLOCK_MONOTONIC).
+  void Add(const v1::Frame& frame, int64_t received_ns) {
     if (frames == 0) first_frame = Clock::now();
     ++frames;
     bytes += frame.data().size();
@@ -187,8 +157,80 @@ int RunStream(const StreamOptions& options) {
     latencies_ms.push_back(double(received_ns - frame.host_timestamp_ns()) / 1e6);
     width = frame.width();
     height = frame.height();
+  }
+};
+
+v1::StreamFramesRequest MakeRequest(const StreamOptions& options) {
+  static const std::map<std::string, v1::Encoding> kEncodings = {
+      {"raw", v1::ENCODING_RAW}, {"png", v1::ENCODING_PNG}, {"jpeg", v1::ENCODING_JPEG}};
+  v1::StreamFramesRequest request;
+  request.set_camera_id(options.camera_id);
+  request.set_max_fps(options.max_fps);
+  v1::FrameOptions* frame_options = request.mutable_options();
+  frame_options->set_undistort(options.undistort);
+  frame_options->set_balance(options.balance);
+  frame_options->set_encoding(kEncodings.at(options.encoding));
+  frame_options->set_scale(options.scale);
+  return request;
+}
+
+// One line on stderr, rewritten in place on a terminal.
+void PrintProgress(const StreamOptions& options, const StreamStats& stats, Clock::time_point now,
+                   bool interactive) {
+  const double seconds = std::chrono::duration<double>(now - stats.first_frame).count();
+  const std::string progress =
+      fmt::format("[{}{}] {:.1f} fps, {} dropped, {} missed at the camera, latency {:.2f} ms",
+                  stats.frames, options.count ? fmt::format("/{}", options.count) : "",
+                  seconds > 0 ? double(stats.frames - 1) / seconds : 0.0, stats.dropped,
+                  stats.missed, stats.latencies_ms.back());
+  std::cerr << (interactive ? "\r" : "") << progress << (interactive ? "" : "\n") << std::flush;
+}
+
+void PrintSummary(const StreamOptions& options, const StreamStats& stats, Clock::time_point end) {
+  const double seconds =
+      stats.frames > 1 ? std::chrono::duration<double>(end - stats.first_frame).count() : 0.0;
+  const std::vector<double>& latencies = stats.latencies_ms;
+  std::cout << fmt::format(
+      "camera   {} on {}\n"
+      "frames   {} ({}x{}, {}{}), {:.1f} MB{}\n"
+      "rate     {:.1f} fps over {:.2f} s\n"
+      "drops    {} by the stream (slow client or --max-fps), {} at the camera\n"
+      "latency  median {:.2f} ms, 95% {:.2f} ms, max {:.2f} ms (camera to this process; same "
+      "host only)\n",
+      options.camera_id, options.client.server, stats.frames, stats.width, stats.height,
+      options.encoding, options.undistort ? ", undistorted" : "", double(stats.bytes) / 1e6,
+      options.out_dir.empty() ? "" : fmt::format(", saved to {}", options.out_dir),
+      seconds > 0 ? double(stats.frames - 1) / seconds : 0.0, seconds, stats.dropped, stats.missed,
+      Percentile(latencies, 0.5), Percentile(latencies, 0.95),
+      latencies.empty() ? 0.0 : *std::max_element(latencies.begin(), latencies.end()));
+}
+
+int RunStream(const StreamOptions& options) {
+  if (!options.out_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(options.out_dir, ec);
+    if (ec) {
+      std::cerr << fmt::format("iris stream: cannot create {}: {}\n", options.out_dir,
+                               ec.message());
+      return 2;
+    }
+  }
+  auto channel = MakeChannel(options.client);
+  if (channel == nullptr) return 2;
+  auto stub = v1::CameraService::NewStub(channel);
+
+  grpc::ClientContext context;
+  CancelOnSignal cancel_on_signal(&context);
+  auto reader = stub->StreamFrames(&context, MakeRequest(options));
+
+  const bool interactive = isatty(STDERR_FILENO);
+  Clock::time_point last_report = Clock::now();
+  StreamStats stats;
+  v1::Frame frame;
+  while ((options.count == 0 || stats.frames < uint64_t(options.count)) && reader->Read(&frame)) {
+    stats.Add(frame, drivers::MonotonicNowNs());
     if (!options.out_dir.empty()) {
-      const std::string stem = fmt::format("{}/frame_{:06d}", options.out_dir, frames - 1);
+      const std::string stem = fmt::format("{}/frame_{:06d}", options.out_dir, stats.frames - 1);
       if (auto s = SaveFrame(frame, stem); !s.ok()) {
         std::cerr << fmt::format("\niris stream: {}\n", std::string(s.message()));
         context.TryCancel();
@@ -198,40 +240,21 @@ int RunStream(const StreamOptions& options) {
     const Clock::time_point now = Clock::now();
     if (now - last_report >= std::chrono::milliseconds(interactive ? 250 : 1000)) {
       last_report = now;
-      const double seconds = std::chrono::duration<double>(now - first_frame).count();
-      const std::string progress = fmt::format(
-          "[{}{}] {:.1f} fps, {} dropped, {} missed at the camera, latency {:.2f} ms", frames,
-          options.count ? fmt::format("/{}", options.count) : "",
-          seconds > 0 ? double(frames - 1) / seconds : 0.0, dropped, missed, latencies_ms.back());
-      std::cerr << (interactive ? "\r" : "") << progress << (interactive ? "" : "\n") << std::flush;
+      PrintProgress(options, stats, now, interactive);
     }
   }
   const Clock::time_point end = Clock::now();
   if (interactive) std::cerr << "\n";
-  const bool ended_by_us =
-      (options.count != 0 && frames >= uint64_t(options.count)) || cancel_on_signal.interrupted();
+  const bool ended_by_us = (options.count != 0 && stats.frames >= uint64_t(options.count)) ||
+                           cancel_on_signal.interrupted();
   if (ended_by_us) context.TryCancel();  // we have what we wanted: end the call
   const grpc::Status status = reader->Finish();
   if (!status.ok() && !ended_by_us) {
     std::cerr << fmt::format("iris stream: camera {} on {}: {}\n", options.camera_id,
                              options.client.server, DescribeStatus(status));
-    if (frames == 0) return status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ? 2 : 1;
+    if (stats.frames == 0) return status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ? 2 : 1;
   }
-  const double seconds =
-      frames > 1 ? std::chrono::duration<double>(end - first_frame).count() : 0.0;
-  std::cout << fmt::format(
-      "camera   {} on {}\n"
-      "frames   {} ({}x{}, {}{}), {:.1f} MB{}\n"
-      "rate     {:.1f} fps over {:.2f} s\n"
-      "drops    {} by the stream (slow client or --max-fps), {} at the camera\n"
-      "latency  median {:.2f} ms, 95% {:.2f} ms, max {:.2f} ms (camera to this process; same "
-      "host only)\n",
-      options.camera_id, options.client.server, frames, width, height, options.encoding,
-      options.undistort ? ", undistorted" : "", double(bytes) / 1e6,
-      options.out_dir.empty() ? "" : fmt::format(", saved to {}", options.out_dir),
-      seconds > 0 ? double(frames - 1) / seconds : 0.0, seconds, dropped, missed,
-      Percentile(latencies_ms, 0.5), Percentile(latencies_ms, 0.95),
-      latencies_ms.empty() ? 0.0 : *std::max_element(latencies_ms.begin(), latencies_ms.end()));
+  PrintSummary(options, stats, end);
   return status.ok() || ended_by_us ? 0 : 1;
 }
 
