@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -411,11 +412,49 @@ absl::StatusOr<Frame> EncodeAsImpl(const Frame& frame, PixelFormat format, int j
       fmt::format("cannot encode as unknown pixel format {}", int(format)));
 }
 
+absl::Status CheckMono8OrBgr8(const Frame& frame, std::string_view function) {
+  if (frame.format != PixelFormat::kMono8 && frame.format != PixelFormat::kBgr8) {
+    return absl::InvalidArgumentError(
+        fmt::format("{}: {} takes a mono8 or bgr8 frame", Describe(frame), function));
+  }
+  return CheckLayout(frame);
+}
+
+absl::StatusOr<Frame> ResizeImpl(const Frame& frame, int width, int height) {
+  if (absl::Status status = CheckMono8OrBgr8(frame, "Resize"); !status.ok()) return status;
+  if (width < 1 || height < 1) {
+    return absl::InvalidArgumentError(
+        fmt::format("{}: cannot resize to {}x{}", Describe(frame), width, height));
+  }
+  Frame like = frame;  // the metadata, at the new size
+  like.width = width;
+  like.height = height;
+  Output out = NewPacked(like, frame.format);
+  // INTER_AREA averages the source pixels each output pixel covers.
+  cv::resize(View(frame), out.mat, out.mat.size(), 0, 0, cv::INTER_AREA);
+  assert(out.mat.data == out.frame.data.get());  // resized in place, not reallocated
+  return std::move(out.frame);
+}
+
+absl::StatusOr<std::vector<uint8_t>> EncodePngImpl(const Frame& frame, int compression) {
+  if (absl::Status status = CheckMono8OrBgr8(frame, "EncodePng"); !status.ok()) return status;
+  if (compression < 0 || compression > 9) {
+    return absl::InvalidArgumentError(
+        fmt::format("PNG compression = {}: expected 0 to 9", compression));
+  }
+  std::vector<uint8_t> file;
+  if (!cv::imencode(".png", View(frame), file, {cv::IMWRITE_PNG_COMPRESSION, compression}) ||
+      file.empty()) {
+    return absl::InternalError(fmt::format("{}: PNG encoding failed", Describe(frame)));
+  }
+  return file;
+}
+
 // OpenCV reports failed assertions by throwing; none may leave this module.
 template <typename F>
-absl::StatusOr<Frame> CatchOpenCv(const Frame& frame, F&& convert) {
+auto CatchOpenCv(const Frame& frame, F&& work) -> decltype(work()) {
   try {
-    return convert();
+    return work();
   } catch (const cv::Exception& e) {
     return absl::InternalError(fmt::format("{}: OpenCV failed: {}", Describe(frame), e.what()));
   }
@@ -433,6 +472,14 @@ absl::StatusOr<Frame> ToBgr8(const Frame& frame, int mono16_bits) {
 
 absl::StatusOr<Frame> EncodeAs(const Frame& frame, PixelFormat format, int jpeg_quality) {
   return CatchOpenCv(frame, [&] { return EncodeAsImpl(frame, format, jpeg_quality); });
+}
+
+absl::StatusOr<Frame> Resize(const Frame& frame, int width, int height) {
+  return CatchOpenCv(frame, [&] { return ResizeImpl(frame, width, height); });
+}
+
+absl::StatusOr<std::vector<uint8_t>> EncodePng(const Frame& frame, int compression) {
+  return CatchOpenCv(frame, [&] { return EncodePngImpl(frame, compression); });
 }
 
 }  // namespace iris::drivers

@@ -28,7 +28,7 @@ iris_add_library(NAME iris_server ALIAS iris::server
 # feeds on the grabber side.
 target_sources(iris_server PRIVATE
   server/frame_encoding.cc server/frame_streams.cc server/undistorted_feed.cc)
-target_link_libraries(iris_server PUBLIC iris::calib iris::geometry PRIVATE iris::opencv)
+target_link_libraries(iris_server PUBLIC iris::calib iris::geometry)
 # Calibration sessions and the intrinsics store (CalibrationService,
 # IntrinsicsService).
 target_sources(iris_server PRIVATE

@@ -4,9 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 #include <string>
 #include <vector>
 
@@ -18,23 +15,6 @@ namespace {
 
 bool IsGrey(drivers::PixelFormat format) {
   return format == drivers::PixelFormat::kMono8 || format == drivers::PixelFormat::kMono16;
-}
-
-// A view of a packed Mono8 or Bgr8 frame's pixels (read-only in practice).
-cv::Mat MatOf(const drivers::Frame& frame) {
-  const int type = frame.format == drivers::PixelFormat::kBgr8 ? CV_8UC3 : CV_8UC1;
-  return cv::Mat(frame.height, frame.width, type, const_cast<uint8_t*>(frame.data.get()),
-                 size_t(frame.stride));
-}
-
-// OpenCV reports failures by exceptions; they stop here.
-template <typename F>
-absl::Status CatchOpenCv(std::string_view what, F&& work) {
-  try {
-    return work();
-  } catch (const cv::Exception& e) {
-    return absl::InternalError(fmt::format("{}: {}", what, e.what()));
-  }
 }
 
 }  // namespace
@@ -116,25 +96,7 @@ absl::StatusOr<drivers::Frame> PrepareFrame(const drivers::Frame& frame, const F
   absl::StatusOr<drivers::Frame> converted =
       format == drivers::PixelFormat::kMono8 ? drivers::ToMono8(frame) : drivers::ToBgr8(frame);
   if (!converted.ok() || !resize) return converted;
-
-  const int channels = format == drivers::PixelFormat::kBgr8 ? 3 : 1;
-  const int stride = size[0] * channels;
-  std::shared_ptr<uint8_t> pixels(new uint8_t[size_t(stride) * size_t(size[1])],
-                                  std::default_delete<uint8_t[]>());
-  absl::Status status = CatchOpenCv("scaling a frame", [&] {
-    cv::Mat out(size[1], size[0], channels == 3 ? CV_8UC3 : CV_8UC1, pixels.get(), size_t(stride));
-    // INTER_AREA averages the source pixels each output pixel covers.
-    cv::resize(MatOf(*converted), out, out.size(), 0, 0, cv::INTER_AREA);
-    return absl::OkStatus();
-  });
-  if (!status.ok()) return status;
-  drivers::Frame scaled = *converted;
-  scaled.width = size[0];
-  scaled.height = size[1];
-  scaled.stride = stride;
-  scaled.size_bytes = size_t(stride) * size_t(size[1]);
-  scaled.data = std::move(pixels);
-  return scaled;
+  return drivers::Resize(*converted, size[0], size[1]);
 }
 
 absl::Status EncodeFrame(const drivers::Frame& frame, const FrameSpec& spec, v1::Frame* out) {
@@ -155,19 +117,18 @@ absl::Status EncodeFrame(const drivers::Frame& frame, const FrameSpec& spec, v1:
     return absl::InternalError(
         fmt::format("cannot encode a {} frame; prepare it first", PixelFormatName(frame.format)));
   }
-  return CatchOpenCv("encoding a frame", [&] {
-    std::vector<uint8_t> file;
-    bool ok = false;
-    if (spec.encoding == v1::ENCODING_PNG) {
-      // Level 1: most of the size gain at a fraction of the time of the default.
-      ok = cv::imencode(".png", MatOf(frame), file, {cv::IMWRITE_PNG_COMPRESSION, 1});
-    } else {
-      ok = cv::imencode(".jpg", MatOf(frame), file, {cv::IMWRITE_JPEG_QUALITY, spec.jpeg_quality});
-    }
-    if (!ok) return absl::InternalError("OpenCV could not encode the frame");
-    out->set_data(file.data(), file.size());
+  // PNG level 1: most of the size gain at a fraction of the time of the default.
+  if (spec.encoding == v1::ENCODING_PNG) {
+    absl::StatusOr<std::vector<uint8_t>> file = drivers::EncodePng(frame, 1);
+    if (!file.ok()) return file.status();
+    out->set_data(file->data(), file->size());
     return absl::OkStatus();
-  });
+  }
+  absl::StatusOr<drivers::Frame> jpeg =
+      drivers::EncodeAs(frame, drivers::PixelFormat::kMjpeg, spec.jpeg_quality);
+  if (!jpeg.ok()) return jpeg.status();
+  out->set_data(jpeg->data.get(), jpeg->size_bytes);
+  return absl::OkStatus();
 }
 
 }  // namespace iris::service

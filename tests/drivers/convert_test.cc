@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <string>
@@ -416,6 +417,69 @@ TEST(Yuyv, RejectsOddWidth) {
   EXPECT_EQ(EncodeAs(odd, PixelFormat::kYuyv).status().code(), absl::StatusCode::kInvalidArgument);
   const Frame yuyv = MakeFrame(3, 1, PixelFormat::kYuyv, std::vector<uint8_t>(6, 100));
   EXPECT_EQ(ToBgr8(yuyv).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(Resize, AveragesTheSourcePixelsEachOutputPixelCovers) {
+  // 4x2 grey halving to 2x1: each output pixel is the mean of a 2x2 block.
+  const Frame grey =
+      MakeFrame(4, 2, PixelFormat::kMono8, {10, 20, 100, 200, 30, 40, 100, 200}, /*stride=*/0);
+  auto half = Resize(grey, 2, 1);
+  ASSERT_TRUE(half.ok()) << half.status();
+  EXPECT_EQ(half->format, PixelFormat::kMono8);
+  EXPECT_EQ(half->width, 2);
+  EXPECT_EQ(half->height, 1);
+  EXPECT_EQ(half->stride, 2);
+  EXPECT_EQ(half->Row(0)[0], 25);
+  EXPECT_EQ(half->Row(0)[1], 150);
+}
+
+TEST(Resize, MatchesOpenCvAreaScalingAndKeepsTheMetadata) {
+  Frame colour = Padded(ColourRamp(), 5);
+  colour.sequence = 41;
+  colour.device_timestamp_ns = 1234;
+  colour.host_timestamp_ns = 5678;
+  auto scaled = Resize(colour, 24, 18);
+  ASSERT_TRUE(scaled.ok()) << scaled.status();
+  EXPECT_EQ(scaled->format, PixelFormat::kBgr8);
+  EXPECT_EQ(scaled->stride, 24 * 3);
+  EXPECT_EQ(scaled->size_bytes, size_t(24 * 3 * 18));
+  EXPECT_EQ(scaled->sequence, 41u);
+  EXPECT_EQ(scaled->device_timestamp_ns, 1234);
+  EXPECT_EQ(scaled->host_timestamp_ns, 5678);
+  cv::Mat expected;
+  cv::resize(MatOf(colour), expected, cv::Size(24, 18), 0, 0, cv::INTER_AREA);
+  EXPECT_EQ(MaxDifference(MatOf(*scaled), expected), 0);
+}
+
+TEST(Resize, RejectsOtherFormatsAndEmptySizes) {
+  auto rgb = EncodeAs(ColourRamp(), PixelFormat::kRgb8);
+  ASSERT_TRUE(rgb.ok()) << rgb.status();
+  EXPECT_EQ(Resize(*rgb, 8, 8).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(Resize(GreyRamp(), 0, 8).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(EncodePng, DecodesBackToTheSamePixels) {
+  for (const Frame& frame : {GreyRamp(), ColourRamp()}) {
+    auto file = EncodePng(frame);
+    ASSERT_TRUE(file.ok()) << file.status();
+    const cv::Mat decoded = cv::imdecode(*file, cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(decoded.channels(), frame.format == PixelFormat::kBgr8 ? 3 : 1);
+    EXPECT_EQ(MaxDifference(decoded, MatOf(frame)), 0);
+  }
+}
+
+TEST(EncodePng, HigherCompressionGivesFewerBytes) {
+  auto fast = EncodePng(ColourRamp(), 0);
+  auto small = EncodePng(ColourRamp(), 9);
+  ASSERT_TRUE(fast.ok() && small.ok());
+  EXPECT_LT(small->size(), fast->size());
+}
+
+TEST(EncodePng, RejectsOtherFormatsAndLevels) {
+  auto yuyv = EncodeAs(ColourRamp(), PixelFormat::kYuyv);
+  ASSERT_TRUE(yuyv.ok()) << yuyv.status();
+  EXPECT_EQ(EncodePng(*yuyv).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(EncodePng(GreyRamp(), 10).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

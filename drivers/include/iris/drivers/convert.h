@@ -7,6 +7,9 @@
 // its grey is Y stretched from 16..235 to 0..255, agreeing with ToBgr8.
 #pragma once
 
+#include <cstdint>
+#include <vector>
+
 #include "absl/status/statusor.h"
 #include "iris/drivers/frame.h"
 
@@ -21,5 +24,15 @@ absl::StatusOr<Frame> ToBgr8(const Frame& frame, int mono16_bits = 16);
 // The inverse, for simulated cameras and tests: encodes a Mono8 or Bgr8 frame
 // as `format` (Bayer keeps each site's colour; MJPEG at `jpeg_quality`).
 absl::StatusOr<Frame> EncodeAs(const Frame& frame, PixelFormat format, int jpeg_quality = 95);
+
+// A Mono8 or Bgr8 frame scaled to `width` x `height` (packed, same format,
+// same sequence and timestamps), each output pixel the mean of the source
+// pixels it covers: made for shrinking. InvalidArgument for another format
+// or a size below 1x1.
+absl::StatusOr<Frame> Resize(const Frame& frame, int width, int height);
+// A Mono8 or Bgr8 frame as a PNG file, at zlib `compression` 0 (none) to 9
+// (1 gives most of the size gain for a fraction of the time of the higher
+// levels). InvalidArgument for another format or level.
+absl::StatusOr<std::vector<uint8_t>> EncodePng(const Frame& frame, int compression = 1);
 
 }  // namespace iris::drivers
