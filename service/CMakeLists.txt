@@ -15,18 +15,20 @@ iris_add_library(NAME iris_session ALIAS iris::session
   PRIVATE_DEPS fmt::fmt iris::opencv)
 
 # The gRPC server, as a library so that tests and tools can start it in
-# process; irisd is its main.
+# process; irisd is its main. Its public headers are the server, the cameras
+# and the services (server/include/iris/server/); the rest of server/ is
+# private.
 iris_add_library(NAME iris_server ALIAS iris::server
   SRCS server/server.cc server/auth.cc server/camera_manager.cc server/camera_service.cc
        server/proto_convert.cc
-  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server/include
   PUBLIC_DEPS iris::proto iris::drivers gRPC::grpc++ gRPC::grpc++_reflection
   PRIVATE_DEPS fmt::fmt OpenSSL::Crypto)
 # Frames (GrabFrame, StreamFrames): per-stream encoding, shared undistortion
 # feeds on the grabber side.
 target_sources(iris_server PRIVATE
   server/frame_encoding.cc server/frame_streams.cc server/undistorted_feed.cc)
-target_link_libraries(iris_server PUBLIC iris::calib iris::geometry PRIVATE iris::opencv)
+target_link_libraries(iris_server PUBLIC iris::calib iris::geometry)
 # Calibration sessions and the intrinsics store (CalibrationService,
 # IntrinsicsService).
 target_sources(iris_server PRIVATE
@@ -34,18 +36,30 @@ target_sources(iris_server PRIVATE
   server/current_calibration.cc)
 target_link_libraries(iris_server PUBLIC iris::store iris::session)
 
+# irisd's settings: config file and command line merged (LoadDaemonConfig).
+target_sources(iris_server PRIVATE server/daemon_config.cc)
+target_link_libraries(iris_server PRIVATE yaml-cpp)
+
 iris_add_executable(NAME irisd
   SRCS server/irisd_main.cc
-  DEPS iris::server iris::camera_backends CLI11::CLI11 yaml-cpp fmt::fmt)
+  DEPS iris::server iris::camera_backends CLI11::CLI11 fmt::fmt)
+
+# The channel to irisd that the CLI's gRPC subcommands and the tests of the
+# binaries share: connection flags, bearer token, TLS, message limits.
+iris_add_library(NAME iris_client ALIAS iris::client
+  SRCS cli/client.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/cli/include
+  PUBLIC_DEPS gRPC::grpc++
+  PRIVATE_DEPS CLI11::CLI11 fmt::fmt)
 
 iris_add_executable(NAME iris
   SRCS cli/iris_main.cc cli/grab_command.cc cli/list_command.cc cli/calibrate_command.cc
   DEPS iris::camera_backends iris::sim iris::calib iris::drivers iris::opencv CLI11::CLI11
        nlohmann_json::nlohmann_json fmt::fmt)
 
-# Subcommands that talk to irisd over gRPC; client.h is their shared channel.
-target_sources(iris PRIVATE cli/client.cc cli/cameras_command.cc cli/stream_command.cc)
-target_link_libraries(iris PRIVATE iris::proto gRPC::grpc++)
+# Subcommands that talk to irisd over gRPC, through iris::client.
+target_sources(iris PRIVATE cli/cameras_command.cc cli/stream_command.cc)
+target_link_libraries(iris PRIVATE iris::client iris::proto gRPC::grpc++)
 # `iris calibrate --camera` (a live session) and `iris intrinsics`.
 target_sources(iris PRIVATE cli/live_calibrate.cc cli/intrinsics_command.cc)
 
