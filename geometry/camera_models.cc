@@ -2,11 +2,19 @@
 
 #include <fmt/format.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include "absl/status/status.h"
 
 namespace iris::geometry {
+
+void DieOnInvalidModelId(ModelId id) {
+  std::fprintf(stderr, "invalid geometry::ModelId %d: expected one of %s\n", int(id),
+               ModelNameList().c_str());
+  std::abort();
+}
 
 int NumParams(ModelId id) {
   return VisitModel(id, [](auto model) { return decltype(model)::kNumParams; });
@@ -16,14 +24,33 @@ std::string_view ModelName(ModelId id) {
   return VisitModel(id, [](auto model) { return decltype(model)::kName; });
 }
 
+std::span<const std::string_view> ParamNames(ModelId id) {
+  return VisitModel(id, [](auto model) {
+    return std::span<const std::string_view>(decltype(model)::kParamNames);
+  });
+}
+
+std::span<const double> DefaultDistortion(ModelId id) {
+  return VisitModel(
+      id, [](auto model) { return std::span<const double>(decltype(model)::kDefaultDistortion); });
+}
+
+std::string ModelNameList() {
+  std::string list;
+  for (size_t i = 0; i < kModelIds.size(); ++i) {
+    if (i > 0) list += i + 1 < kModelIds.size() ? ", " : " or ";
+    list += ModelName(kModelIds[i]);
+  }
+  return list;
+}
+
 absl::StatusOr<ModelId> ParseModelName(std::string_view name) {
-  for (ModelId id :
-       {ModelId::kPinhole, ModelId::kRadTan5, ModelId::kRadTan8, ModelId::kKannalaBrandt4}) {
+  for (const ModelId id : kModelIds) {
     if (name == ModelName(id)) return id;
   }
   if (name == "fisheye") return ModelId::kKannalaBrandt4;
   return absl::InvalidArgumentError(
-      fmt::format("unknown camera model '{}'; expected pinhole, radtan5, radtan8 or kb4", name));
+      fmt::format("unknown camera model '{}'; expected {}", name, ModelNameList()));
 }
 
 absl::StatusOr<Camera> Camera::Create(ModelId model, int width, int height, double fx, double fy,

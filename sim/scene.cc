@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <span>
 #include <sstream>
 #include <string_view>
 #include <utility>
@@ -81,20 +82,6 @@ TargetSpec DefaultCharuco() {
                                           .square_size_m = 0.04,
                                           .marker_size_m = 0.02,
                                           .dictionary = "DICT_6X6_250"}};
-}
-
-std::vector<double> DefaultDistortion(geometry::ModelId model) {
-  switch (model) {
-    case geometry::ModelId::kPinhole:
-      return {};
-    case geometry::ModelId::kRadTan5:
-      return {-0.12, 0.03, 0, 0, 0};
-    case geometry::ModelId::kRadTan8:
-      return {-0.12, 0.03, 0, 0, 0, 0, 0, 0};
-    case geometry::ModelId::kKannalaBrandt4:
-      return {0.02, -0.005, 0.001, 0};
-  }
-  return {};
 }
 
 // Everything a scene is built from, before validation: the scalar keys as
@@ -199,11 +186,12 @@ absl::StatusOr<geometry::Camera> ReadCamera(const KeyReader& keys) {
   geometry::ModelId model = geometry::ModelId::kRadTan5;
   if (keys.Has("model")) {
     auto parsed = geometry::ParseModelName(keys.Raw("model"));
-    if (!parsed.ok()) return keys.Error("model", "pinhole, radtan5 or kb4");
+    if (!parsed.ok()) return keys.Error("model", geometry::ModelNameList());
     model = *parsed;
   }
   const int num_dist = geometry::NumParams(model) - 4;
-  std::vector<double> dist = DefaultDistortion(model);
+  const std::span<const double> default_dist = geometry::DefaultDistortion(model);
+  std::vector<double> dist(default_dist.begin(), default_dist.end());
   if (keys.Has("dist")) {
     CameraUri one;
     one.query["dist"] = keys.Raw("dist");

@@ -47,16 +47,7 @@ std::string Matrix(std::string_view key, int rows, int cols, const std::vector<d
 }  // namespace
 
 std::string_view RosDistortionModel(geometry::ModelId model) {
-  switch (model) {
-    case geometry::ModelId::kRadTan8:
-      return "rational_polynomial";
-    case geometry::ModelId::kKannalaBrandt4:
-      return "equidistant";
-    case geometry::ModelId::kPinhole:
-    case geometry::ModelId::kRadTan5:
-      break;
-  }
-  return "plumb_bob";
+  return geometry::VisitModel(model, [](auto m) { return decltype(m)::kRosDistortionModel; });
 }
 
 std::string ToRosYaml(const CalibrationRecord& record) {

@@ -5,6 +5,9 @@
 #include <array>
 #include <numbers>
 #include <random>
+#include <string_view>
+#include <tuple>
+#include <vector>
 
 namespace iris::geometry {
 namespace {
@@ -142,6 +145,62 @@ TEST(ModelNames, ParseEveryNameAndRejectOthers) {
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("expected pinhole, radtan5, radtan8 or kb4"),
             std::string::npos);
+}
+
+TYPED_TEST(CameraModelTest, NameRoundTripsThroughTheParser) {
+  const auto parsed = ParseModelName(TypeParam::kName);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(*parsed, TypeParam::kId);
+  EXPECT_EQ(ModelName(TypeParam::kId), TypeParam::kName);
+}
+
+TYPED_TEST(CameraModelTest, RuntimeMetadataIsTheModelTypes) {
+  const ModelId id = TypeParam::kId;
+  EXPECT_EQ(NumParams(id), TypeParam::kNumParams);
+  ASSERT_EQ(ParamNames(id).size(), size_t(NumParams(id)));
+  for (size_t i = 0; i < ParamNames(id).size(); ++i) {
+    EXPECT_EQ(ParamNames(id)[i], TypeParam::kParamNames[i]);
+  }
+  EXPECT_EQ(std::vector<std::string_view>(ParamNames(id).begin(), ParamNames(id).begin() + 4),
+            (std::vector<std::string_view>{"fx", "fy", "cx", "cy"}));
+  ASSERT_EQ(DefaultDistortion(id).size(), size_t(NumParams(id) - 4));
+  for (size_t i = 0; i < DefaultDistortion(id).size(); ++i) {
+    EXPECT_EQ(DefaultDistortion(id)[i], TypeParam::kDefaultDistortion[i]);
+  }
+  EXPECT_FALSE(TypeParam::kRosDistortionModel.empty());
+}
+
+TYPED_TEST(CameraModelTest, DefaultDistortionMakesAValidCamera) {
+  const auto camera = Camera::Create(TypeParam::kId, 1280, 960, 900, 900, 639.5, 479.5,
+                                     DefaultDistortion(TypeParam::kId));
+  ASSERT_TRUE(camera.ok()) << camera.status();
+  // The default is a mild lens: unprojecting a pixel near the image corner works.
+  const auto ray = camera->CamFromImg({20, 20});
+  ASSERT_TRUE(ray.has_value());
+  const auto pixel = camera->ImgFromCam({(*ray)[0], (*ray)[1], 1});
+  ASSERT_TRUE(pixel.has_value());
+  EXPECT_NEAR((*pixel)[0], 20, 1e-6);
+  EXPECT_NEAR((*pixel)[1], 20, 1e-6);
+}
+
+TEST(ModelNames, EveryModelIsListedOnceInIdOrder) {
+  ASSERT_EQ(kModelIds.size(), std::tuple_size_v<AllModels>);
+  for (size_t i = 0; i < kModelIds.size(); ++i) EXPECT_EQ(int(kModelIds[i]), int(i));
+  EXPECT_EQ(ModelNameList(), "pinhole, radtan5, radtan8 or kb4");
+}
+
+TEST(ModelNames, RosNamesAreCameraInfos) {
+  EXPECT_EQ(Pinhole::kRosDistortionModel, "plumb_bob");
+  EXPECT_EQ(RadTan5::kRosDistortionModel, "plumb_bob");
+  EXPECT_EQ(RadTan8::kRosDistortionModel, "rational_polynomial");
+  EXPECT_EQ(KannalaBrandt4::kRosDistortionModel, "equidistant");
+}
+
+TEST(VisitModelDeathTest, AnIdThatNamesNoModelDies) {
+  const ModelId invalid = ModelId(kModelIds.size());
+  EXPECT_DEATH(NumParams(invalid), "invalid geometry::ModelId 4");
+  EXPECT_DEATH(VisitModel(ModelId(-1), [](auto model) { return decltype(model)::kNumParams; }),
+               "invalid geometry::ModelId -1");
 }
 
 }  // namespace

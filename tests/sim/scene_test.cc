@@ -229,7 +229,7 @@ TEST(SceneFromUri, BadValuesNameTheKeyTheValueAndWhatIsExpected) {
            {"width=0", "'width=0': expected an image width"},
            {"height=12.5", "'height=12.5'"},
            {"cx=5000", "'cx=5000': expected a principal point inside the image, 0..1279"},
-           {"model=fisheye2", "pinhole, radtan5 or kb4"},
+           {"model=fisheye2", "'model=fisheye2': expected pinhole, radtan5, radtan8 or kb4"},
            {"format=rgb9", "mono8"},
            {"fps=0", "'fps=0': expected frames per second in 0.1..240"},
            {"blur=-1", "'blur=-1'"},

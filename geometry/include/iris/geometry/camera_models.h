@@ -12,6 +12,13 @@
 //   radtan8 : fx fy cx cy k1 k2 p1 p2 k3 k4 k5 k6 (CALIB_RATIONAL_MODEL)
 //   kb4     : fx fy cx cy k1 k2 k3 k4             (cv::fisheye)
 //
+// Each model type describes itself, and every list of models (names,
+// messages, exports) is made from these members through AllModels:
+//   kId, kName            the runtime id and the name ParseModelName reads
+//   kRosDistortionModel   ROS camera_info's distortion_model
+//   kParamNames           the names of the kNumParams parameters, in order
+//   kDefaultDistortion    a mild lens of the kind (the simulator's default)
+//
 // WARNING: `ImgFromCam` expects z > 0. For points behind the camera it
 // returns false and leaves the outputs untouched.
 #pragma once
@@ -20,7 +27,9 @@
 #include <cmath>
 #include <optional>
 #include <span>
+#include <string>
 #include <string_view>
+#include <tuple>
 #include <utility>
 
 #include "absl/status/statusor.h"
@@ -32,8 +41,11 @@ enum class ModelId { kPinhole, kRadTan5, kRadTan8, kKannalaBrandt4 };
 struct PinholeModel {
   static constexpr ModelId kId = ModelId::kPinhole;
   static constexpr std::string_view kName = "pinhole";
+  static constexpr std::string_view kRosDistortionModel = "plumb_bob";  // five zero terms
   static constexpr int kNumParams = 4;
   static constexpr int kNumDistortion = 0;
+  static constexpr auto kParamNames = std::to_array<std::string_view>({"fx", "fy", "cx", "cy"});
+  static constexpr std::array<double, 0> kDefaultDistortion{};
 
   // Normalised image coordinates (x/z, y/z) -> distorted normalised coords.
   template <typename T>
@@ -46,8 +58,12 @@ struct PinholeModel {
 struct RadTan5Model {
   static constexpr ModelId kId = ModelId::kRadTan5;
   static constexpr std::string_view kName = "radtan5";
+  static constexpr std::string_view kRosDistortionModel = "plumb_bob";
   static constexpr int kNumParams = 9;
   static constexpr int kNumDistortion = 5;
+  static constexpr auto kParamNames =
+      std::to_array<std::string_view>({"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"});
+  static constexpr auto kDefaultDistortion = std::to_array({-0.12, 0.03, 0.0, 0.0, 0.0});
 
   template <typename T>
   static void Distort(const T* dist, T x, T y, T* xd, T* yd) {
@@ -68,8 +84,13 @@ struct RadTan5Model {
 struct RadTan8Model {
   static constexpr ModelId kId = ModelId::kRadTan8;
   static constexpr std::string_view kName = "radtan8";
+  static constexpr std::string_view kRosDistortionModel = "rational_polynomial";
   static constexpr int kNumParams = 12;
   static constexpr int kNumDistortion = 8;
+  static constexpr auto kParamNames = std::to_array<std::string_view>(
+      {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"});
+  static constexpr auto kDefaultDistortion =
+      std::to_array({-0.12, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0});
 
   template <typename T>
   static void Distort(const T* dist, T x, T y, T* xd, T* yd) {
@@ -87,8 +108,12 @@ struct RadTan8Model {
 struct KannalaBrandt4Model {
   static constexpr ModelId kId = ModelId::kKannalaBrandt4;
   static constexpr std::string_view kName = "kb4";
+  static constexpr std::string_view kRosDistortionModel = "equidistant";
   static constexpr int kNumParams = 8;
   static constexpr int kNumDistortion = 4;
+  static constexpr auto kParamNames =
+      std::to_array<std::string_view>({"fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"});
+  static constexpr auto kDefaultDistortion = std::to_array({0.02, -0.005, 0.001, 0.0});
 
   template <typename T>
   static void Distort(const T* dist, T x, T y, T* xd, T* yd) {
@@ -117,6 +142,10 @@ struct KannalaBrandt4Model {
 // then the pinhole matrix [fx 0 cx; 0 fy cy].
 template <typename Model>
 struct CameraModel : Model {
+  static_assert(Model::kParamNames.size() == size_t(Model::kNumParams));
+  static_assert(Model::kDefaultDistortion.size() == size_t(Model::kNumDistortion));
+  static_assert(Model::kNumParams == 4 + Model::kNumDistortion);
+
   template <typename T>
   static bool ImgFromCam(const T* params, const T* point_in_cam, T* pixel) {
     if (!(point_in_cam[2] > T(0))) return false;
@@ -169,25 +198,53 @@ using RadTan5 = CameraModel<RadTan5Model>;
 using RadTan8 = CameraModel<RadTan8Model>;
 using KannalaBrandt4 = CameraModel<KannalaBrandt4Model>;
 
-// The only switch on ModelId: calls f with a default-constructed model type.
-template <typename F>
-decltype(auto) VisitModel(ModelId id, F&& f) {
-  switch (id) {
-    case ModelId::kPinhole:
-      return std::forward<F>(f)(Pinhole{});
-    case ModelId::kRadTan5:
-      return std::forward<F>(f)(RadTan5{});
-    case ModelId::kRadTan8:
-      return std::forward<F>(f)(RadTan8{});
-    case ModelId::kKannalaBrandt4:
-      return std::forward<F>(f)(KannalaBrandt4{});
+// Every model, in ModelId order: the one list VisitModel and the lists of
+// names are made from. A new model goes here and into ModelId.
+using AllModels = std::tuple<Pinhole, RadTan5, RadTan8, KannalaBrandt4>;
+
+// A ModelId that names no model (an integer cast to one): prints it and
+// aborts, as a failed CHECK does. A programmer error, never a user's.
+[[noreturn]] void DieOnInvalidModelId(ModelId id);
+
+namespace internal {
+
+template <size_t I, typename F>
+decltype(auto) VisitModelFrom(ModelId id, F&& f) {
+  using Model = std::tuple_element_t<I, AllModels>;
+  static_assert(Model::kId == ModelId(I), "AllModels must follow ModelId's order");
+  if constexpr (I + 1 < std::tuple_size_v<AllModels>) {
+    if (id == Model::kId) return std::forward<F>(f)(Model{});
+    return VisitModelFrom<I + 1>(id, std::forward<F>(f));
+  } else {
+    if (id == Model::kId) return std::forward<F>(f)(Model{});
+    DieOnInvalidModelId(id);
   }
-  return std::forward<F>(f)(Pinhole{});
 }
 
+}  // namespace internal
+
+// The only place that turns a ModelId into a model type: calls f with a
+// default-constructed CameraModel of `id`. Dies (DieOnInvalidModelId) on an
+// id that names no model.
+template <typename F>
+decltype(auto) VisitModel(ModelId id, F&& f) {
+  return internal::VisitModelFrom<0>(id, std::forward<F>(f));
+}
+
+// Every ModelId, in order.
+inline constexpr auto kModelIds = std::apply(
+    [](auto... model) { return std::array<ModelId, sizeof...(model)>{decltype(model)::kId...}; },
+    AllModels{});
+
+// The model's members (above), through VisitModel.
 int NumParams(ModelId id);
 std::string_view ModelName(ModelId id);
-// "pinhole", "radtan5", "radtan8", "kb4" (also "fisheye" for kb4).
+std::span<const std::string_view> ParamNames(ModelId id);
+std::span<const double> DefaultDistortion(ModelId id);
+// "pinhole, radtan5, radtan8 or kb4": every model's name, for messages.
+std::string ModelNameList();
+// Any model's name (kName), or "fisheye" for kb4; InvalidArgument naming
+// every model otherwise.
 absl::StatusOr<ModelId> ParseModelName(std::string_view name);
 
 // A model with its parameters, for code that chooses the model at run time.

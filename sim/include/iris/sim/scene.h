@@ -18,9 +18,11 @@
 // Query keys, all optional (default in brackets):
 //   width, height [1280, 960]       image size, pixels
 //   fx, fy [900]; cx, cy [(w-1)/2, (h-1)/2]   pinhole intrinsics, pixels
-//   model [radtan5]                 pinhole | radtan5 | kb4
+//   model [radtan5]                 a lens model of geometry/camera_models.h, by
+//                                   name (geometry::ParseModelName; a bad one is
+//                                   an error that lists them all)
 //   dist                            distortion terms, as many as the model has
-//                                   [radtan5: -0.12,0.03,0,0,0; kb4: 0.02,-0.005,0.001,0]
+//                                   [the model's kDefaultDistortion]
 //   target                          a Kalibr target.yaml (relative to the working
 //                                   directory; in a scene file, to that file):
 //                                   checkerboard, aprilgrid or charuco
