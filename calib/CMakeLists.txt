@@ -19,5 +19,6 @@ target_link_libraries(iris_calib PUBLIC iris::drivers)
 # Target detection beyond the checkerboard core: blur measure, AprilTag grids,
 # ChArUco boards (OpenCV's aruco module finds their markers).
 target_sources(iris_calib PRIVATE
-  detect/sharpness.cc detect/apriltag.cc detect/aprilgrid.cc detect/charuco.cc)
+  detect/sharpness.cc detect/apriltag.cc detect/aprilgrid.cc detect/tag_recovery.cc
+  detect/edge_fit.cc detect/charuco.cc)
 target_link_libraries(iris_calib PRIVATE PkgConfig::APRILTAG iris::opencv_aruco)

@@ -168,6 +168,165 @@ double BoardEdgeBlur(const cv::Mat& grey, const geometry::CharucoSpec& board,
   return Median(blur);
 }
 
+struct FoundMarkers {
+  std::map<int, FoundMarker> by_id;  // the board's
+  std::vector<int> ignored;          // ids beyond the board's, sorted
+};
+
+// OpenCV's default parameters, as its ChArUco tutorial detects markers: the
+// corners Iris reports are then never fewer than OpenCV's. NotFound when a
+// board marker id is seen twice.
+absl::StatusOr<FoundMarkers> FindMarkers(const geometry::CharucoSpec& board, const cv::Mat& grey,
+                                         const geometry::ArucoDictionary& dictionary) {
+  const cv::Ptr<cv::aruco::Dictionary> markers_dictionary = cv::aruco::getPredefinedDictionary(
+      cv::aruco::PREDEFINED_DICTIONARY_NAME(dictionary.opencv_id));
+  std::vector<std::vector<cv::Point2f>> marker_corners;
+  std::vector<int> marker_ids;
+  cv::aruco::detectMarkers(grey, markers_dictionary, marker_corners, marker_ids,
+                           cv::aruco::DetectorParameters::create());
+  const int num_markers = board.NumMarkers();
+  FoundMarkers found;
+  std::vector<int> duplicated;
+  for (size_t i = 0; i < marker_ids.size(); ++i) {
+    const int id = marker_ids[i];
+    if (id < 0 || id >= num_markers) {
+      found.ignored.push_back(id);
+      continue;
+    }
+    FoundMarker m;
+    m.id = id;
+    std::copy(marker_corners[i].begin(), marker_corners[i].end(), m.corners.begin());
+    m.image_from_board = cv::Matx33d(
+        cv::getPerspectiveTransform(BoardCorners(board, id), marker_corners[i], cv::DECOMP_LU));
+    if (!found.by_id.emplace(id, m).second) duplicated.push_back(id);
+  }
+  std::sort(found.ignored.begin(), found.ignored.end());
+  if (!duplicated.empty()) {
+    std::sort(duplicated.begin(), duplicated.end());
+    duplicated.erase(std::unique(duplicated.begin(), duplicated.end()), duplicated.end());
+    return absl::NotFoundError(fmt::format(
+        "charuco marker id(s) {} seen more than once: a second board, or a copy of a marker, is "
+        "in view; view rejected rather than mixing boards",
+        fmt::join(duplicated, ", ")));
+  }
+  return found;
+}
+
+// The markers that their neighbours contradict, dropped from `markers`;
+// NotFound when they say the board has the other layout.
+absl::StatusOr<std::vector<int>> DropContradictedMarkers(const geometry::CharucoSpec& board,
+                                                         std::map<int, FoundMarker>* markers) {
+  const std::vector<int> contradicted = ContradictedMarkers(board, *markers);
+  if (contradicted.empty()) return contradicted;
+  std::vector<FoundMarker> found;
+  for (const auto& [id, m] : *markers) found.push_back(m);
+  if (const std::optional<bool> legacy = OtherLayoutFits(board, found, int(contradicted.size()))) {
+    return absl::NotFoundError(fmt::format(
+        "the {}x{} charuco board's markers fit the other layout of boards with an even row "
+        "count: set legacyPattern: {} in target.yaml ({} markers contradict their neighbours "
+        "as read now)",
+        board.squares_x, board.squares_y, *legacy ? "true" : "false", contradicted.size()));
+  }
+  for (const int id : contradicted) markers->erase(id);
+  return contradicted;
+}
+
+// Where the markers found beside a corner put it (`in_board`): the
+// homography of the first one, or of both when two were found; nullopt when
+// two put it more than kMaxCornerDisagreementSquares apart.
+std::optional<cv::Matx33d> CornerHomography(const geometry::CharucoSpec& board,
+                                            const std::vector<const FoundMarker*>& found,
+                                            const std::array<double, 3>& in_board) {
+  cv::Matx33d image_from_board = found.front()->image_from_board;
+  if (found.size() < 2) return image_from_board;
+  const double square_px = SquarePx(board, *found.front());
+  const cv::Point2d a = Apply(found[0]->image_from_board, in_board[0], in_board[1]);
+  const cv::Point2d b = Apply(found[1]->image_from_board, in_board[0], in_board[1]);
+  if (cv::norm(a - b) > kMaxCornerDisagreementSquares * square_px) return std::nullopt;
+  std::vector<cv::Point2f> from, to;
+  for (const FoundMarker* m : found) {
+    const std::vector<cv::Point2f> marker_in_board = BoardCorners(board, m->id);
+    from.insert(from.end(), marker_in_board.begin(), marker_in_board.end());
+    to.insert(to.end(), m->corners.begin(), m->corners.end());
+  }
+  const cv::Mat both = cv::findHomography(from, to, 0);
+  if (!both.empty()) image_from_board = cv::Matx33d(both);
+  return image_from_board;
+}
+
+// The distance from `start` to the nearest outline of the markers `beside`
+// it, as `image_from_board` puts them: the junction's pure radius.
+double PureRadiusPx(const geometry::CharucoSpec& board, const std::vector<int>& beside,
+                    const cv::Matx33d& image_from_board, const cv::Point2d& start) {
+  double pure = INFINITY;
+  for (const int marker_id : beside) {
+    const std::vector<cv::Point2f> outline = BoardCorners(board, marker_id);
+    for (size_t k = 0; k < 4; ++k) {
+      pure = std::min(pure,
+                      DistanceToSegment(
+                          start, Apply(image_from_board, outline[k].x, outline[k].y),
+                          Apply(image_from_board, outline[(k + 1) % 4].x, outline[(k + 1) % 4].y)));
+    }
+  }
+  return pure;
+}
+
+// Corners dropped because their markers disagree, and kept at cornerSubPix's
+// estimate.
+struct CornerCounts {
+  long disagreeing = 0, kept_subpix = 0;
+};
+
+// Inner corner (c, r) from the markers beside it: the homography of their
+// corners puts it (and both markers' outlines, which bound the window),
+// then the X-junction fit places it; into `corners` unless it is dropped.
+void PlaceCorner(const cv::Mat& grey, const geometry::CharucoSpec& board,
+                 const geometry::TargetSpec& target, const std::map<int, FoundMarker>& markers,
+                 const DetectOptions& options, int c, int r, std::map<int, cv::Point2f>* corners,
+                 CornerCounts* counts) {
+  std::vector<int> beside;  // the two markers in the white squares touching the corner
+  for (const auto& [sc, sr] :
+       {std::pair{c, r}, std::pair{c + 1, r}, std::pair{c, r + 1}, std::pair{c + 1, r + 1}}) {
+    if (const int id = board.MarkerIdAt(sc, sr); id >= 0) beside.push_back(id);
+  }
+  std::vector<const FoundMarker*> found;
+  for (const int id : beside) {
+    if (const auto it = markers.find(id); it != markers.end()) found.push_back(&it->second);
+  }
+  if (found.empty()) return;
+  const int id = r * (board.squares_x - 1) + c;
+  const auto in_board = target.CornerInBoard(id);
+  const std::optional<cv::Matx33d> image_from_board = CornerHomography(board, found, in_board);
+  if (!image_from_board) {
+    ++counts->disagreeing;
+    return;
+  }
+  const cv::Point2d start = Apply(*image_from_board, in_board[0], in_board[1]);
+  const double room =
+      std::min({start.x, start.y, grey.cols - 1 - start.x, grey.rows - 1 - start.y});
+  if (!(room >= kMinDistToBorderPx)) return;
+  const double pure = PureRadiusPx(board, beside, *image_from_board, start);
+  const double window = std::min({kWindowPerPure * pure, kMaxHalfWindowPx, room - kImageRoomPx});
+  // What OpenCV would report, and where the fit starts when the homography's
+  // prediction is too far off for it.
+  std::vector<cv::Point2f> subpix = {cv::Point2f(start)};
+  const int subpix_half = std::max(1, int(std::floor(kWindowPerPure * pure)));
+  cv::cornerSubPix(grey, subpix, cv::Size(subpix_half, subpix_half), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 30, 0.1));
+  std::optional<SaddleFit> fit;
+  if (options.saddle_refinement && window >= kMinHalfWindowPx) {
+    fit = RefineSaddlePoint(grey, start, window);
+    if (!fit) fit = RefineSaddlePoint(grey, cv::Point2d(subpix[0]), window);
+  }
+  if (fit) {
+    (*corners)[id] = cv::Point2f(fit->pixel);
+  } else if (found.size() == 2) {
+    // Both markers found: OpenCV would report it, refined by cornerSubPix alone.
+    (*corners)[id] = subpix[0];
+    counts->kept_subpix += options.saddle_refinement;
+  }
+}
+
 }  // namespace
 
 absl::StatusOr<TargetDetection> DetectCharuco(const geometry::CharucoSpec& board,
@@ -178,55 +337,14 @@ absl::StatusOr<TargetDetection> DetectCharuco(const geometry::CharucoSpec& board
         "DetectOptions::min_charuco_corners {}: expected at least 1", options.min_charuco_corners));
   }
   const geometry::ArucoDictionary* dictionary = geometry::FindArucoDictionary(board.dictionary);
-  const cv::Ptr<cv::aruco::Dictionary> markers_dictionary = cv::aruco::getPredefinedDictionary(
-      cv::aruco::PREDEFINED_DICTIONARY_NAME(dictionary->opencv_id));
-  // OpenCV's default parameters, as its ChArUco tutorial detects markers:
-  // the corners Iris reports are then never fewer than OpenCV's.
-  std::vector<std::vector<cv::Point2f>> marker_corners;
-  std::vector<int> marker_ids;
-  cv::aruco::detectMarkers(grey, markers_dictionary, marker_corners, marker_ids,
-                           cv::aruco::DetectorParameters::create());
+  absl::StatusOr<FoundMarkers> found = FindMarkers(board, grey, *dictionary);
+  if (!found.ok()) return found.status();
+  std::map<int, FoundMarker>& markers = found->by_id;
+  const std::vector<int>& ignored = found->ignored;
+  const absl::StatusOr<std::vector<int>> contradicted = DropContradictedMarkers(board, &markers);
+  if (!contradicted.ok()) return contradicted.status();
 
   const int num_markers = board.NumMarkers();
-  std::map<int, FoundMarker> markers;
-  std::vector<int> ignored, duplicated;
-  for (size_t i = 0; i < marker_ids.size(); ++i) {
-    const int id = marker_ids[i];
-    if (id < 0 || id >= num_markers) {
-      ignored.push_back(id);
-      continue;
-    }
-    FoundMarker m;
-    m.id = id;
-    std::copy(marker_corners[i].begin(), marker_corners[i].end(), m.corners.begin());
-    m.image_from_board = cv::Matx33d(
-        cv::getPerspectiveTransform(BoardCorners(board, id), marker_corners[i], cv::DECOMP_LU));
-    if (!markers.emplace(id, m).second) duplicated.push_back(id);
-  }
-  std::sort(ignored.begin(), ignored.end());
-  if (!duplicated.empty()) {
-    std::sort(duplicated.begin(), duplicated.end());
-    duplicated.erase(std::unique(duplicated.begin(), duplicated.end()), duplicated.end());
-    return absl::NotFoundError(fmt::format(
-        "charuco marker id(s) {} seen more than once: a second board, or a copy of a marker, is "
-        "in view; view rejected rather than mixing boards",
-        fmt::join(duplicated, ", ")));
-  }
-  const std::vector<int> contradicted = ContradictedMarkers(board, markers);
-  if (!contradicted.empty()) {
-    std::vector<FoundMarker> found;
-    for (const auto& [id, m] : markers) found.push_back(m);
-    if (const std::optional<bool> legacy =
-            OtherLayoutFits(board, found, int(contradicted.size()))) {
-      return absl::NotFoundError(fmt::format(
-          "the {}x{} charuco board's markers fit the other layout of boards with an even row "
-          "count: set legacyPattern: {} in target.yaml ({} markers contradict their neighbours "
-          "as read now)",
-          board.squares_x, board.squares_y, *legacy ? "true" : "false", contradicted.size()));
-    }
-    for (const int id : contradicted) markers.erase(id);
-  }
-
   TargetDetection detection;
   detection.method = options.saddle_refinement ? "aruco+saddle" : "aruco+cornerSubPix";
   if (!ignored.empty()) {
@@ -234,97 +352,29 @@ absl::StatusOr<TargetDetection> DetectCharuco(const geometry::CharucoSpec& board
                                           board.squares_x, board.squares_y, num_markers,
                                           fmt::join(ignored, ", ")));
   }
-  if (!contradicted.empty()) {
+  if (!contradicted->empty()) {
     detection.notes.push_back(
         fmt::format("marker(s) {} dropped: the board's other markers put them elsewhere",
-                    fmt::join(contradicted, ", ")));
+                    fmt::join(*contradicted, ", ")));
   }
 
-  // Each inner corner from the markers beside it: the homography of their
-  // corners puts it (and both markers' outlines, which bound the window),
-  // then the X-junction fit places it.
-  const int cols = board.squares_x - 1, rows = board.squares_y - 1;
   const geometry::TargetSpec target{board};
   std::map<int, cv::Point2f> corners;
-  long disagreeing = 0, kept_subpix = 0;
-  for (int r = 0; r < rows; ++r) {
-    for (int c = 0; c < cols; ++c) {
-      std::vector<int> beside;  // the two markers in the white squares touching the corner
-      for (const auto& [sc, sr] :
-           {std::pair{c, r}, std::pair{c + 1, r}, std::pair{c, r + 1}, std::pair{c + 1, r + 1}}) {
-        if (const int id = board.MarkerIdAt(sc, sr); id >= 0) beside.push_back(id);
-      }
-      std::vector<const FoundMarker*> found;
-      for (const int id : beside) {
-        if (const auto it = markers.find(id); it != markers.end()) found.push_back(&it->second);
-      }
-      if (found.empty()) continue;
-      const int id = r * cols + c;
-      const auto in_board = target.CornerInBoard(id);
-      const double square_px = SquarePx(board, *found.front());
-      cv::Matx33d image_from_board = found.front()->image_from_board;
-      if (found.size() == 2) {
-        const cv::Point2d a = Apply(found[0]->image_from_board, in_board[0], in_board[1]);
-        const cv::Point2d b = Apply(found[1]->image_from_board, in_board[0], in_board[1]);
-        if (cv::norm(a - b) > kMaxCornerDisagreementSquares * square_px) {
-          ++disagreeing;
-          continue;
-        }
-        std::vector<cv::Point2f> from, to;
-        for (const FoundMarker* m : found) {
-          const std::vector<cv::Point2f> marker_in_board = BoardCorners(board, m->id);
-          from.insert(from.end(), marker_in_board.begin(), marker_in_board.end());
-          to.insert(to.end(), m->corners.begin(), m->corners.end());
-        }
-        const cv::Mat both = cv::findHomography(from, to, 0);
-        if (!both.empty()) image_from_board = cv::Matx33d(both);
-      }
-      const cv::Point2d start = Apply(image_from_board, in_board[0], in_board[1]);
-      const double room =
-          std::min({start.x, start.y, grey.cols - 1 - start.x, grey.rows - 1 - start.y});
-      if (!(room >= kMinDistToBorderPx)) continue;
-      double pure = INFINITY;
-      for (const int marker_id : beside) {
-        const std::vector<cv::Point2f> outline = BoardCorners(board, marker_id);
-        for (size_t k = 0; k < 4; ++k) {
-          pure = std::min(
-              pure, DistanceToSegment(
-                        start, Apply(image_from_board, outline[k].x, outline[k].y),
-                        Apply(image_from_board, outline[(k + 1) % 4].x, outline[(k + 1) % 4].y)));
-        }
-      }
-      const double window =
-          std::min({kWindowPerPure * pure, kMaxHalfWindowPx, room - kImageRoomPx});
-      // What OpenCV would report, and where the fit starts when the
-      // homography's prediction is too far off for it.
-      std::vector<cv::Point2f> subpix = {cv::Point2f(start)};
-      const int subpix_half = std::max(1, int(std::floor(kWindowPerPure * pure)));
-      cv::cornerSubPix(
-          grey, subpix, cv::Size(subpix_half, subpix_half), cv::Size(-1, -1),
-          cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 30, 0.1));
-      std::optional<SaddleFit> fit;
-      if (options.saddle_refinement && window >= kMinHalfWindowPx) {
-        fit = RefineSaddlePoint(grey, start, window);
-        if (!fit) fit = RefineSaddlePoint(grey, cv::Point2d(subpix[0]), window);
-      }
-      if (fit) {
-        corners[id] = cv::Point2f(fit->pixel);
-      } else if (found.size() == 2) {
-        // Both markers found: OpenCV would report it, refined by cornerSubPix alone.
-        corners[id] = subpix[0];
-        kept_subpix += options.saddle_refinement;
-      }
+  CornerCounts counts;
+  for (int r = 0; r < board.squares_y - 1; ++r) {
+    for (int c = 0; c < board.squares_x - 1; ++c) {
+      PlaceCorner(grey, board, target, markers, options, c, r, &corners, &counts);
     }
   }
-  if (disagreeing > 0) {
+  if (counts.disagreeing > 0) {
     detection.notes.push_back(fmt::format(
         "{} corner(s) dropped: the two markers beside each put it more than {} squares apart",
-        disagreeing, kMaxCornerDisagreementSquares));
+        counts.disagreeing, kMaxCornerDisagreementSquares));
   }
-  if (kept_subpix > 0) {
+  if (counts.kept_subpix > 0) {
     detection.notes.push_back(fmt::format(
         "{} of {} corners kept the cornerSubPix estimate: no symmetric X-junction around them",
-        kept_subpix, corners.size()));
+        counts.kept_subpix, corners.size()));
   }
 
   if (int(corners.size()) < options.min_charuco_corners) {
@@ -339,12 +389,10 @@ absl::StatusOr<TargetDetection> DetectCharuco(const geometry::CharucoSpec& board
   }
 
   detection.edge_blur_px = BoardEdgeBlur(grey, board, corners, markers, dictionary->marker_bits);
-  if (options.max_edge_blur_px > 0 && !(detection.edge_blur_px <= options.max_edge_blur_px)) {
-    return absl::NotFoundError(fmt::format(
-        "charuco board found but too blurred to trust: edge spread {:.2f} px (Gaussian sigma), "
-        "at most {:.2f} px accepted (DetectOptions::max_edge_blur_px); hold the board still and "
-        "in focus",
-        detection.edge_blur_px, options.max_edge_blur_px));
+  if (absl::Status sharp =
+          CheckEdgeBlur("charuco board", detection.edge_blur_px, options.max_edge_blur_px);
+      !sharp.ok()) {
+    return sharp;
   }
   detection.corners.reserve(corners.size());
   for (const auto& [id, pixel] : corners) {

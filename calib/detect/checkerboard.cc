@@ -10,6 +10,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "saddle_refine.h"
 #include "sharpness.h"
@@ -685,6 +687,99 @@ bool FindClassic(const cv::Mat& grey, const geometry::CheckerboardSpec& board,
   return true;
 }
 
+// The board's corners in OpenCV's order, and the detector that found them
+// ("classic" or "sector-based"); NotFound when neither does.
+absl::Status FindBoard(const cv::Mat& grey, const geometry::CheckerboardSpec& board,
+                       const DetectOptions& options, std::vector<cv::Point2f>* found,
+                       std::string* method) {
+  const cv::Size pattern(board.cols, board.rows);
+  if (FindClassic(grey, board, found)) {
+    // Cheap, and what a corner keeps when the saddle fit fails; its window
+    // stays within the squares around the corner.
+    const std::vector<double> spacing = LocalSpacing(*found, board.cols, board.rows);
+    const int half = std::clamp(int(kSubPixWindowPerSpacing * Median(spacing)), 1, 5);
+    cv::cornerSubPix(grey, *found, cv::Size(half, half), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+    *method = "classic";
+  } else if (options.sector_based_fallback &&
+             (cv::findChessboardCornersSB(grey, pattern, *found, 0) ||
+              cv::findChessboardCornersSB(
+                  grey, pattern, *found, cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE))) {
+    // CALIB_CB_ACCURACY would quadruple its time; the saddle fit follows.
+    *method = "sector-based";
+  } else {
+    return absl::NotFoundError(fmt::format(
+        "no checkerboard of {}x{} inner corners found: none in view, or only part of it (every "
+        "inner corner must be visible), or too small or blurred to see",
+        board.cols, board.rows));
+  }
+  return absl::OkStatus();
+}
+
+// Classic corners the saddle fit missed keep their cornerSubPix estimate
+// only where the refined corners' grid puts them: a cornerSubPix estimate
+// off that grid is no corner (a bright patch over the junction, say). The
+// others are dropped from `keep`; returns how many.
+int DropOffGridEstimates(const std::vector<cv::Point2f>& corners, const std::vector<bool>& refined,
+                         int cols, int rows, std::vector<bool>* keep) {
+  std::optional<std::vector<cv::Point2d>> predicted;
+  for (const int degree : {3, 2, 1}) {
+    if (!predicted) predicted = PredictFromGrid(corners, refined, cols, rows, degree);
+  }
+  int off_grid = 0;
+  for (size_t k = 0; k < corners.size(); ++k) {
+    if (refined[k] || !(*keep)[k]) continue;
+    if (!predicted || cv::norm(cv::Point2d(corners[k]) - (*predicted)[k]) > kMaxOffGridPx) {
+      (*keep)[k] = false;
+      ++off_grid;
+    }
+  }
+  return off_grid;
+}
+
+// Each corner refined by the saddle fit; which of them go on (all unless
+// the fit missed one and its start is too coarse to hand on), with notes.
+std::vector<bool> RefineCorners(const cv::Mat& grey, const geometry::CheckerboardSpec& board,
+                                std::vector<cv::Point2f>* corners, TargetDetection* detection) {
+  std::vector<bool> keep(corners->size(), true);
+  std::vector<bool> refined = RefineBoardCorners(grey, board.cols, board.rows, corners);
+  const int faked = DropOffGridCorners(*corners, board.cols, board.rows, &refined, &keep);
+  if (faked > 0) {
+    detection->notes.push_back(fmt::format(
+        "{} of {} corners dropped: a junction more than {} px from where the other corners put "
+        "it (a bright patch or a reflection, not a corner)",
+        faked, corners->size(), kMaxGridResidualPx));
+  }
+  const long failed = std::count(refined.begin(), refined.end(), false);
+  const bool classic = detection->method == "classic";
+  detection->method += "+saddle";
+  if (failed > 0 && classic) {
+    const int off_grid = DropOffGridEstimates(*corners, refined, board.cols, board.rows, &keep);
+    if (failed - faked - off_grid > 0) {
+      detection->notes.push_back(fmt::format(
+          "{} of {} corners kept the cornerSubPix estimate: no symmetric X-junction around them",
+          failed - faked - off_grid, corners->size()));
+    }
+    if (off_grid > 0) {
+      detection->notes.push_back(fmt::format(
+          "{} of {} corners dropped: no symmetric X-junction, and the cornerSubPix estimate more "
+          "than {} px from where the other corners put them",
+          off_grid, corners->size(), kMaxOffGridPx));
+    }
+  } else if (failed > 0) {
+    // Without CALIB_CB_ACCURACY the sector-based corners are good to a few
+    // pixels only: a wrong corner is worse than a missing one.
+    for (size_t k = 0; k < keep.size(); ++k) keep[k] = keep[k] && refined[k];
+    if (failed - faked > 0) {
+      detection->notes.push_back(fmt::format(
+          "{} of {} corners dropped: no symmetric X-junction near the sector-based estimate or "
+          "where the other corners put them",
+          failed - faked, corners->size()));
+    }
+  }
+  return keep;
+}
+
 }  // namespace
 
 absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardSpec& board,
@@ -694,28 +789,11 @@ absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardS
     return absl::InvalidArgumentError(fmt::format(
         "checkerboard of {}x{} inner corners: expected at least 2x2", board.cols, board.rows));
   }
-  const cv::Size pattern(board.cols, board.rows);
   std::vector<cv::Point2f> found;
   TargetDetection detection;
-  if (FindClassic(grey, board, &found)) {
-    // Cheap, and what a corner keeps when the saddle fit fails; its window
-    // stays within the squares around the corner.
-    const std::vector<double> spacing = LocalSpacing(found, board.cols, board.rows);
-    const int half = std::clamp(int(kSubPixWindowPerSpacing * Median(spacing)), 1, 5);
-    cv::cornerSubPix(grey, found, cv::Size(half, half), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
-    detection.method = "classic";
-  } else if (options.sector_based_fallback &&
-             (cv::findChessboardCornersSB(grey, pattern, found, 0) ||
-              cv::findChessboardCornersSB(
-                  grey, pattern, found, cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE))) {
-    // CALIB_CB_ACCURACY would quadruple its time; the saddle fit follows.
-    detection.method = "sector-based";
-  } else {
-    return absl::NotFoundError(fmt::format(
-        "no checkerboard of {}x{} inner corners found: none in view, or only part of it (every "
-        "inner corner must be visible), or too small or blurred to see",
-        board.cols, board.rows));
+  if (absl::Status status = FindBoard(grey, board, options, &found, &detection.method);
+      !status.ok()) {
+    return status;
   }
   absl::StatusOr<std::vector<cv::Point2f>> ordered =
       OrderAsTarget(grey, found, board.cols, board.rows);
@@ -728,68 +806,15 @@ absl::StatusOr<TargetDetection> DetectCheckerboard(const geometry::CheckerboardS
   }
 
   detection.edge_blur_px = BoardEdgeBlur(grey, corners, board.cols, board.rows);
-  if (options.max_edge_blur_px > 0 && !(detection.edge_blur_px <= options.max_edge_blur_px)) {
-    return absl::NotFoundError(fmt::format(
-        "checkerboard found but too blurred to trust: edge spread {:.2f} px (Gaussian sigma), "
-        "at most {:.2f} px accepted (DetectOptions::max_edge_blur_px); hold the board still and "
-        "in focus",
-        detection.edge_blur_px, options.max_edge_blur_px));
+  if (absl::Status sharp =
+          CheckEdgeBlur("checkerboard", detection.edge_blur_px, options.max_edge_blur_px);
+      !sharp.ok()) {
+    return sharp;
   }
 
-  // Whether a corner goes on: all unless the saddle fit missed it and its
-  // start is too coarse to hand on.
-  std::vector<bool> keep(corners.size(), true);
-  if (options.saddle_refinement) {
-    std::vector<bool> refined = RefineBoardCorners(grey, board.cols, board.rows, &corners);
-    const int faked = DropOffGridCorners(corners, board.cols, board.rows, &refined, &keep);
-    if (faked > 0) {
-      detection.notes.push_back(fmt::format(
-          "{} of {} corners dropped: a junction more than {} px from where the other corners put "
-          "it (a bright patch or a reflection, not a corner)",
-          faked, corners.size(), kMaxGridResidualPx));
-    }
-    const long failed = std::count(refined.begin(), refined.end(), false);
-    const bool classic = detection.method == "classic";
-    detection.method += "+saddle";
-    if (failed > 0 && classic) {
-      // A cornerSubPix estimate off the grid the refined corners make is no
-      // corner (a bright patch over the junction, say): dropped.
-      std::optional<std::vector<cv::Point2d>> predicted;
-      for (const int degree : {3, 2, 1}) {
-        if (!predicted)
-          predicted = PredictFromGrid(corners, refined, board.cols, board.rows, degree);
-      }
-      int off_grid = 0;
-      for (size_t k = 0; k < corners.size(); ++k) {
-        if (refined[k] || !keep[k]) continue;
-        if (!predicted || cv::norm(cv::Point2d(corners[k]) - (*predicted)[k]) > kMaxOffGridPx) {
-          keep[k] = false;
-          ++off_grid;
-        }
-      }
-      if (failed - faked - off_grid > 0) {
-        detection.notes.push_back(fmt::format(
-            "{} of {} corners kept the cornerSubPix estimate: no symmetric X-junction around them",
-            failed - faked - off_grid, corners.size()));
-      }
-      if (off_grid > 0) {
-        detection.notes.push_back(fmt::format(
-            "{} of {} corners dropped: no symmetric X-junction, and the cornerSubPix estimate more "
-            "than {} px from where the other corners put them",
-            off_grid, corners.size(), kMaxOffGridPx));
-      }
-    } else if (failed > 0) {
-      // Without CALIB_CB_ACCURACY the sector-based corners are good to a few
-      // pixels only: a wrong corner is worse than a missing one.
-      for (size_t k = 0; k < keep.size(); ++k) keep[k] = keep[k] && refined[k];
-      if (failed - faked > 0) {
-        detection.notes.push_back(fmt::format(
-            "{} of {} corners dropped: no symmetric X-junction near the sector-based estimate or "
-            "where the other corners put them",
-            failed - faked, corners.size()));
-      }
-    }
-  }
+  const std::vector<bool> keep = options.saddle_refinement
+                                     ? RefineCorners(grey, board, &corners, &detection)
+                                     : std::vector<bool>(corners.size(), true);
   detection.corners.reserve(corners.size());
   for (size_t id = 0; id < corners.size(); ++id) {
     if (!keep[id]) continue;

@@ -1,5 +1,7 @@
 #include "sharpness.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -110,6 +112,16 @@ double Median(std::span<const double> values) {
   if (sorted.size() % 2 == 1) return sorted[half];
   const double upper = sorted[half];
   return 0.5 * (upper + *std::max_element(sorted.begin(), sorted.begin() + long(half)));
+}
+
+absl::Status CheckEdgeBlur(std::string_view board, double edge_blur_px, double max_edge_blur_px) {
+  if (max_edge_blur_px > 0 && !(edge_blur_px <= max_edge_blur_px)) {
+    return absl::NotFoundError(fmt::format(
+        "{} found but too blurred to trust: edge spread {:.2f} px (Gaussian sigma), at most "
+        "{:.2f} px accepted (DetectOptions::max_edge_blur_px); hold the board still and in focus",
+        board, edge_blur_px, max_edge_blur_px));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace iris::calib

@@ -11,6 +11,9 @@
 #include <opencv2/core.hpp>
 #include <optional>
 #include <span>
+#include <string_view>
+
+#include "absl/status/status.h"
 
 namespace iris::calib {
 
@@ -24,6 +27,11 @@ namespace iris::calib {
 std::optional<double> EdgeBlurSigma(const cv::Mat& grey, const cv::Point2d& a, const cv::Point2d& b,
                                     double reach_px, double min_step = 20,
                                     double along_step_px = 1);
+
+// NotFound when a board's median edge spread `edge_blur_px` is beyond
+// `max_edge_blur_px` (DetectOptions::max_edge_blur_px; 0 accepts any), the
+// message beginning "<board> found but too blurred to trust".
+absl::Status CheckEdgeBlur(std::string_view board, double edge_blur_px, double max_edge_blur_px);
 
 // Median of the measured values; NaN when there are none.
 double Median(std::span<const double> values);

@@ -19,22 +19,13 @@
 // with a note (bench/robustness_bench.cc, README: Robustness).
 //
 // AprilTag grids: the AprilTag library's tag36h11 detector, with the family
-// widened to the board's black border (Kalibr prints 2 bits), on an image in
-// which Kalibr's black squares at the gap crossings no longer touch the tags
-// (DetectAprilTags, separate_touching_squares). The tags found tell whether
-// the board has those squares (the grey level in the middle of each). Where
-// the board's homography says a tag in view was still missed: with the
-// squares (blur joins them over more than a pixel), again on the image with
-// its mid-tones brightened, then with the crossing squares of the tags found
-// painted white; without them (the parting thins small tags' borders), on
-// the image as it is, as the library alone sees it. Tag t's corners become
-// ids 4t..4t+3. With the squares each is refined as the X-junction they
-// make; a corner without a junction is dropped, and so is a tag whose
-// corners do not follow its border (the library's quad was off by more than
-// the refinement reaches). Without them each is where the lines fitted to
-// the tag's two border edges beside it meet; where those do not fit (mostly
-// at the image's edge), the library's corner stays if its quad follows the
-// border, else the corner is dropped. `notes` says what was kept or dropped.
+// widened to the board's black border (Kalibr prints 2 bits), and passes
+// that look again where the board says tags in view were missed
+// (calib/detect/aprilgrid.cc tells how). Tag t's corners become ids
+// 4t..4t+3, refined (saddle_refinement) as the X-junctions of Kalibr's
+// crossing squares or, on boards without them, where the tag's border edges
+// meet. Corners and tags that cannot be placed reliably are dropped; `notes`
+// says what was kept or dropped.
 //
 // ChArUco boards: OpenCV 4.6's ArUco marker detector (cv::aruco::detectMarkers
 // with its default parameters, as OpenCV's ChArUco tutorial runs it) finds
