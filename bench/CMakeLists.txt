@@ -2,9 +2,15 @@
 # is a CTest entry (label "bench") so they stay built and runnable; no speed
 # is asserted there.
 
+# What the detection and calibration benchmarks share (bench_support.h).
+iris_add_library(NAME iris_bench_support SRCS bench_support.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}
+  PUBLIC_DEPS iris::calib iris::sim iris::opencv
+  PRIVATE_DEPS iris::drivers fmt::fmt)
+
 # Calibration accuracy and speed beside OpenCV (plain executable, --quick).
 iris_add_executable(NAME iris_calib_bench SRCS calib_bench.cc
-  DEPS iris::calib iris::sim iris::opencv fmt::fmt)
+  DEPS iris_bench_support iris::calib iris::sim iris::opencv fmt::fmt)
 if(IRIS_BUILD_TESTS)
   add_test(NAME calib_bench_smoke COMMAND iris_calib_bench --quick)
   set_tests_properties(calib_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
@@ -13,7 +19,7 @@ endif()
 # Target detection accuracy and speed beside OpenCV's checkerboard detectors
 # and the AprilTag library, on the same simulated images (--quick).
 iris_add_executable(NAME iris_detect_bench SRCS detect_bench.cc
-  DEPS iris::calib iris::sim iris::opencv PkgConfig::APRILTAG fmt::fmt)
+  DEPS iris_bench_support iris::calib iris::sim iris::opencv PkgConfig::APRILTAG fmt::fmt)
 if(IRIS_BUILD_TESTS)
   add_test(NAME detect_bench_smoke COMMAND iris_detect_bench --quick)
   set_tests_properties(detect_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
@@ -50,7 +56,7 @@ endif()
 # boards, JPEG, colour, Bayer and 16-bit input, the other colouring, partial
 # aprilgrids) beside OpenCV and the AprilTag library (--quick: one frame a row).
 iris_add_executable(NAME iris_robustness_bench SRCS robustness_bench.cc
-  DEPS iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
+  DEPS iris_bench_support iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
 if(IRIS_BUILD_TESTS)
   add_test(NAME robustness_bench_smoke COMMAND iris_robustness_bench --quick)
   set_tests_properties(robustness_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)

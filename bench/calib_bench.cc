@@ -31,6 +31,7 @@
 #include <tuple>
 #include <vector>
 
+#include "bench_support.h"
 #include "iris/calib/calibrate.h"
 #include "iris/calib/detect.h"
 #include "iris/calib/quality.h"
@@ -47,21 +48,6 @@ using geometry::ModelId;
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
-
-double Median(std::vector<double> values) {
-  std::sort(values.begin(), values.end());
-  return values[values.size() / 2];
-}
-
-sim::SimScene Scene(const std::string& uri) {
-  auto parsed = drivers::ParseCameraUri(uri);
-  auto scene = sim::SceneFromUri(*parsed);
-  if (!scene.ok()) {
-    fmt::print(stderr, "bad scene {}: {}\n", uri, std::string(scene.status().message()));
-    std::exit(1);
-  }
-  return *scene;
 }
 
 // The simulator's exact corners of views 0..count-1, plus N(0, sigma^2) noise.
@@ -200,7 +186,7 @@ ProjectionError ImageProjectionError(const Camera& truth, const Camera& estimate
 
 void SolveTime(bool quick) {
   fmt::print("\n== 1. Solve time on identical corners (radtan5, sigma 0.2 px) ==\n");
-  const sim::SimScene scene = Scene(
+  const sim::SimScene scene = SceneOrExit(
       "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=11&max_"
       "tilt=45");
   std::mt19937 rng(1);
@@ -296,7 +282,7 @@ void Accuracy(bool quick) {
              "proj max px");
   for (size_t l = 0; l < Lenses().size(); ++l) {
     const Lens& c = Lenses()[l];
-    const sim::SimScene scene = Scene(fmt::format("{}&seed={}", c.uri, 21 + l));
+    const sim::SimScene scene = SceneOrExit(fmt::format("{}&seed={}", c.uri, 21 + l));
     std::mt19937 rng(7);
     std::array<double, 8> iris{}, opencv{};
     for (int t = 0; t < trials; ++t) {
@@ -392,7 +378,7 @@ void CramerRao(bool quick) {
       "\n== 3. Spread over {} noise draws vs the Cramer-Rao bound (radtan5, 25 views, sigma {} px) "
       "==\n",
       trials, sigma);
-  const sim::SimScene scene = Scene(
+  const sim::SimScene scene = SceneOrExit(
       "sim:checkerboard?motion=jump&model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0&seed=31&max_"
       "tilt=45");
   std::mt19937 rng(3);
@@ -545,7 +531,8 @@ struct ImageSet {
 };
 
 ImageSet CalibrateImageSet(const Lens& lens, uint64_t seed, int num_views, int draws) {
-  const sim::SimScene scene = Scene(fmt::format("{}&blur=0.7&noise=2&seed={}", lens.uri, seed));
+  const sim::SimScene scene =
+      SceneOrExit(fmt::format("{}&blur=0.7&noise=2&seed={}", lens.uri, seed));
   auto renderer = sim::Renderer::Create(scene);
   if (!renderer.ok()) {
     fmt::print(stderr, "renderer: {}\n", std::string(renderer.status().message()));
@@ -613,6 +600,91 @@ std::string Ratios(const std::vector<double>& ratios) {
   return text;
 }
 
+// One lens's figures over its image sets.
+struct LensTally {
+  LensError iris, opencv, floor;  // means over the sets
+  CornerErrors iris_corners, opencv_corners;
+  int iris_views = 0, opencv_views = 0;
+  double covered_fraction = 0;
+  std::vector<double> to_floor, to_opencv, whole_to_opencv;  // per set, covered (whole) error
+  int floor_draws_above = 0;
+  double floor_cv = 0;
+  // Per set: the chance that a calibration at Iris's corner noise comes out
+  // worse than one at OpenCV's (over pairs of floor draws), and the share
+  // of draws at OpenCV's noise that do as well as OpenCV did.
+  std::vector<double> chance_iris_worse, opencv_luck;
+};
+
+void AddSet(const ImageSet& set, int num_sets, int draws, LensTally* t) {
+  AddTo(set.iris, 1.0 / num_sets, &t->iris);
+  AddTo(set.opencv, 1.0 / num_sets, &t->opencv);
+  AddTo(set.floor.mean, 1.0 / num_sets, &t->floor);
+  t->iris_corners.Add(set.iris_corners);
+  t->opencv_corners.Add(set.opencv_corners);
+  t->iris_views += set.iris_views;
+  t->opencv_views += set.opencv_views;
+  t->covered_fraction += set.covered_fraction / num_sets;
+  t->to_floor.push_back(set.iris.covered_rms_px / set.floor.mean.covered_rms_px);
+  t->to_opencv.push_back(set.iris.covered_rms_px / set.opencv.covered_rms_px);
+  t->whole_to_opencv.push_back(set.iris.whole_rms_px / set.opencv.whole_rms_px);
+  const double mean = set.floor.mean.covered_rms_px;
+  double sum_squared = 0;
+  for (double e : set.floor.covered_rms_px) {
+    t->floor_draws_above += e > 1.2 * mean;
+    sum_squared += (e - mean) * (e - mean);
+  }
+  t->floor_cv += std::sqrt(sum_squared / std::max(draws - 1, 1)) / mean / num_sets;
+  int worse_pairs = 0, as_good = 0;
+  for (double theirs : set.opencv_noise.covered_rms_px) {
+    for (double ours : set.floor.covered_rms_px) worse_pairs += ours > theirs;
+    as_good += theirs <= set.opencv.covered_rms_px;
+  }
+  t->chance_iris_worse.push_back(double(worse_pairs) / (draws * draws));
+  t->opencv_luck.push_back(double(as_good) / draws);
+}
+
+void PrintLens(const std::string& model, const LensTally& t, int num_sets, int draws) {
+  for (const auto& [name, views, corners, e] :
+       {std::tuple{"Iris", t.iris_views, &t.iris_corners, &t.iris},
+        std::tuple{"OpenCV", t.opencv_views, &t.opencv_corners, &t.opencv},
+        std::tuple{"floor", t.iris_views, &t.iris_corners, &t.floor}}) {
+    fmt::print(
+        "{:>8} {:>7} {:>6} {:>10.4f} {:>6} {:>8.3f} {:>8.3f} {:>8.3f} {:>8.3f} {:>11.4f} "
+        "{:>11.4f}\n",
+        model, name, views, corners->Rms(), e == &t.floor ? "-" : fmt::format("{}", corners->gross),
+        e->intrinsics[0], e->intrinsics[1], e->intrinsics[2], e->intrinsics[3], e->covered_rms_px,
+        e->whole_rms_px);
+  }
+  const auto worse = [](const std::vector<double>& ratios) {
+    return std::count_if(ratios.begin(), ratios.end(), [](double r) { return r > 1; });
+  };
+  fmt::print(
+      "{:>8} covered ({:.0f}% of the image): Iris/floor {:.3f}, Iris/OpenCV {:.3f}; whole: "
+      "Iris/floor {:.3f}, Iris/OpenCV {:.3f}\n",
+      "", 100 * t.covered_fraction, t.iris.covered_rms_px / t.floor.covered_rms_px,
+      t.iris.covered_rms_px / t.opencv.covered_rms_px, t.iris.whole_rms_px / t.floor.whole_rms_px,
+      t.iris.whole_rms_px / t.opencv.whole_rms_px);
+  fmt::print("{:>8} per set, covered Iris/floor: {}\n", "", Ratios(t.to_floor));
+  fmt::print("{:>8} per set, covered Iris/OpenCV:{}  (Iris worse in {} of {})\n", "",
+             Ratios(t.to_opencv), worse(t.to_opencv), num_sets);
+  fmt::print("{:>8} per set, whole Iris/OpenCV:  {}  (Iris worse in {} of {})\n", "",
+             Ratios(t.whole_to_opencv), worse(t.whole_to_opencv), num_sets);
+  fmt::print(
+      "{:>8} per set, chance Iris worse (floor draws at each one's corner noise):{}  "
+      "(expected sets Iris worse: {:.1f} of {})\n",
+      "", Ratios(t.chance_iris_worse),
+      std::accumulate(t.chance_iris_worse.begin(), t.chance_iris_worse.end(), 0.0), num_sets);
+  fmt::print("{:>8} per set, share of draws at OpenCV's corner noise as good as OpenCV:{}\n", "",
+             Ratios(t.opencv_luck));
+  fmt::print("{:>8} floor draws: covered error CV {:.2f}, {} of {} above 1.2x their set's mean\n",
+             "", t.floor_cv, t.floor_draws_above, num_sets * draws);
+  fmt::print(
+      "{:>8} mean corner offset from truth: Iris ({:+.4f}, {:+.4f}), OpenCV ({:+.4f}, "
+      "{:+.4f}) px\n",
+      "", t.iris_corners.Mean().x(), t.iris_corners.Mean().y(), t.opencv_corners.Mean().x(),
+      t.opencv_corners.Mean().y());
+}
+
 void FromImages(bool quick) {
   // One calibration's error is a single draw of a widely spread quantity
   // (see the floor's spread over its draws): means over sets are compared.
@@ -630,85 +702,11 @@ void FromImages(bool quick) {
   for (size_t l = 0; l < Lenses().size(); ++l) {
     const Lens& lens = Lenses()[l];
     if (quick && lens.model != ModelId::kRadTan5) continue;
-    LensError iris, opencv, floor;
-    CornerErrors iris_corners, opencv_corners;
-    int iris_views = 0, opencv_views = 0;
-    double covered_fraction = 0;
-    std::vector<double> to_floor, to_opencv, whole_to_opencv;
-    int floor_draws_above = 0;
-    double floor_cv = 0;
-    // Per set: the chance that a calibration at Iris's corner noise comes out
-    // worse than one at OpenCV's (over pairs of floor draws), and the share
-    // of draws at OpenCV's noise that do as well as OpenCV did.
-    std::vector<double> chance_iris_worse, opencv_luck;
+    LensTally tally;
     for (int s = 0; s < num_sets; ++s) {
-      const ImageSet set = CalibrateImageSet(lens, 41 + l + 10 * s, num_views, draws);
-      AddTo(set.iris, 1.0 / num_sets, &iris);
-      AddTo(set.opencv, 1.0 / num_sets, &opencv);
-      AddTo(set.floor.mean, 1.0 / num_sets, &floor);
-      iris_corners.Add(set.iris_corners);
-      opencv_corners.Add(set.opencv_corners);
-      iris_views += set.iris_views;
-      opencv_views += set.opencv_views;
-      covered_fraction += set.covered_fraction / num_sets;
-      to_floor.push_back(set.iris.covered_rms_px / set.floor.mean.covered_rms_px);
-      to_opencv.push_back(set.iris.covered_rms_px / set.opencv.covered_rms_px);
-      whole_to_opencv.push_back(set.iris.whole_rms_px / set.opencv.whole_rms_px);
-      const double mean = set.floor.mean.covered_rms_px;
-      double sum_squared = 0;
-      for (double e : set.floor.covered_rms_px) {
-        floor_draws_above += e > 1.2 * mean;
-        sum_squared += (e - mean) * (e - mean);
-      }
-      floor_cv += std::sqrt(sum_squared / std::max(draws - 1, 1)) / mean / num_sets;
-      int worse_pairs = 0, as_good = 0;
-      for (double theirs : set.opencv_noise.covered_rms_px) {
-        for (double ours : set.floor.covered_rms_px) worse_pairs += ours > theirs;
-        as_good += theirs <= set.opencv.covered_rms_px;
-      }
-      chance_iris_worse.push_back(double(worse_pairs) / (draws * draws));
-      opencv_luck.push_back(double(as_good) / draws);
+      AddSet(CalibrateImageSet(lens, 41 + l + 10 * s, num_views, draws), num_sets, draws, &tally);
     }
-    const std::string model(geometry::ModelName(lens.model));
-    for (const auto& [name, views, corners, e] :
-         {std::tuple{"Iris", iris_views, &iris_corners, &iris},
-          std::tuple{"OpenCV", opencv_views, &opencv_corners, &opencv},
-          std::tuple{"floor", iris_views, &iris_corners, &floor}}) {
-      fmt::print(
-          "{:>8} {:>7} {:>6} {:>10.4f} {:>6} {:>8.3f} {:>8.3f} {:>8.3f} {:>8.3f} {:>11.4f} "
-          "{:>11.4f}\n",
-          model, name, views, corners->Rms(), e == &floor ? "-" : fmt::format("{}", corners->gross),
-          e->intrinsics[0], e->intrinsics[1], e->intrinsics[2], e->intrinsics[3], e->covered_rms_px,
-          e->whole_rms_px);
-    }
-    const auto worse = [](const std::vector<double>& ratios) {
-      return std::count_if(ratios.begin(), ratios.end(), [](double r) { return r > 1; });
-    };
-    fmt::print(
-        "{:>8} covered ({:.0f}% of the image): Iris/floor {:.3f}, Iris/OpenCV {:.3f}; whole: "
-        "Iris/floor {:.3f}, Iris/OpenCV {:.3f}\n",
-        "", 100 * covered_fraction, iris.covered_rms_px / floor.covered_rms_px,
-        iris.covered_rms_px / opencv.covered_rms_px, iris.whole_rms_px / floor.whole_rms_px,
-        iris.whole_rms_px / opencv.whole_rms_px);
-    fmt::print("{:>8} per set, covered Iris/floor: {}\n", "", Ratios(to_floor));
-    fmt::print("{:>8} per set, covered Iris/OpenCV:{}  (Iris worse in {} of {})\n", "",
-               Ratios(to_opencv), worse(to_opencv), num_sets);
-    fmt::print("{:>8} per set, whole Iris/OpenCV:  {}  (Iris worse in {} of {})\n", "",
-               Ratios(whole_to_opencv), worse(whole_to_opencv), num_sets);
-    fmt::print(
-        "{:>8} per set, chance Iris worse (floor draws at each one's corner noise):{}  "
-        "(expected sets Iris worse: {:.1f} of {})\n",
-        "", Ratios(chance_iris_worse),
-        std::accumulate(chance_iris_worse.begin(), chance_iris_worse.end(), 0.0), num_sets);
-    fmt::print("{:>8} per set, share of draws at OpenCV's corner noise as good as OpenCV:{}\n", "",
-               Ratios(opencv_luck));
-    fmt::print("{:>8} floor draws: covered error CV {:.2f}, {} of {} above 1.2x their set's mean\n",
-               "", floor_cv, floor_draws_above, num_sets * draws);
-    fmt::print(
-        "{:>8} mean corner offset from truth: Iris ({:+.4f}, {:+.4f}), OpenCV ({:+.4f}, "
-        "{:+.4f}) px\n",
-        "", iris_corners.Mean().x(), iris_corners.Mean().y(), opencv_corners.Mean().x(),
-        opencv_corners.Mean().y());
+    PrintLens(std::string(geometry::ModelName(lens.model)), tally, num_sets, draws);
   }
   fmt::print(
       "corner px = 2D RMS of detected - true corners within 1 px (floor: of the noise added); "

@@ -40,79 +40,14 @@
 #include <variant>
 #include <vector>
 
+#include "bench_support.h"
 #include "iris/calib/detect.h"
-#include "iris/drivers/camera_uri.h"
-#include "iris/sim/renderer.h"
-#include "iris/sim/scene.h"
 
 namespace iris::bench {
 namespace {
 
 constexpr char kLens[] = "model=radtan5&dist=-0.28,0.09,0.0008,-0.0005,0";
 constexpr double kOutlierPx = 1.0;  // a corner further than this from the truth is a gross error
-
-double Median(std::vector<double> values) {
-  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
-  std::sort(values.begin(), values.end());
-  return values[values.size() / 2];
-}
-
-sim::SimScene Scene(const std::string& uri) {
-  auto parsed = drivers::ParseCameraUri(uri);
-  if (!parsed.ok()) {
-    fmt::print(stderr, "bad URI {}: {}\n", uri, std::string(parsed.status().message()));
-    std::exit(1);
-  }
-  auto scene = sim::SceneFromUri(*parsed);
-  if (!scene.ok()) {
-    fmt::print(stderr, "bad scene {}: {}\n", uri, std::string(scene.status().message()));
-    std::exit(1);
-  }
-  return *scene;
-}
-
-// Frames 0..count-1 of the scene and their truth, rendered before anything
-// is timed.
-struct Frames {
-  std::vector<cv::Mat> images;
-  std::vector<sim::FrameTruth> truth;
-};
-
-Frames Render(const sim::SimScene& scene, int count) {
-  auto renderer = sim::Renderer::Create(scene);
-  if (!renderer.ok()) {
-    fmt::print(stderr, "renderer: {}\n", std::string(renderer.status().message()));
-    std::exit(1);
-  }
-  Frames frames;
-  for (int i = 0; i < count; ++i) {
-    const drivers::Frame frame = (*renderer)->Render(uint64_t(i), {});
-    frames.images.push_back(cv::Mat(frame.height, frame.width, CV_8U,
-                                    const_cast<uint8_t*>(frame.data.get()), size_t(frame.stride))
-                                .clone());
-    frames.truth.push_back(sim::TruthForFrame(scene, uint64_t(i)));
-  }
-  return frames;
-}
-
-calib::GreyImage Grey(const cv::Mat& image) {
-  return calib::GreyImage{image.cols, image.rows, int(image.step), image.ptr<uint8_t>()};
-}
-
-// A corner as a detector reports it; id -1 when the detector gives none.
-struct Found {
-  int id = -1;
-  double x = 0;
-  double y = 0;
-};
-
-// Returns false when the detector finds no target in the view.
-using DetectFn = std::function<bool(const cv::Mat&, std::vector<Found>*)>;
-
-struct Detector {
-  std::string name;
-  DetectFn detect;
-};
 
 // Corner errors against the truth, views found, and time per view.
 struct Stats {
@@ -156,19 +91,6 @@ struct TagStats {
   int off_grid = 0;  // ids beyond the grid (misread tags)
 };
 
-const sim::CornerTruth& NearestTruth(const sim::FrameTruth& truth, double x, double y) {
-  const sim::CornerTruth* best = &truth.corners.front();
-  double best_d2 = std::numeric_limits<double>::infinity();
-  for (const sim::CornerTruth& c : truth.corners) {
-    const double d2 = (c.pixel[0] - x) * (c.pixel[0] - x) + (c.pixel[1] - y) * (c.pixel[1] - y);
-    if (d2 < best_d2) {
-      best_d2 = d2;
-      best = &c;
-    }
-  }
-  return *best;
-}
-
 // One timed call into `stats`; `found` is left empty when the view is
 // rejected.
 void TimedDetect(const Detector& detector, const cv::Mat& image, std::vector<Found>* found,
@@ -176,8 +98,7 @@ void TimedDetect(const Detector& detector, const cv::Mat& image, std::vector<Fou
   found->clear();
   const auto start = std::chrono::steady_clock::now();
   const bool ok = detector.detect(image, found);
-  stats->ms.push_back(
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+  stats->ms.push_back(MillisecondsSince(start));
   ++stats->views;
   stats->views_found += ok;
   if (!ok) found->clear();
@@ -193,9 +114,10 @@ Stats Run(const Detector& detector, const Frames& frames) {
   for (size_t i = 0; i < frames.images.size(); ++i) {
     TimedDetect(detector, frames.images[i], &found, &stats);
     for (const Found& f : found) {
-      const sim::CornerTruth& nearest = NearestTruth(frames.truth[i], f.x, f.y);
-      stats.Add(f.x - nearest.pixel[0], f.y - nearest.pixel[1]);
-      if (f.id >= 0 && f.id != nearest.id) ++stats.wrong_ids;
+      const sim::CornerTruth* nearest = NearestTruth(frames.truth[i], f.x, f.y);
+      if (nearest == nullptr) continue;
+      stats.Add(f.x - nearest->pixel[0], f.y - nearest->pixel[1]);
+      if (f.id >= 0 && f.id != nearest->id) ++stats.wrong_ids;
     }
   }
   return stats;
@@ -209,8 +131,7 @@ Stats RunAprilGrid(const Detector& detector, const Frames& frames, int num_tags,
   detector.detect(frames.images.front(), &found);
   for (size_t i = 0; i < frames.images.size(); ++i) {
     TimedDetect(detector, frames.images[i], &found, &stats);
-    std::map<int, std::array<double, 2>> truth;
-    for (const sim::CornerTruth& c : frames.truth[i].corners) truth[c.id] = c.pixel;
+    const std::map<int, std::array<double, 2>> truth = TruthById(frames.truth[i]);
     std::set<int> found_tags;
     for (const Found& f : found) {
       if (f.id >= 4 * num_tags) {
@@ -222,13 +143,7 @@ Stats RunAprilGrid(const Detector& detector, const Frames& frames, int num_tags,
       found_tags.insert(f.id / 4);
       stats.Add(f.x - it->second[0], f.y - it->second[1]);
     }
-    for (int tag = 0; tag < num_tags; ++tag) {
-      bool in_view = true;
-      for (int k = 0; k < 4; ++k) in_view = in_view && truth.count(4 * tag + k) > 0;
-      if (!in_view) continue;
-      ++tags->in_view;
-      tags->found += found_tags.count(tag) > 0;
-    }
+    CountTagsFound(truth, found_tags, num_tags, &tags->in_view, &tags->found);
   }
   return stats;
 }
@@ -241,17 +156,8 @@ Detector IrisCheckerboard(const geometry::TargetSpec& target, bool sector_based_
   return {
       sector_based_fallback ? "Iris DetectTarget (defaults)" : "Iris DetectTarget (no SB fallback)",
       [target, options](const cv::Mat& image, std::vector<Found>* found) {
-        const auto detection = calib::DetectTarget(target, Grey(image), options);
-        if (!detection.ok()) return false;
-        for (const calib::CornerObservation& c : detection->corners) {
-          found->push_back({c.corner_id, c.pixel.x(), c.pixel.y()});
-        }
-        return true;
+        return DetectWithIris(target, options, image, found);
       }};
-}
-
-void AppendPoints(const std::vector<cv::Point2f>& points, std::vector<Found>* found) {
-  for (const cv::Point2f& p : points) found->push_back({-1, p.x, p.y});
 }
 
 // The usual OpenCV recipe (the calibration tutorial's): classic detector at
@@ -325,12 +231,7 @@ class StockAprilTag {
 
 Detector IrisAprilGrid(const geometry::TargetSpec& target) {
   return {"Iris DetectTarget", [target](const cv::Mat& image, std::vector<Found>* found) {
-            const auto detection = calib::DetectTarget(target, Grey(image));
-            if (!detection.ok()) return false;
-            for (const calib::CornerObservation& c : detection->corners) {
-              found->push_back({c.corner_id, c.pixel.x(), c.pixel.y()});
-            }
-            return true;
+            return DetectWithIris(target, {}, image, found);
           }};
 }
 
@@ -347,19 +248,7 @@ Detector StockAprilTagDetector(StockAprilTag* library) {
 Detector WidenedAprilTagDetector(int border_bits) {
   return {fmt::format("AprilTag 3, {}-bit tag36h11", border_bits),
           [border_bits](const cv::Mat& image, std::vector<Found>* found) {
-            calib::AprilTagOptions options;
-            options.border_bits = border_bits;
-            options.quad_decimate = 2;
-            options.nthreads = 2;
-            const auto tags = calib::DetectAprilTags(Grey(image), options);
-            if (!tags.ok()) return false;
-            for (const calib::AprilTagDetection& tag : *tags) {
-              for (int k = 0; k < 4; ++k) {
-                found->push_back(
-                    {4 * tag.id + k, tag.corners[size_t(k)].x(), tag.corners[size_t(k)].y()});
-              }
-            }
-            return true;
+            return DetectWithWidenedLibrary(border_bits, -1, image, found) >= 0;
           }};
 }
 
@@ -368,10 +257,6 @@ Detector WidenedAprilTagDetector(int border_bits) {
 struct Summary {
   std::vector<std::string> lines;
 };
-
-std::string Num(double value, const char* format = "{:.4f}") {
-  return std::isfinite(value) ? fmt::format(fmt::runtime(format), value) : "-";
-}
 
 std::string Ratio(double ours, double theirs) {
   return std::isfinite(ours) && std::isfinite(theirs) && theirs > 0
@@ -413,8 +298,8 @@ void Checkerboard(const Plan& plan, Summary* summary) {
   fmt::print("\n== 1. Checkerboard 9x6, {} views, blur 0.7 px, noise 2: corners vs truth ==\n",
              views);
   const sim::SimScene scene =
-      Scene(fmt::format("sim:checkerboard?motion=jump&{}&blur=0.7&noise=2&seed=41", kLens));
-  const Frames frames = Render(scene, views);
+      SceneOrExit(fmt::format("sim:checkerboard?motion=jump&{}&blur=0.7&noise=2&seed=41", kLens));
+  const Frames frames = RenderOrExit(scene, views);
   const cv::Size pattern(9, 6);
   const std::vector<Detector> detectors = {
       IrisCheckerboard(scene.target, false),
@@ -466,9 +351,9 @@ void BlurSweep(const Plan& plan, Summary* summary) {
              "classic", "subpix11", "SB", "SB RMS", "Iris/sub11");
   std::string ratios;
   for (const double blur : {0.5, 1.0, 1.5, 2.0}) {
-    const sim::SimScene scene =
-        Scene(fmt::format("sim:checkerboard?motion=jump&{}&blur={}&noise=2&seed=43", kLens, blur));
-    const Frames frames = Render(scene, views);
+    const sim::SimScene scene = SceneOrExit(
+        fmt::format("sim:checkerboard?motion=jump&{}&blur={}&noise=2&seed=43", kLens, blur));
+    const Frames frames = RenderOrExit(scene, views);
     const Stats iris = Run(IrisCheckerboard(scene.target, false), frames);
     const Stats classic = Run(OpenCvClassic(pattern, 11), frames);
     const Stats sb = Run(OpenCvSectorBased(pattern, 0, "SB"), frames);
@@ -508,11 +393,11 @@ void AprilGrids(const Plan& plan, Summary* summary) {
   };
   StockAprilTag stock;
   for (const Board& board : boards) {
-    sim::SimScene scene = Scene(board.uri);
+    sim::SimScene scene = SceneOrExit(board.uri);
     auto& grid = std::get<geometry::AprilGridSpec>(scene.target.board);
     grid.border_bits = board.border_bits;
     const int num_tags = grid.tag_cols * grid.tag_rows;
-    const Frames frames = Render(scene, views);
+    const Frames frames = RenderOrExit(scene, views);
     fmt::print("\n{}\n", board.label);
     fmt::print("{:<28} {:>6} {:>10} {:>8} {:>7} {:>8} {:>7} {:>8} {:>8} {:>5} {:>9} {:>9}\n",
                "detector", "views", "tags found", "off-grid", "corners", "RMS px", "max px",

@@ -48,11 +48,8 @@
 #include <variant>
 #include <vector>
 
+#include "bench_support.h"
 #include "iris/calib/detect.h"
-#include "iris/drivers/camera_uri.h"
-#include "iris/drivers/convert.h"
-#include "iris/sim/renderer.h"
-#include "iris/sim/scene.h"
 
 namespace iris::bench {
 namespace {
@@ -63,84 +60,6 @@ constexpr char kCamera[] =
     "width=640&height=480&fx=500&fy=500&model=radtan5&dist=-0.12,0.03,0,0,0&blur=0.7&noise=2"
     "&motion=jump";
 constexpr double kOutlierPx = 1.0;  // a corner further than this from the truth is a gross error
-
-double Median(std::vector<double> values) {
-  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
-  std::sort(values.begin(), values.end());
-  return values[values.size() / 2];
-}
-
-sim::SimScene Scene(const std::string& uri) {
-  auto parsed = drivers::ParseCameraUri(uri);
-  if (!parsed.ok()) {
-    fmt::print(stderr, "bad URI {}: {}\n", uri, std::string(parsed.status().message()));
-    std::exit(1);
-  }
-  auto scene = sim::SceneFromUri(*parsed);
-  if (!scene.ok()) {
-    fmt::print(stderr, "bad scene {}: {}\n", uri, std::string(scene.status().message()));
-    std::exit(1);
-  }
-  return *scene;
-}
-
-// The grey images every detector gets and their truth, made before anything
-// is timed: rendered, delivered in the scene's format (as the sim camera
-// does), and converted back through drivers::ToMono8.
-struct Frames {
-  std::vector<cv::Mat> images;
-  std::vector<sim::FrameTruth> truth;
-};
-
-Frames Render(const sim::SimScene& scene, int count) {
-  auto renderer = sim::Renderer::Create(scene);
-  if (!renderer.ok()) {
-    fmt::print(stderr, "renderer: {}\n", std::string(renderer.status().message()));
-    std::exit(1);
-  }
-  Frames frames;
-  for (int i = 0; i < count; ++i) {
-    drivers::Frame frame = (*renderer)->Render(uint64_t(i), {});
-    if (frame.format != scene.format) {
-      auto delivered = drivers::EncodeAs(frame, scene.format);
-      if (!delivered.ok()) {
-        fmt::print(stderr, "encode: {}\n", std::string(delivered.status().message()));
-        std::exit(1);
-      }
-      frame = *std::move(delivered);
-    }
-    auto grey = drivers::ToMono8(frame);
-    if (!grey.ok()) {
-      fmt::print(stderr, "ToMono8: {}\n", std::string(grey.status().message()));
-      std::exit(1);
-    }
-    frames.images.push_back(cv::Mat(grey->height, grey->width, CV_8U,
-                                    const_cast<uint8_t*>(grey->data.get()), size_t(grey->stride))
-                                .clone());
-    frames.truth.push_back(sim::TruthForFrame(scene, uint64_t(i)));
-  }
-  return frames;
-}
-
-calib::GreyImage Grey(const cv::Mat& image) {
-  return calib::GreyImage{image.cols, image.rows, int(image.step), image.ptr<uint8_t>()};
-}
-
-// A corner as a detector reports it; id -1 when the detector gives none.
-struct Found {
-  int id = -1;
-  double x = 0;
-  double y = 0;
-};
-
-// Returns false when the detector finds no target in the view.
-using DetectFn = std::function<bool(const cv::Mat&, std::vector<Found>*)>;
-
-struct Detector {
-  std::string name;
-  DetectFn detect;
-  bool matched_by_id = false;  // corners carry target ids (else: nearest truth)
-};
 
 // One detector on one variation: per frame, whether it found the board and
 // the squared corner errors.
@@ -167,27 +86,13 @@ struct Cell {
   }
 };
 
-const sim::CornerTruth* NearestTruth(const sim::FrameTruth& truth, double x, double y) {
-  const sim::CornerTruth* best = nullptr;
-  double best_d2 = std::numeric_limits<double>::infinity();
-  for (const sim::CornerTruth& c : truth.corners) {
-    const double d2 = (c.pixel[0] - x) * (c.pixel[0] - x) + (c.pixel[1] - y) * (c.pixel[1] - y);
-    if (d2 < best_d2) {
-      best_d2 = d2;
-      best = &c;
-    }
-  }
-  return best;
-}
-
 // One frame's detection into `cell`.
 void Score(const Detector& detector, const std::vector<Found>& found, bool ok,
            const sim::FrameTruth& frame_truth, int num_tags, Cell* cell) {
   cell->found.push_back(ok);
   double sum_sq = 0;
   int corners = 0;
-  std::map<int, std::array<double, 2>> truth;
-  for (const sim::CornerTruth& c : frame_truth.corners) truth[c.id] = c.pixel;
+  const std::map<int, std::array<double, 2>> truth = TruthById(frame_truth);
   std::set<int> tags;
   for (const Found& f : ok ? found : std::vector<Found>{}) {
     std::array<double, 2> pixel;
@@ -207,13 +112,7 @@ void Score(const Detector& detector, const std::vector<Found>& found, bool ok,
     ++corners;
     cell->outliers += e2 > kOutlierPx * kOutlierPx;
   }
-  for (int tag = 0; tag < num_tags; ++tag) {
-    bool in_view = true;
-    for (int k = 0; k < 4; ++k) in_view = in_view && truth.count(4 * tag + k) > 0;
-    if (!in_view) continue;
-    ++cell->tags_in_view;
-    cell->tags_found += tags.count(tag) > 0;
-  }
+  CountTagsFound(truth, tags, num_tags, &cell->tags_in_view, &cell->tags_found);
   cell->frame_sum_sq.push_back(sum_sq);
   cell->frame_corners.push_back(corners);
 }
@@ -230,9 +129,7 @@ std::vector<Cell> Run(const std::vector<Detector>& detectors, const Frames& fram
       found.clear();
       const auto start = std::chrono::steady_clock::now();
       const bool ok = detectors[d].detect(frames.images[i], &found);
-      cells[d].ms.push_back(
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-              .count());
+      cells[d].ms.push_back(MillisecondsSince(start));
       Score(detectors[d], found, ok, frames.truth[i], num_tags, &cells[d]);
     }
   }
@@ -244,18 +141,9 @@ std::vector<Cell> Run(const std::vector<Detector>& detectors, const Frames& fram
 Detector IrisDetector(const geometry::TargetSpec& target) {
   return {"Iris DetectTarget",
           [target](const cv::Mat& image, std::vector<Found>* found) {
-            const auto detection = calib::DetectTarget(target, Grey(image));
-            if (!detection.ok()) return false;
-            for (const calib::CornerObservation& c : detection->corners) {
-              found->push_back({c.corner_id, c.pixel.x(), c.pixel.y()});
-            }
-            return true;
+            return DetectWithIris(target, {}, image, found);
           },
           target.IsAprilGrid()};
-}
-
-void AppendPoints(const std::vector<cv::Point2f>& points, std::vector<Found>* found) {
-  for (const cv::Point2f& p : points) found->push_back({-1, p.x, p.y});
 }
 
 // As OpenCV's calibration sample (samples/cpp/calibration.cpp) finds and
@@ -293,22 +181,8 @@ Detector AprilTagLibrary(const geometry::AprilGridSpec& grid) {
   const calib::DetectOptions defaults;
   return {fmt::format("AprilTag 3, {}-bit tag36h11", grid.border_bits),
           [grid, min_tags = defaults.min_tags](const cv::Mat& image, std::vector<Found>* found) {
-            calib::AprilTagOptions options;
-            options.border_bits = grid.border_bits;
-            options.quad_decimate = 2;
-            options.nthreads = 2;
-            const auto tags = calib::DetectAprilTags(Grey(image), options);
-            if (!tags.ok()) return false;
-            int on_board = 0;
-            for (const calib::AprilTagDetection& tag : *tags) {
-              if (tag.id >= grid.tag_cols * grid.tag_rows) continue;
-              ++on_board;
-              for (int k = 0; k < 4; ++k) {
-                found->push_back(
-                    {4 * tag.id + k, tag.corners[size_t(k)].x(), tag.corners[size_t(k)].y()});
-              }
-            }
-            return on_board >= min_tags;
+            return DetectWithWidenedLibrary(grid.border_bits, grid.tag_cols * grid.tag_rows, image,
+                                            found) >= min_tags;
           },
           true};
 }
@@ -335,7 +209,7 @@ struct Variation {
 // The distance at which the target's pattern spans `fraction` of the image
 // width face-on (scene.h: min_distance, max_distance).
 double DistanceForFraction(const std::string& base, double fraction) {
-  const sim::SimScene scene = Scene(base);
+  const sim::SimScene scene = SceneOrExit(base);
   const auto extent = scene.target.PatternExtent();
   return scene.camera.params[0] * (extent[2] - extent[0]) / (fraction * scene.camera.width);
 }
@@ -386,10 +260,6 @@ std::vector<Variation> Matrix() {
 
 // ---- Output ----
 
-std::string Num(double value, const char* format = "{:.4f}") {
-  return std::isfinite(value) ? fmt::format(fmt::runtime(format), value) : "-";
-}
-
 std::string Ratio(double ours, double theirs) {
   return std::isfinite(ours) && std::isfinite(theirs) && theirs > 0
              ? fmt::format("{:.2f}", ours / theirs)
@@ -406,9 +276,9 @@ struct Tally {
 };
 
 void RunVariation(const Variation& v, const Plan& plan, Tally* tally) {
-  sim::SimScene scene = Scene(v.uri);
+  sim::SimScene scene = SceneOrExit(v.uri);
   if (v.target) scene.target = *v.target;
-  const Frames frames = Render(scene, plan.frames);
+  const Frames frames = RenderOrExit(scene, plan.frames);
   const std::vector<Detector> detectors = DetectorsFor(scene.target);
   const int num_tags = scene.target.IsAprilGrid()
                            ? std::get<geometry::AprilGridSpec>(scene.target.board).tag_cols *
