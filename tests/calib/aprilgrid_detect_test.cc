@@ -22,15 +22,8 @@
 #include "detect_test_support.h"
 #include "iris/calib/detect.h"
 
-namespace iris::calib {
+namespace iris::calib::testing {
 namespace {
-
-using testing::Grey;
-using testing::RendererOrDie;
-using testing::RmsAccumulator;
-using testing::SceneOrDie;
-using testing::ToMat;
-using testing::TruthById;
 
 // The built-in board: 6x6 tags of 0.04 m, spacing 0.3, 2-bit border, black
 // squares at the gap crossings: Kalibr's print.
@@ -633,4 +626,4 @@ TEST(AprilTags, LibraryTestPhotosGiveUpstreamsIdsAndCorners) {
 }
 
 }  // namespace
-}  // namespace iris::calib
+}  // namespace iris::calib::testing

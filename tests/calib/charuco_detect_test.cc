@@ -21,15 +21,8 @@
 #include "detect_test_support.h"
 #include "iris/calib/detect.h"
 
-namespace iris::calib {
+namespace iris::calib::testing {
 namespace {
-
-using testing::Grey;
-using testing::RendererOrDie;
-using testing::RmsAccumulator;
-using testing::SceneOrDie;
-using testing::ToMat;
-using testing::TruthById;
 
 // OpenCV 4.6 returns ChArUco corners shifted by (+0.5, +0.5) px
 // (opencv/opencv#25539; tests/sim/renderer_test.cc measures it on the
@@ -391,4 +384,4 @@ TEST(DetectCharuco, FindsEveryCornerOpenCvFindsOnTheOccludedPhoto) {
 }
 
 }  // namespace
-}  // namespace iris::calib
+}  // namespace iris::calib::testing

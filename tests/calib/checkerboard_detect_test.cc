@@ -16,15 +16,8 @@
 #include "detect_test_support.h"
 #include "iris/calib/detect.h"
 
-namespace iris::calib {
+namespace iris::calib::testing {
 namespace {
-
-using testing::Grey;
-using testing::RendererOrDie;
-using testing::RmsAccumulator;
-using testing::SceneOrDie;
-using testing::ToMat;
-using testing::TruthById;
 
 // The lens: strong barrel distortion, blur 0.7 px, read noise 2.
 constexpr char kRadTan5Scene[] =
@@ -508,4 +501,4 @@ TEST(CheckerboardDetect, FisheyeCornersAreNotPulledTowardsTheImageCentre) {
 }
 
 }  // namespace
-}  // namespace iris::calib
+}  // namespace iris::calib::testing

@@ -21,14 +21,8 @@
 #include "iris/calib/detect.h"
 #include "iris/drivers/convert.h"
 
-namespace iris::calib {
+namespace iris::calib::testing {
 namespace {
-
-using testing::Grey;
-using testing::RendererOrDie;
-using testing::RmsAccumulator;
-using testing::SceneOrDie;
-using testing::TruthById;
 
 // The bench's camera: 640x480, fx 500, mild barrel distortion, blur 0.7 px,
 // read noise 2, a new still view every frame.
@@ -54,7 +48,7 @@ cv::Mat GreyFrame(const sim::Renderer& renderer, uint64_t sequence) {
   }
   auto grey = drivers::ToMono8(frame);
   EXPECT_TRUE(grey.ok()) << grey.status();
-  return testing::ToMat(*grey);
+  return ToMat(*grey);
 }
 
 // OpenCV's calibration sample: classic detector, then cornerSubPix 11x11.
@@ -263,4 +257,4 @@ TEST(AprilGridDetect, FindsPartialBoardsUnderTheirIds) {
 }
 
 }  // namespace
-}  // namespace iris::calib
+}  // namespace iris::calib::testing
