@@ -439,8 +439,9 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                         "`iris grab` writes for sim cameras)");
   calibrate
       ->add_option("--model", options->model,
-                   "Lens model: pinhole, radtan5, radtan8, kb4; or a comma list, simplest "
-                   "first, to choose from (auto = radtan5,radtan8)")
+                   "Lens model: " + geometry::ModelNameList() +
+                       "; or a comma list, simplest first, to choose from (auto = "
+                       "radtan5,radtan8)")
       ->capture_default_str();
   calibrate->add_option("--out", options->out_yaml,
                         "Write calib.yaml (OpenCV FileStorage: camera_matrix, "

@@ -366,9 +366,8 @@ int RunLiveCalibrate(const LiveCalibrateOptions& live, const SharedCalibrateOpti
   }
   absl::StatusOr<geometry::ModelId> model = geometry::ParseModelName(shared.model);
   if (!model.ok()) {
-    return Fail(2, fmt::format("--model {}: a live session solves one model (pinhole, radtan5, "
-                               "radtan8 or kb4)",
-                               shared.model));
+    return Fail(2, fmt::format("--model {}: a live session solves one model ({})", shared.model,
+                               geometry::ModelNameList()));
   }
   v1::CreateSessionRequest request;
   request.set_camera_id(live.camera_id);
