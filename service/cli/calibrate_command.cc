@@ -272,8 +272,9 @@ std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs
   return std::nullopt;
 }
 
-// "img_03.png repeats the view of img_02.png" for each found view that the
-// live session's "new" test would take for a repeat of an earlier one.
+// "img_03.png nearly repeats img_02.png (...)" for each found view that the
+// live session's "new" test would take for a repeat of an earlier one: such
+// an image adds little information, though it is still used.
 std::vector<std::string> RepeatedViews(const geometry::TargetSpec& target,
                                        const Detected& detected) {
   absl::StatusOr<calib::ViewSelector> selector =
@@ -284,8 +285,11 @@ std::vector<std::string> RepeatedViews(const geometry::TargetSpec& target,
     if (!view.found) continue;
     const std::vector<calib::CornerObservation>& corners = view.observations.corners;
     if (std::optional<calib::ViewRepeat> repeat = selector->FindRepeat(corners)) {
-      repeats.push_back(fmt::format("{} repeats the view of {}", view.observations.name,
-                                    selector->taken()[repeat->taken].name));
+      repeats.push_back(fmt::format(
+          "{} nearly repeats {} (the board moved {:.0f}% of the image, turned {:.0f} deg, "
+          "changed size {:.0f}%): it adds little; move or tilt the board more between images",
+          view.observations.name, selector->taken()[repeat->taken].name, 100 * repeat->moved,
+          repeat->turned_deg, 100 * repeat->scale_change));
     }
     selector->Take(view.observations.name, corners);
   }

@@ -281,9 +281,16 @@ TEST_F(IrisCalibrateSim, WarnsAboutAnImageThatRepeatsAnother) {
   fs::copy_file(dir.File(FrameName(2)), dir.File("frame_000002_copy.png"));
   const CommandResult result = RunIris("calibrate --images " + dir.path());
   ASSERT_EQ(result.exit_code, 0) << result.output;
-  EXPECT_TRUE(Contains(result.output,
-                       "warning: frame_000002_copy.png repeats the view of " + FrameName(2) + "\n"))
+  EXPECT_TRUE(Contains(result.output, "warning: frame_000002_copy.png nearly repeats " +
+                                          FrameName(2) + " (the board moved 0% of the image"))
       << result.output;
+  // The other frames are views of their own.
+  size_t warnings = 0;
+  for (size_t at = result.output.find("nearly repeats"); at != std::string::npos;
+       at = result.output.find("nearly repeats", at + 1)) {
+    ++warnings;
+  }
+  EXPECT_EQ(warnings, 1u) << result.output;
   // A warning only: the copy is calibrated with the others.
   EXPECT_TRUE(Contains(result.output, "views    6 used, 0 rejected")) << result.output;
 }
