@@ -11,24 +11,26 @@
 #include "iris/drivers/v4l2/v4l2_backend.h"
 #endif
 
-namespace iris::drivers {
+namespace iris::backends {
+
+using drivers::CameraRegistry;
 
 const CameraRegistry& AllBackends() {
   static const CameraRegistry* const registry = [] {
     auto* r = new CameraRegistry;
     r->Add(sim::MakeSimBackend());
 #if IRIS_HAVE_ARAVIS
-    r->Add(aravis::MakeAravisBackend());
+    r->Add(drivers::aravis::MakeAravisBackend());
 #endif
 #if IRIS_HAVE_LIBCAMERA
-    r->Add(libcam::MakeLibcameraBackend());
+    r->Add(drivers::libcam::MakeLibcameraBackend());
 #endif
 #if IRIS_HAVE_V4L2
-    r->Add(v4l2::MakeV4l2Backend());
+    r->Add(drivers::v4l2::MakeV4l2Backend());
 #endif
     return r;
   }();
   return *registry;
 }
 
-}  // namespace iris::drivers
+}  // namespace iris::backends

@@ -69,7 +69,7 @@ struct Server {
       auto* s = new Server;
       CameraManagerOptions options;
       options.uris = {kCameraUri};
-      auto cameras = CameraManager::Create(drivers::AllBackends(), options);
+      auto cameras = CameraManager::Create(backends::AllBackends(), options);
       if (!cameras.ok()) {
         fmt::print(stderr, "streaming_bench: {}\n", std::string(cameras.status().message()));
         std::exit(1);

@@ -90,7 +90,7 @@ int RunGrab(const GrabOptions& options) {
     scene = *parsed;
   }
 
-  auto source = drivers::AllBackends().Open(options.uri);
+  auto source = backends::AllBackends().Open(options.uri);
   if (!source.ok()) return Fail(options.uri, source.status(), 2);
   drivers::GrabberOptions grabber_options;
   if (!options.format.empty()) {

@@ -38,7 +38,7 @@ nlohmann::json ToJson(const drivers::CameraInfo& camera) {
 }
 
 int RunList(bool as_json) {
-  const drivers::EnumerationResult result = drivers::AllBackends().EnumerateAll();
+  const drivers::EnumerationResult result = backends::AllBackends().EnumerateAll();
   // One physical camera can show up under two backends (a UVC camera through
   // V4L2 and libcamera): same serial, different backend.
   std::map<std::string, std::set<std::string>> backends_by_serial;

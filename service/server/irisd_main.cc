@@ -127,7 +127,7 @@ int Run(int argc, char** argv) {
   if (!token.ok()) return Fail(token.status(), 2);
 
   const sigset_t signals = BlockShutdownSignals();
-  auto cameras = CameraManager::Create(drivers::AllBackends(),
+  auto cameras = CameraManager::Create(backends::AllBackends(),
                                        {.uris = config->cameras, .discover = config->discover});
   if (!cameras.ok()) return Fail(cameras.status(), 2);
   auto calibrations = OpenStore(config->store_dir);

@@ -4,7 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-namespace iris::drivers {
+namespace iris::backends {
 namespace {
 
 using ::testing::Contains;
@@ -19,4 +19,4 @@ TEST(Backends, TheRegistryOpensTheSimulatedCamera) {
 TEST(Backends, TheRegistryIsBuiltOnce) { EXPECT_EQ(&AllBackends(), &AllBackends()); }
 
 }  // namespace
-}  // namespace iris::drivers
+}  // namespace iris::backends

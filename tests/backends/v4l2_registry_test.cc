@@ -4,7 +4,7 @@
 
 #include "iris/backends/backends.h"
 
-namespace iris::drivers {
+namespace iris::backends {
 namespace {
 
 using ::testing::Contains;
@@ -18,11 +18,11 @@ TEST(V4l2Registry, TheRegistryOpensV4l2UrisWithTheKernelBackend) {
 }
 
 TEST(V4l2Registry, EnumeratingWithoutV4l2DevicesIsNoError) {
-  const EnumerationResult result = AllBackends().EnumerateAll();
+  const drivers::EnumerationResult result = AllBackends().EnumerateAll();
   for (const absl::Status& error : result.errors) {
     EXPECT_EQ(std::string(error.message()).rfind("v4l2:", 0), std::string::npos) << error;
   }
 }
 
 }  // namespace
-}  // namespace iris::drivers
+}  // namespace iris::backends

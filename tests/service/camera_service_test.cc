@@ -75,7 +75,7 @@ struct TestServer {
     CameraManagerOptions camera_options;
     camera_options.uris = uris;
     camera_options.reconnect_interval = absl::Milliseconds(100);
-    auto cameras = CameraManager::Create(drivers::AllBackends(), camera_options);
+    auto cameras = CameraManager::Create(backends::AllBackends(), camera_options);
     EXPECT_TRUE(cameras.ok()) << cameras.status();
     if (!cameras.ok()) return nullptr;
     test->cameras = *std::move(cameras);

@@ -9,9 +9,9 @@
 
 #include "iris/drivers/camera_registry.h"
 
-namespace iris::drivers {
+namespace iris::backends {
 
 // Built once, on first use; thread-safe.
-const CameraRegistry& AllBackends();
+const drivers::CameraRegistry& AllBackends();
 
-}  // namespace iris::drivers
+}  // namespace iris::backends

@@ -96,7 +96,7 @@
 //   Unimplemented     a driver that delivers interlaced fields
 //
 // Example:
-//   auto camera = drivers::AllBackends().Open("v4l2:/dev/video0?format=yuyv");
+//   auto camera = backends::AllBackends().Open("v4l2:/dev/video0?format=yuyv");
 //   if (!camera.ok()) return camera.status();  // PermissionDenied says what to do
 //   if (auto s = v4l2::FixFocusForCalibration(**camera); !s.ok()) return s;
 //   auto grabber = drivers::Grabber::Start(*std::move(camera), {});
