@@ -1,6 +1,6 @@
 # The frame-grabber abstraction.
 iris_add_library(NAME iris_drivers ALIAS iris::drivers
-  SRCS frame.cc frame_source.cc camera_uri.cc camera_registry.cc frame_queue.cc grabber.cc
+  SRCS clock.cc frame.cc frame_source.cc camera_uri.cc camera_registry.cc frame_queue.cc grabber.cc
     convert.cc
   PUBLIC_DEPS absl::status absl::statusor absl::time
   PRIVATE_DEPS fmt::fmt iris::opencv)

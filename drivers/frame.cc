@@ -1,7 +1,6 @@
 #include "iris/drivers/frame.h"
 
 #include <fmt/format.h>
-#include <time.h>
 
 #include <array>
 #include <cstring>
@@ -143,12 +142,6 @@ absl::StatusOr<Frame> Frame::FromBytes(int width, int height, PixelFormat format
   frame.data = std::move(buffer);
   frame.host_timestamp_ns = MonotonicNowNs();
   return frame;
-}
-
-int64_t MonotonicNowNs() {
-  timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return int64_t(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
 }  // namespace iris::drivers

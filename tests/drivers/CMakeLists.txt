@@ -1,4 +1,5 @@
 # tests for drivers
+iris_add_test(NAME clock_test SRCS clock_test.cc DEPS iris::drivers iris::test_support)
 iris_add_test(NAME frame_test SRCS frame_test.cc DEPS iris::drivers)
 iris_add_test(NAME camera_uri_test SRCS camera_uri_test.cc DEPS iris::drivers)
 iris_add_test(NAME camera_registry_test SRCS camera_registry_test.cc DEPS iris::drivers)

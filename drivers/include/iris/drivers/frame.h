@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "iris/drivers/clock.h"
 
 namespace iris::drivers {
 
@@ -83,7 +84,9 @@ struct Frame {
 
   uint64_t sequence = 0;            // from the device; gaps mean dropped frames
   int64_t device_timestamp_ns = 0;  // the device's clock (backend-specific epoch)
-  int64_t host_timestamp_ns = 0;    // CLOCK_MONOTONIC when the frame reached the host
+  // When the frame reached the host: CLOCK_MONOTONIC (MonotonicNowNs), or the
+  // Clock the source was given (clock.h).
+  int64_t host_timestamp_ns = 0;
 
   std::span<const uint8_t> Bytes() const { return {data.get(), size_bytes}; }
   const uint8_t* Row(int y) const { return data.get() + size_t(y) * size_t(stride); }
@@ -94,8 +97,5 @@ struct Frame {
                                          std::span<const uint8_t> bytes, int stride = 0,
                                          BufferPool* pool = nullptr);
 };
-
-// Nanoseconds on CLOCK_MONOTONIC: the clock of Frame::host_timestamp_ns.
-int64_t MonotonicNowNs();
 
 }  // namespace iris::drivers
