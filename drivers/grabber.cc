@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <chrono>
 #include <string>
 #include <utility>
 
@@ -38,7 +37,11 @@ absl::StatusOr<std::unique_ptr<Grabber>> Grabber::Start(std::unique_ptr<FrameSou
 }
 
 Grabber::Grabber(std::unique_ptr<FrameSource> source, GrabberOptions options)
-    : options_(std::move(options)), info_(source->Info()), source_(std::move(source)) {
+    : options_(std::move(options)),
+      clock_(options_.clock ? options_.clock : MonotonicClock()),
+      info_(source->Info()),
+      source_(std::move(source)),
+      stop_waiter_(clock_->NewWaiter()) {
   stats_.connected = true;
 }
 
@@ -59,7 +62,7 @@ GrabberStats Grabber::Stats() const {
   GrabberStats stats = stats_;
   stats.source = std::move(source_stats);
   // Frames of the last second; none lately reads as 0 fps.
-  const int64_t now = MonotonicNowNs();
+  const int64_t now = clock_->NowNs();
   const auto first =
       std::lower_bound(recent_host_ns_.begin(), recent_host_ns_.end(), now - kFpsWindowNs);
   const auto count = recent_host_ns_.end() - first;
@@ -105,7 +108,7 @@ void Grabber::Stop() {
       std::lock_guard lock(stop_mutex_);
       stopping_ = true;
     }
-    stop_cv_.notify_all();
+    stop_waiter_->WakeAll();
     if (thread_.joinable()) thread_.join();
     fanout_.CloseAll(
         absl::CancelledError(fmt::format("the grabber of camera '{}' stopped", info_.uri)));
@@ -115,9 +118,10 @@ void Grabber::Stop() {
 }
 
 bool Grabber::WaitForStop(absl::Duration timeout) {
+  const int64_t deadline_ns = clock_->DeadlineNs(timeout);
   std::unique_lock lock(stop_mutex_);
-  return stop_cv_.wait_for(lock, absl::ToChronoNanoseconds(std::max(timeout, absl::ZeroDuration())),
-                           [this] { return stopping_.load(); });
+  while (!stopping_ && clock_->NowNs() < deadline_ns) stop_waiter_->WaitUntil(lock, deadline_ns);
+  return stopping_;
 }
 
 void Grabber::Run() {
@@ -197,7 +201,7 @@ bool Grabber::Reconnect() {
 }
 
 void Grabber::Record(const Frame& frame) {
-  const int64_t now = MonotonicNowNs();
+  const int64_t now = clock_->NowNs();
   std::lock_guard lock(stats_mutex_);
   ++stats_.frames_grabbed;
   if (have_sequence_ && frame.sequence > last_sequence_ + 1) {

@@ -16,6 +16,7 @@
 #include "absl/status/status.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include "iris/drivers/clock.h"
 #include "iris/drivers/frame.h"
 #include "iris/drivers/frame_source.h"
 #include "test_support.h"
@@ -23,7 +24,7 @@
 namespace iris::drivers {
 namespace {
 
-using Clock = std::chrono::steady_clock;
+using SteadyClock = std::chrono::steady_clock;  // the scripted camera's pacing
 
 // What a test tells the fake camera to do, and what it saw. Shared between
 // the test and the source the grabber owns; every field is under `mutex`.
@@ -91,7 +92,7 @@ class ScriptedSource : public FrameSource {
     if (script_->start_fails) return absl::FailedPreconditionError("the camera is busy");
     config_ = config;
     started_ = true;
-    next_due_ = Clock::now();
+    next_due_ = SteadyClock::now();
     return absl::OkStatus();
   }
   StreamConfig ActiveConfig() const override { return config_; }
@@ -102,7 +103,7 @@ class ScriptedSource : public FrameSource {
     if (!started_) return absl::FailedPreconditionError("not started");
     s.grab_thread = std::this_thread::get_id();
     s.in_grab = true;
-    const auto deadline = Clock::now() + absl::ToChronoNanoseconds(timeout);
+    const auto deadline = SteadyClock::now() + absl::ToChronoNanoseconds(timeout);
     const auto event = [&s] {
       return s.unplugged || s.always_fail || s.errors_to_inject > 0 ||
              (s.period <= absl::ZeroDuration() && s.released > 0 && s.frames_made < s.max_frames);
@@ -123,7 +124,8 @@ class ScriptedSource : public FrameSource {
     if (s.period > absl::ZeroDuration()) {
       if (!frame_due) return absl::DeadlineExceededError("no frame");
       const auto period = absl::ToChronoNanoseconds(s.period);
-      next_due_ = std::max(next_due_ + period, Clock::now() - period);  // no bursts after a lag
+      next_due_ =
+          std::max(next_due_ + period, SteadyClock::now() - period);  // no bursts after a lag
     } else {
       if (!event()) return absl::DeadlineExceededError("no frame");
       --s.released;
@@ -180,7 +182,7 @@ class ScriptedSource : public FrameSource {
   CameraInfo info_;
   StreamConfig config_;
   bool started_ = false;
-  Clock::time_point next_due_;
+  SteadyClock::time_point next_due_;
 };
 
 using test_support::Eventually;
@@ -321,26 +323,25 @@ TEST(Grabber, LatestFrameQueueHoldsOnlyTheNewestFrame) {
             absl::StatusCode::kDeadlineExceeded);
 }
 
+// Frames pushed into `queue` so far: delivered, dropped or waiting.
+uint64_t Pushed(const FrameQueue& queue) {
+  return queue.delivered() + queue.dropped() + queue.size();
+}
+
 TEST(Grabber, SlowLatestFrameConsumerGetsOnlyFreshFrames) {
-  auto script = PacedScript(absl::Milliseconds(2));
+  auto script = std::make_shared<Script>();
   auto grabber = StartGrabber(script);
   auto queue = grabber->Subscribe(kLatest);
-  uint64_t previous = 0;
-  for (int i = 0; i < 8; ++i) {
-    absl::SleepFor(absl::Milliseconds(25));  // a slow consumer
-    EXPECT_LE(queue->size(), 1u);
-    const uint64_t grabbed = Grabbed(*grabber);
+  for (uint64_t round = 1; round <= 8; ++round) {
+    script->Release(3);  // three frames come while the consumer is busy
+    ASSERT_TRUE(Eventually([&] { return Pushed(*queue) == 3 * round; }));
+    EXPECT_EQ(queue->size(), 1u);
     auto frame = queue->Next(absl::Seconds(10));
     ASSERT_TRUE(frame.ok()) << frame.status();
-    // The newest published frame: at most the one being published is newer.
-    EXPECT_GE(frame->sequence + 2, grabbed);
-    if (i > 0) {
-      EXPECT_GT(frame->sequence, previous);
-    }
-    previous = frame->sequence;
+    EXPECT_EQ(frame->sequence, 3 * round - 1) << "the newest frame";
   }
   EXPECT_EQ(queue->delivered(), 8u);
-  EXPECT_GT(queue->dropped(), 8u);
+  EXPECT_EQ(queue->dropped(), 16u);
 }
 
 TEST(Grabber, DropOldestQueueNeverExceedsCapacityAndCountsDrops) {
@@ -406,27 +407,31 @@ TEST(Grabber, EveryFastConsumerGetsEveryFrame) {
   }
 }
 
-TEST(Grabber, SlowConsumerDoesNotSlowAFastOne) {
+TEST(Grabber, ABusyConsumerDoesNotHoldUpAFastOne) {
   constexpr uint64_t kFrames = 200;
-  auto script = PacedScript(absl::Milliseconds(2));
-  script->max_frames = 0;
+  auto script = std::make_shared<Script>();
   auto grabber = StartGrabber(script);
-  Consumer fast(grabber->Subscribe(DropOldest(64)), kFrames - 1);
-  Consumer slow(grabber->Subscribe(kLatest), kFrames - 1, absl::Milliseconds(40));
+  Consumer fast(grabber->Subscribe(DropOldest(kFrames)), kFrames - 1);
+  auto busy = grabber->Subscribe(kLatest);
   auto never_read = grabber->Subscribe(DropOldest(4));
-  const absl::Time start = absl::Now();
-  script->Update([](Script& s) { s.max_frames = kFrames; });
+  script->Release(1);
+  // The busy consumer takes frame 0 and reads nothing more until the fast
+  // one has every frame: a grabber that waited for it would never get there.
+  auto held = busy->Next(absl::Seconds(10));
+  ASSERT_TRUE(held.ok()) << held.status();
+  EXPECT_EQ(held->sequence, 0u);
+  script->Release(int(kFrames) - 1);
   fast.Join();
-  const absl::Duration fast_took = absl::Now() - start;
-  // 200 frames at 2 ms take 0.4 s; a grabber held up by the slow consumer
-  // would take 200 x 40 ms = 8 s.
-  EXPECT_LT(fast_took, absl::Seconds(3));
-  EXPECT_GE(fast.sequences().size(), kFrames * 95 / 100);
-  EXPECT_EQ(fast.sequences().back(), kFrames - 1);
-  EXPECT_LT(slow.queue().delivered(), kFrames / 4);
-  EXPECT_LE(never_read->size(), 4u);
-  EXPECT_GE(never_read->dropped(), kFrames - 4 - 1);
-  slow.Join();
+  std::vector<uint64_t> all(kFrames);
+  for (uint64_t i = 0; i < kFrames; ++i) all[i] = i;
+  EXPECT_EQ(fast.sequences(), all);
+  EXPECT_EQ(fast.queue().dropped(), 0u);
+  ASSERT_TRUE(
+      Eventually([&] { return Pushed(*busy) == kFrames && Pushed(*never_read) == kFrames; }));
+  EXPECT_EQ(busy->Next(absl::ZeroDuration())->sequence, kFrames - 1);
+  EXPECT_EQ(busy->dropped(), kFrames - 2);
+  EXPECT_EQ(never_read->size(), 4u);
+  EXPECT_EQ(never_read->dropped(), kFrames - 4);
 }
 
 TEST(Grabber, ConsumerThatNeverReadsKeepsMemoryBounded) {
@@ -491,21 +496,33 @@ TEST(Grabber, OtherGrabErrorsAreCountedAndStreamingGoesOn) {
   EXPECT_EQ(queue->size(), 3u);
 }
 
-TEST(Grabber, BacksOffFromABrokenSource) {
+GrabberOptions OnClock(std::shared_ptr<Clock> clock, GrabberOptions options = FastOptions()) {
+  options.clock = std::move(clock);
+  return options;
+}
+
+TEST(Grabber, BacksOffFromABrokenSourceOnItsClock) {
   auto script = std::make_shared<Script>();
   script->always_fail = true;
-  auto grabber = StartGrabber(script);
+  auto clock = std::make_shared<ManualClock>();
+  auto grabber = StartGrabber(script, OnClock(clock));
   auto queue = grabber->Subscribe();
-  absl::SleepFor(absl::Milliseconds(200));
-  const uint64_t errors = grabber->Stats().grab_errors;
-  // A spinning thread would fail hundreds of thousands of times.
-  EXPECT_GE(errors, 1u);
-  EXPECT_LE(errors, 100u);
+  // One failed grab, then a pause on the clock: a broken source cannot spin
+  // the thread, which fails once per 10 ms pause.
+  ASSERT_TRUE(Eventually([&] { return clock->Sleepers() == 1; }));
+  EXPECT_EQ(grabber->Stats().grab_errors, 1u);
+  for (uint64_t errors = 2; errors <= 4; ++errors) {
+    clock->Advance(absl::Milliseconds(10));
+    ASSERT_TRUE(Eventually(
+        [&] { return grabber->Stats().grab_errors == errors && clock->Sleepers() == 1; }));
+  }
   script->Update([](Script& s) {
     s.always_fail = false;
     s.released = 1;
   });
+  clock->Advance(absl::Milliseconds(10));
   EXPECT_TRUE(queue->Next(absl::Seconds(10)).ok());
+  EXPECT_EQ(grabber->Stats().grab_errors, 4u);
 }
 
 TEST(Grabber, LostCameraWithoutReopenClosesQueuesWithUnavailable) {
@@ -570,6 +587,38 @@ TEST(Grabber, LostCameraWithReopenReconnectsAndFramesResume) {
   EXPECT_TRUE(stats.connected);
   EXPECT_EQ(script->Read([](Script& s) { return s.starts; }), 2);
   EXPECT_TRUE(grabber->SetControl("gain_db", 3).ok());
+}
+
+TEST(Grabber, RetriesTheReopenEveryReconnectIntervalOnItsClock) {
+  auto script = std::make_shared<Script>();
+  auto clock = std::make_shared<ManualClock>();
+  std::atomic<int> open_attempts{0};
+  GrabberOptions options = OnClock(clock);
+  options.reconnect_interval = absl::Milliseconds(500);
+  options.reopen = [script, &open_attempts]() -> absl::StatusOr<std::unique_ptr<FrameSource>> {
+    ++open_attempts;
+    if (script->Read([](Script& s) { return s.unplugged; }))
+      return absl::UnavailableError("still unplugged");
+    return std::make_unique<ScriptedSource>(script);
+  };
+  auto grabber = StartGrabber(script, options);
+  auto queue = grabber->Subscribe(DropOldest(8));
+  script->Update([](Script& s) { s.unplugged = true; });
+  ASSERT_TRUE(Eventually([&] { return !grabber->Stats().connected && clock->Sleepers() == 1; }));
+  EXPECT_EQ(open_attempts, 0) << "the first try waits one interval";
+  for (int attempts = 1; attempts <= 3; ++attempts) {
+    clock->Advance(absl::Milliseconds(500));
+    ASSERT_TRUE(Eventually([&] { return open_attempts == attempts && clock->Sleepers() == 1; }));
+  }
+  script->Update([](Script& s) { s.unplugged = false; });
+  clock->Advance(absl::Milliseconds(499));
+  EXPECT_TRUE(Eventually([&] { return clock->Sleepers() == 1; }));
+  clock->Advance(absl::Milliseconds(1));
+  ASSERT_TRUE(Eventually([&] { return grabber->Stats().connected; }));
+  EXPECT_EQ(open_attempts, 4);
+  EXPECT_EQ(grabber->Stats().reconnects, 1u);
+  script->Release(1);
+  EXPECT_TRUE(queue->Next(absl::Seconds(10)).ok());
 }
 
 TEST(Grabber, StopWhileReconnectingClosesQueuesWithUnavailable) {
@@ -651,13 +700,21 @@ TEST(Grabber, SetControlWhileStreamingReachesTheSource) {
   EXPECT_TRUE(queue->Next(absl::Seconds(10)).ok());
 }
 
-TEST(Grabber, EstimatesFramesPerSecond) {
-  auto script = PacedScript(absl::Milliseconds(10));
-  auto grabber = StartGrabber(script);
-  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) >= 40; }));
-  const double fps = grabber->Stats().fps;
-  EXPECT_GT(fps, 30);  // 100 nominal; wide margins for a loaded machine
-  EXPECT_LT(fps, 300);
+TEST(Grabber, EstimatesFramesPerSecondOverTheLastSecondOfItsClock) {
+  auto script = std::make_shared<Script>();
+  auto clock = std::make_shared<ManualClock>();
+  auto grabber = StartGrabber(script, OnClock(clock));
+  for (uint64_t n = 1; n <= 40; ++n) {  // a frame every 10 ms
+    if (n > 1) clock->Advance(absl::Milliseconds(10));
+    script->Release(1);
+    ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == n; }));
+  }
+  EXPECT_DOUBLE_EQ(grabber->Stats().fps, 100);
+  // 0.8 s on, only the 21 frames from 190 ms on are in the last second.
+  clock->Advance(absl::Milliseconds(800));
+  EXPECT_DOUBLE_EQ(grabber->Stats().fps, 100);
+  clock->Advance(absl::Seconds(1));
+  EXPECT_EQ(grabber->Stats().fps, 0) << "no frames lately";
   EXPECT_EQ(grabber->Info().uri, "fake:scripted");
 }
 

@@ -5,7 +5,6 @@
 #pragma once
 
 #include <atomic>
-#include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -19,6 +18,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "iris/drivers/clock.h"
 #include "iris/drivers/frame_queue.h"
 #include "iris/drivers/frame_source.h"
 
@@ -45,6 +45,9 @@ struct GrabberOptions {
   // After Unavailable from the source: close it and retry `reopen` this often.
   absl::Duration reconnect_interval = absl::Milliseconds(500);
   SourceOpener reopen;  // empty: a lost camera ends the stream
+  // Times the reconnect_interval, the pause after a failed grab and the fps
+  // estimate; null is MonotonicClock(). grab_timeout is the source's own.
+  std::shared_ptr<Clock> clock = MonotonicClock();
 };
 
 class Grabber {
@@ -86,6 +89,7 @@ class Grabber {
   bool WaitForStop(absl::Duration timeout);  // true once stopping
 
   const GrabberOptions options_;
+  const std::shared_ptr<Clock> clock_;
   const CameraInfo info_;
   mutable std::mutex source_mutex_;  // guards the pointer, not the source's calls
   std::shared_ptr<FrameSource> source_;
@@ -99,7 +103,7 @@ class Grabber {
   bool have_sequence_ = false;
 
   std::mutex stop_mutex_;
-  std::condition_variable stop_cv_;
+  const std::unique_ptr<Clock::Waiter> stop_waiter_;
   std::atomic<bool> stopping_{false};
   std::once_flag stop_once_;
   std::thread thread_;
