@@ -55,3 +55,7 @@ if(IRIS_BUILD_TESTS)
   add_test(NAME robustness_bench_smoke COMMAND iris_robustness_bench --quick)
   set_tests_properties(robustness_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
 endif()
+
+# The simulated camera's time per 1280x960 frame: a full render beside the
+# noise-free held view it serves again without rendering.
+iris_add_bench(NAME sim_render_bench SRCS sim_render_bench.cc DEPS iris::sim fmt::fmt)

@@ -381,7 +381,7 @@ drivers::Frame Renderer::Render(uint64_t sequence, const Exposure& exposure,
   frame.data = std::move(buffer);
   frame.sequence = sequence;
   frame.device_timestamp_ns = int64_t(std::llround(double(sequence) * 1e9 / scene_.fps));
-  frame.host_timestamp_ns = drivers::MonotonicNowNs();
+  frame.host_timestamp_ns = frame.device_timestamp_ns;  // not grabbed: as if it came on time
   return frame;
 }
 

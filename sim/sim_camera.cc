@@ -3,11 +3,8 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstdint>
-#include <limits>
 #include <mutex>
 #include <optional>
 
@@ -59,10 +56,13 @@ std::vector<drivers::ControlInfo> ControlList(const SimScene& scene) {
 // mode each software trigger releases one frame, rendered at once.
 class SimCamera : public drivers::FrameSource {
  public:
-  SimCamera(drivers::CameraInfo info, std::unique_ptr<Renderer> renderer)
+  SimCamera(drivers::CameraInfo info, std::unique_ptr<Renderer> renderer,
+            std::shared_ptr<drivers::Clock> clock)
       : info_(std::move(info)),
         renderer_(std::move(renderer)),
         controls_(ControlList(renderer_->scene())),
+        clock_(std::move(clock)),
+        wake_(clock_->NewWaiter()),
         pool_(drivers::BufferPool::Create(8)),
         exposure_us_(scene().exposure_us),
         gain_db_(scene().gain_db),
@@ -92,7 +92,7 @@ class SimCamera : public drivers::FrameSource {
     std::lock_guard lock(mutex_);
     if (config.fps > 0) frame_rate_ = config.fps;
     started_ = true;
-    stream_start_ns_ = drivers::MonotonicNowNs();
+    stream_start_ns_ = clock_->NowNs();
     free_run_origin_ns_ = stream_start_ns_;
     last_due_ns_.reset();
     next_sequence_ = 0;
@@ -112,12 +112,12 @@ class SimCamera : public drivers::FrameSource {
     if (disconnect_after > 0 && delivered_ >= uint64_t(disconnect_after)) {
       return absl::UnavailableError("camera disconnected");
     }
-    const int64_t deadline_ns = DeadlineNs(timeout);
+    const int64_t deadline_ns = clock_->DeadlineNs(timeout);
     uint64_t sequence = 0;
     int64_t due_ns = 0;
     while (true) {
       if (!started_) return absl::FailedPreconditionError("the camera was stopped during Grab()");
-      const int64_t now = drivers::MonotonicNowNs();
+      const int64_t now = clock_->NowNs();
       if (trigger_mode_) {
         if (pending_triggers_ > 0) {
           --pending_triggers_;
@@ -172,14 +172,14 @@ class SimCamera : public drivers::FrameSource {
       if (IsNoiseFree()) last_frame_ = LastFrame{frame, cam_from_board, exposure};
     }
     frame.device_timestamp_ns = device_ns;
-    frame.host_timestamp_ns = drivers::MonotonicNowNs();
+    frame.host_timestamp_ns = clock_->NowNs();
     return frame;
   }
 
   void Stop() override {
     std::lock_guard lock(mutex_);
     started_ = false;
-    wake_.notify_all();
+    wake_->WakeAll();
   }
 
   std::vector<drivers::ControlInfo> Controls() const override { return controls_; }
@@ -217,7 +217,7 @@ class SimCamera : public drivers::FrameSource {
         trigger_mode_ = triggered;
         pending_triggers_ = 0;
         // Free running restarts now, without a burst of "missed" frames.
-        free_run_origin_ns_ = drivers::MonotonicNowNs();
+        free_run_origin_ns_ = clock_->NowNs();
         last_due_ns_.reset();
       }
     } else if (name == controls::kTriggerSoftware) {
@@ -229,7 +229,7 @@ class SimCamera : public drivers::FrameSource {
       }
       ++pending_triggers_;
     }
-    wake_.notify_all();
+    wake_->WakeAll();
     return absl::OkStatus();
   }
 
@@ -249,28 +249,19 @@ class SimCamera : public drivers::FrameSource {
 
   int64_t PeriodNs() const { return std::max<int64_t>(1, std::llround(1e9 / frame_rate_)); }
 
-  static int64_t DeadlineNs(absl::Duration timeout) {
-    const int64_t now = drivers::MonotonicNowNs();
-    if (timeout <= absl::ZeroDuration()) return now;
-    const int64_t limit = std::numeric_limits<int64_t>::max() - now;
-    if (timeout >= absl::Nanoseconds(limit)) return std::numeric_limits<int64_t>::max();
-    return now + absl::ToInt64Nanoseconds(timeout);
-  }
-
-  // Sleeps until `when_ns` (CLOCK_MONOTONIC) or a control or Stop() wakes us.
+  // Sleeps until `when_ns` on the clock, or until a control or Stop() wakes us.
   void WaitUntil(std::unique_lock<std::mutex>& lock, int64_t when_ns) {
-    const int64_t wait_ns = when_ns - drivers::MonotonicNowNs();
-    if (wait_ns <= 0) return;
-    wake_.wait_for(lock, std::chrono::nanoseconds(wait_ns));
+    wake_->WaitUntil(lock, when_ns);
   }
 
   const drivers::CameraInfo info_;
   const std::unique_ptr<Renderer> renderer_;
   const std::vector<drivers::ControlInfo> controls_;
+  const std::shared_ptr<drivers::Clock> clock_;
+  const std::unique_ptr<drivers::Clock::Waiter> wake_;  // controls and Stop() wake Grab
   const std::shared_ptr<drivers::BufferPool> pool_;
 
   mutable std::mutex mutex_;
-  std::condition_variable wake_;
   double exposure_us_;
   double gain_db_;
   double frame_rate_;
@@ -292,7 +283,8 @@ class SimCamera : public drivers::FrameSource {
   std::optional<LastFrame> last_frame_;
 };
 
-absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenParsed(const drivers::CameraUri& uri) {
+absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenParsed(const drivers::CameraUri& uri,
+                                                                 const SimCameraOptions& options) {
   if (uri.scheme != kScheme) {
     return absl::InvalidArgumentError(
         fmt::format("the sim backend opens '{}:' URIs, got scheme '{}'", kScheme, uri.scheme));
@@ -301,11 +293,14 @@ absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenParsed(const drivers::
   if (!scene.ok()) return scene.status();
   auto renderer = Renderer::Create(*scene);
   if (!renderer.ok()) return renderer.status();
-  return std::make_unique<SimCamera>(InfoFor(uri, *scene), *std::move(renderer));
+  return std::make_unique<SimCamera>(InfoFor(uri, *scene), *std::move(renderer),
+                                     options.clock ? options.clock : drivers::MonotonicClock());
 }
 
 class SimBackend : public drivers::CameraBackend {
  public:
+  explicit SimBackend(SimCameraOptions options) : options_(std::move(options)) {}
+
   std::string_view Scheme() const override { return kScheme; }
 
   absl::StatusOr<std::vector<drivers::CameraInfo>> Enumerate() override {
@@ -323,18 +318,24 @@ class SimBackend : public drivers::CameraBackend {
 
   absl::StatusOr<std::unique_ptr<drivers::FrameSource>> Open(
       const drivers::CameraUri& uri) override {
-    return OpenParsed(uri);
+    return OpenParsed(uri, options_);
   }
+
+ private:
+  const SimCameraOptions options_;
 };
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenSimCamera(const std::string& uri) {
+absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenSimCamera(const std::string& uri,
+                                                                    SimCameraOptions options) {
   auto parsed = drivers::ParseCameraUri(uri);
   if (!parsed.ok()) return parsed.status();
-  return OpenParsed(*parsed);
+  return OpenParsed(*parsed, options);
 }
 
-std::unique_ptr<drivers::CameraBackend> MakeSimBackend() { return std::make_unique<SimBackend>(); }
+std::unique_ptr<drivers::CameraBackend> MakeSimBackend(SimCameraOptions options) {
+  return std::make_unique<SimBackend>(std::move(options));
+}
 
 }  // namespace iris::sim

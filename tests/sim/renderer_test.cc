@@ -9,7 +9,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -578,27 +577,13 @@ TEST(Renderer, CreateRejectsALensThatCannotBeInvertedOverTheImage) {
       << renderer.status();
 }
 
-TEST(Renderer, RendersA1280x960FrameQuickly) {
-  for (const char* uri : {"sim:checkerboard?motion=jump", "sim:aprilgrid?motion=jump"}) {
-    const SimScene scene = SceneOrDie(uri);
-    auto renderer = RendererOrDie(scene);
-    auto pool = drivers::BufferPool::Create();
-    renderer->Render(0, {}, pool.get());  // warm up
-    constexpr int kFrames = 10;
-    const auto start = std::chrono::steady_clock::now();
-    for (int n = 1; n <= kFrames; ++n) {
-      const drivers::Frame frame = renderer->Render(uint64_t(n), {}, pool.get());
-      EXPECT_EQ(frame.width, 1280);
-      EXPECT_EQ(frame.height, 960);
-    }
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-            .count() /
-        kFrames;
-    std::cout << fmt::format("{}: {:.1f} ms per 1280x960 frame\n", uri, ms);
-    ::testing::Test::RecordProperty(std::string(uri) + "_render_ms", fmt::format("{:.1f}", ms));
-    EXPECT_LT(ms, 500);  // target well under 150 ms; loose against a loaded machine
-  }
+TEST(Renderer, StampsAFrameWithItsTimeInTheSequenceOnBothClocks) {
+  const SimScene scene = SceneOrDie("sim:checkerboard?motion=jump&width=320&height=240&fps=25");
+  auto renderer = RendererOrDie(scene);
+  const drivers::Frame frame = renderer->Render(5, {});
+  EXPECT_EQ(frame.sequence, 5u);
+  EXPECT_EQ(frame.device_timestamp_ns, 200'000'000);
+  EXPECT_EQ(frame.host_timestamp_ns, frame.device_timestamp_ns) << "no wall clock in a render";
 }
 
 }  // namespace

@@ -3,26 +3,31 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <memory>
 #include <optional>
 #include <set>
 #include <thread>
 
 #include "iris/drivers/camera_uri.h"
+#include "iris/drivers/clock.h"
+#include "test_support.h"
 
 namespace iris::sim {
 namespace {
 
+using test_support::Eventually;
 using ::testing::HasSubstr;
 namespace controls = drivers::controls;
 
 // Small frames keep the tests fast where the size does not matter.
 constexpr const char* kSmall = "sim:checkerboard?motion=jump&width=640&height=480&fx=450&fy=450";
 
-std::unique_ptr<drivers::FrameSource> OpenOrDie(const std::string& uri_text) {
+std::unique_ptr<drivers::FrameSource> OpenOrDie(
+    const std::string& uri_text,
+    std::shared_ptr<drivers::Clock> clock = drivers::MonotonicClock()) {
   auto uri = drivers::ParseCameraUri(uri_text);
   EXPECT_TRUE(uri.ok()) << uri.status();
-  auto camera = MakeSimBackend()->Open(*uri);
+  auto camera = MakeSimBackend({.clock = std::move(clock)})->Open(*uri);
   EXPECT_TRUE(camera.ok()) << camera.status();
   return camera.ok() ? *std::move(camera) : nullptr;
 }
@@ -104,51 +109,79 @@ TEST(SimCamera, GrabsMono8FramesOfTheSceneSizeWithIncreasingSequence) {
   }
 }
 
-TEST(SimCamera, PacesFramesAtTheFrameRate) {
-  auto camera = OpenOrDie(std::string(kSmall) + "&fps=20");
+TEST(SimCamera, PacesFramesAtTheFrameRateOnItsClock) {
+  auto clock = std::make_shared<drivers::ManualClock>(1'000'000'000);
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=20", clock);
   ASSERT_TRUE(camera->Start({}).ok());
-  const auto start = std::chrono::steady_clock::now();
-  std::optional<uint64_t> last;
-  for (int n = 0; n < 5; ++n) {
-    auto frame = camera->Grab(absl::Seconds(2));
-    ASSERT_TRUE(frame.ok()) << frame.status();
-    // A consumer that keeps up sees 0, 1, 2, ... (a stall on a loaded
-    // machine may skip one; the clock never lies).
-    if (last) {
-      EXPECT_GT(frame->sequence, *last);
-    }
-    EXPECT_EQ(frame->device_timestamp_ns, int64_t(frame->sequence) * 50'000'000);
-    last = frame->sequence;
-  }
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  EXPECT_GE(seconds, 0.195);  // frames 0..4 are due 0, 50, ..., 200 ms after Start
-  EXPECT_LT(seconds, 2.0);
+  auto first = camera->Grab(absl::ZeroDuration());
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_EQ(first->sequence, 0u);
+  EXPECT_EQ(first->device_timestamp_ns, 0);
+  EXPECT_EQ(first->host_timestamp_ns, 1'000'000'000);
+
+  // Frame 1 is due 50 ms after Start, and not a nanosecond before.
+  clock->Advance(absl::Nanoseconds(49'999'999));
+  EXPECT_EQ(camera->Grab(absl::ZeroDuration()).status().code(),
+            absl::StatusCode::kDeadlineExceeded);
+  clock->Advance(absl::Nanoseconds(1));
+  auto second = camera->Grab(absl::ZeroDuration());
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_EQ(second->sequence, 1u);
+  EXPECT_EQ(second->device_timestamp_ns, 50'000'000);
+  EXPECT_EQ(second->host_timestamp_ns, 1'050'000'000);
+
+  // A Grab that waits sleeps until its clock reaches the next frame.
+  std::optional<absl::StatusOr<drivers::Frame>> third;
+  std::thread grab([&] { third = camera->Grab(absl::Seconds(10)); });
+  ASSERT_TRUE(Eventually([&] { return clock->Sleepers() == 1; }));
+  clock->Advance(absl::Milliseconds(50));
+  grab.join();
+  ASSERT_TRUE(third->ok()) << third->status();
+  EXPECT_EQ((*third)->sequence, 2u);
+  EXPECT_EQ((*third)->device_timestamp_ns, 100'000'000);
+  EXPECT_EQ((*third)->host_timestamp_ns, 1'100'000'000);
 }
 
 TEST(SimCamera, ALateConsumerSeesSequenceGaps) {
-  auto camera = OpenOrDie(std::string(kSmall) + "&fps=50");
+  auto clock = std::make_shared<drivers::ManualClock>();
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=50", clock);
   ASSERT_TRUE(camera->Start({}).ok());
-  auto first = camera->Grab(absl::Seconds(2));
+  auto first = camera->Grab(absl::ZeroDuration());
   ASSERT_TRUE(first.ok()) << first.status();
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  auto late = camera->Grab(absl::Seconds(2));
+  clock->Advance(absl::Milliseconds(210));  // frames 1..10 come due meanwhile
+  auto late = camera->Grab(absl::ZeroDuration());
   ASSERT_TRUE(late.ok()) << late.status();
-  const uint64_t gap = late->sequence - first->sequence;
-  EXPECT_GE(gap, 9u);  // 200 ms at 50 fps
-  const int64_t device_ns = late->device_timestamp_ns - first->device_timestamp_ns;
-  EXPECT_EQ(device_ns, int64_t(gap) * 20'000'000);
-  // The frame delivered is the newest due one: no older than a period or so.
-  const int64_t host_ns = late->host_timestamp_ns - first->host_timestamp_ns;
-  EXPECT_NEAR(double(device_ns), double(host_ns), 45e6);
+  EXPECT_EQ(late->sequence - first->sequence, 10u);
+  EXPECT_EQ(late->device_timestamp_ns - first->device_timestamp_ns, 200'000'000);
+  // The frame delivered is the newest due one: 10 ms old, less than a period.
+  EXPECT_EQ(late->host_timestamp_ns - first->host_timestamp_ns, 210'000'000);
 }
 
-TEST(SimCamera, GrabTimesOutBeforeTheNextFrameIsDue) {
-  auto camera = OpenOrDie(std::string(kSmall) + "&fps=1");
+TEST(SimCamera, GrabTimesOutOnItsClockBeforeTheNextFrameIsDue) {
+  auto clock = std::make_shared<drivers::ManualClock>();
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=1", clock);
   ASSERT_TRUE(camera->Start({}).ok());
-  ASSERT_TRUE(camera->Grab(absl::Seconds(2)).ok());
-  auto frame = camera->Grab(absl::Milliseconds(50));
-  EXPECT_EQ(frame.status().code(), absl::StatusCode::kDeadlineExceeded) << frame.status();
+  ASSERT_TRUE(camera->Grab(absl::ZeroDuration()).ok());
+  std::optional<absl::StatusOr<drivers::Frame>> frame;
+  std::thread grab([&] { frame = camera->Grab(absl::Milliseconds(50)); });
+  ASSERT_TRUE(Eventually([&] { return clock->Sleepers() == 1; }));
+  clock->Advance(absl::Milliseconds(50));
+  grab.join();
+  EXPECT_EQ(frame->status().code(), absl::StatusCode::kDeadlineExceeded) << frame->status();
+}
+
+TEST(SimCamera, StopWakesAGrabThatWaitsForTheNextFrame) {
+  auto clock = std::make_shared<drivers::ManualClock>();
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=1", clock);
+  ASSERT_TRUE(camera->Start({}).ok());
+  ASSERT_TRUE(camera->Grab(absl::ZeroDuration()).ok());
+  std::optional<absl::StatusOr<drivers::Frame>> frame;
+  std::thread grab([&] { frame = camera->Grab(absl::Hours(1)); });
+  ASSERT_TRUE(Eventually([&] { return clock->Sleepers() == 1; }));
+  camera->Stop();  // the clock stands still: only Stop can end the wait
+  grab.join();
+  EXPECT_EQ(frame->status().code(), absl::StatusCode::kFailedPrecondition) << frame->status();
+  EXPECT_EQ(clock->NowNs(), 0);
 }
 
 TEST(SimCamera, ControlsHaveRangesAndDefaults) {
@@ -223,38 +256,34 @@ TEST(SimCamera, ExposureControlBrightensTheNextFrames) {
 }
 
 TEST(SimCamera, SoftwareTriggerReleasesExactlyOneFrame) {
-  auto camera = OpenOrDie(std::string(kSmall) + "&fps=100");
+  // The clock never moves: only triggers release frames.
+  auto clock = std::make_shared<drivers::ManualClock>();
+  auto camera = OpenOrDie(std::string(kSmall) + "&fps=100", clock);
   ASSERT_TRUE(camera->Start({}).ok());
   EXPECT_EQ(camera->SetControl(controls::kTriggerSoftware, 1).code(),
             absl::StatusCode::kFailedPrecondition)
       << "a trigger needs trigger mode";
   ASSERT_TRUE(camera->SetControl(controls::kTriggerMode, 1).ok());
-  EXPECT_EQ(camera->Grab(absl::Milliseconds(100)).status().code(),
+  EXPECT_EQ(camera->Grab(absl::ZeroDuration()).status().code(),
             absl::StatusCode::kDeadlineExceeded);
 
   ASSERT_TRUE(camera->SetControl(controls::kTriggerSoftware, 1).ok());
-  auto first = camera->Grab(absl::Milliseconds(500));
+  auto first = camera->Grab(absl::ZeroDuration());
   ASSERT_TRUE(first.ok()) << first.status();
-  EXPECT_EQ(camera->Grab(absl::Milliseconds(50)).status().code(),
-            absl::StatusCode::kDeadlineExceeded)
+  EXPECT_EQ(camera->Grab(absl::ZeroDuration()).status().code(), absl::StatusCode::kDeadlineExceeded)
       << "one trigger, one frame";
 
   // A trigger from another thread wakes a blocked Grab.
-  std::thread trigger([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    EXPECT_TRUE(camera->SetControl(controls::kTriggerSoftware, 1).ok());
-  });
-  const auto start = std::chrono::steady_clock::now();
-  auto second = camera->Grab(absl::Seconds(5));
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  trigger.join();
-  ASSERT_TRUE(second.ok()) << second.status();
-  EXPECT_EQ(second->sequence, first->sequence + 1);
-  EXPECT_LT(seconds, 2.0);
+  std::optional<absl::StatusOr<drivers::Frame>> second;
+  std::thread grab([&] { second = camera->Grab(absl::Hours(1)); });
+  ASSERT_TRUE(Eventually([&] { return clock->Sleepers() == 1; }));
+  ASSERT_TRUE(camera->SetControl(controls::kTriggerSoftware, 1).ok());
+  grab.join();
+  ASSERT_TRUE(second->ok()) << second->status();
+  EXPECT_EQ((*second)->sequence, first->sequence + 1);
 
   ASSERT_TRUE(camera->SetControl(controls::kTriggerMode, 0).ok());
-  EXPECT_TRUE(camera->Grab(absl::Seconds(2)).ok()) << "free-running again";
+  EXPECT_TRUE(camera->Grab(absl::ZeroDuration()).ok()) << "free-running again, from now";
 }
 
 TEST(SimCamera, DisconnectAfterMakesGrabUnavailableUntilReopened) {

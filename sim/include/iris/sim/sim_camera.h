@@ -2,21 +2,30 @@
 #pragma once
 
 #include <memory>
+#include <string>
 
 #include "iris/drivers/camera_registry.h"
+#include "iris/drivers/clock.h"
 #include "iris/drivers/frame_source.h"
 #include "iris/sim/scene.h"
 
 namespace iris::sim {
 
-// Frames are paced at the frame_rate control: frame n is due n / fps after
-// Start (device_timestamp_ns = that offset). A consumer that grabs late gets
-// the newest due frame, the sequence advanced by the frames it missed, as on
-// a real camera. A frame is rendered when it is grabbed (1280x960: about
-// 25 ms on one core, 13 ms on two), so a frame rate above the render rate
-// drops frames; but without noise (noise=0, shot_noise=0) a held view with
-// unchanged exposure and gain reuses the last frame's pixels (scene.h), up
-// to the 240 fps maximum.
+struct SimCameraOptions {
+  // Paces the frames and stamps their host_timestamp_ns; null is
+  // MonotonicClock(). A test gives a ManualClock and moves it itself.
+  std::shared_ptr<drivers::Clock> clock = drivers::MonotonicClock();
+};
+
+// Frames are paced at the frame_rate control on the options' clock: frame n
+// is due n / fps after Start (device_timestamp_ns = that offset). A consumer
+// that grabs late gets the newest due frame, the sequence advanced by the
+// frames it missed, as on a real camera. A frame is rendered when it is
+// grabbed (for the time a render takes see bench/sim_render_bench.cc), so a
+// frame rate above the render rate drops frames; but without noise (noise=0,
+// shot_noise=0) a held view with unchanged exposure and gain reuses the last
+// frame's pixels (scene.h), up to the 240 fps maximum. Stop() wakes a
+// waiting Grab at once, whatever the clock.
 // Controls: exposure_us [10, 1e6], gain_db [0, 24], frame_rate [0.1, 240],
 // trigger_mode {0 free-running, 1 software}, trigger_software (write 1 in
 // trigger mode to release one frame; FailedPrecondition when free-running).
@@ -25,9 +34,11 @@ namespace iris::sim {
 // query key disconnect_after=N makes Grab fail with Unavailable after N
 // frames (see scene.h). Info().uri is the URI with its keys sorted, and the
 // serial "SIM-" + a hash of it.
-absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenSimCamera(const std::string& uri);
+absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenSimCamera(const std::string& uri,
+                                                                    SimCameraOptions options = {});
 
 // Scheme "sim"; Enumerate lists sim:checkerboard, sim:aprilgrid and sim:charuco.
-std::unique_ptr<drivers::CameraBackend> MakeSimBackend();
+// Every camera it opens gets `options`.
+std::unique_ptr<drivers::CameraBackend> MakeSimBackend(SimCameraOptions options = {});
 
 }  // namespace iris::sim
