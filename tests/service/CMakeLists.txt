@@ -10,7 +10,8 @@ add_dependencies(iris_calibrate_test iris)
 # irisd: CameraService in process, the binary (token, TLS, health), the gRPC
 # subcommands of the CLI, and a Python client.
 iris_add_test(NAME camera_service_test SRCS camera_service_test.cc
-  DEPS iris::server iris::camera_backends iris::sim iris::opencv fmt::fmt TIMEOUT 120)
+  DEPS iris::server iris::camera_backends iris::sim iris::test_support iris::opencv fmt::fmt
+  TIMEOUT 120)
 iris_add_test(NAME irisd_test SRCS irisd_test.cc ${PROJECT_SOURCE_DIR}/service/cli/client.cc
   DEPS iris::test_support iris::proto gRPC::grpc++ CLI11::CLI11 iris::opencv fmt::fmt
   TIMEOUT 120)

@@ -404,10 +404,10 @@ TEST(CalibrationSession, WatchersWakeOnChangesAndOnClose) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     (*session)->Close();
   });
-  const auto t0 = std::chrono::steady_clock::now();
-  const SessionProgress progress = (*session)->WaitForChange(start, absl::Seconds(10));
+  // No time limit of its own: a watcher that Close did not wake fails by the
+  // test's timeout.
+  const SessionProgress progress = (*session)->WaitForChange(start, absl::Hours(1));
   closer.join();
-  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
   EXPECT_EQ(progress.state, SessionState::kClosed);
   EXPECT_GT(progress.revision, start);
   EXPECT_FALSE((*session)->OfferFrame(sim.Render(0)).has_value());

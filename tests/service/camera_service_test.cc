@@ -22,16 +22,18 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "iris/drivers/backends.h"
 #include "iris/drivers/camera_uri.h"
+#include "iris/drivers/clock.h"
 #include "iris/drivers/frame.h"
 #include "iris/sim/scene.h"
+#include "iris/sim/sim_camera.h"
 #include "iris/v1/camera.grpc.pb.h"
 #include "server.h"
+#include "test_support.h"
 
 namespace iris::service {
 namespace {
 
 using ::testing::HasSubstr;
-using Clock = std::chrono::steady_clock;
 
 // Noise-free and held still, the sim reuses its frames (cheap: four cameras
 // stream all the time on two cores). cam0 is the everyday camera, cam1 is
@@ -68,14 +70,17 @@ struct TestServer {
   std::shared_ptr<grpc::Channel> channel;
   std::unique_ptr<v1::CameraService::Stub> stub;
 
+  // `registry` (borrowed, must outlive the server): AllBackends() when null.
   static std::unique_ptr<TestServer> Start(const std::vector<std::string>& uris,
                                            CameraServiceOptions options = {},
-                                           CalibrationLookup calibration = nullptr) {
+                                           CalibrationLookup calibration = nullptr,
+                                           const drivers::CameraRegistry* registry = nullptr) {
     auto test = std::make_unique<TestServer>();
     CameraManagerOptions camera_options;
     camera_options.uris = uris;
     camera_options.reconnect_interval = absl::Milliseconds(100);
-    auto cameras = CameraManager::Create(drivers::AllBackends(), camera_options);
+    auto cameras =
+        CameraManager::Create(registry ? *registry : drivers::AllBackends(), camera_options);
     EXPECT_TRUE(cameras.ok()) << cameras.status();
     if (!cameras.ok()) return nullptr;
     test->cameras = *std::move(cameras);
@@ -186,13 +191,12 @@ class CameraServiceTest : public ::testing::Test {
 
   // Waits until nothing reads `id` any more: no streams, no grabber queues.
   bool WaitUntilIdle(const std::string& id) {
-    const auto deadline = Clock::now() + std::chrono::seconds(5);
-    while (Clock::now() < deadline) {
-      const v1::CameraDescription d = Describe(id);
-      if (d.statistics().streams() == 0 && d.statistics().subscribers() == 0) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return false;
+    return test_support::Eventually(
+        [&] {
+          const v1::CameraDescription d = Describe(id);
+          return d.statistics().streams() == 0 && d.statistics().subscribers() == 0;
+        },
+        std::chrono::seconds(5), std::chrono::milliseconds(20));
   }
 
   grpc::Status Grab(const std::string& id, const v1::FrameOptions& options, v1::Frame* frame) {
@@ -368,23 +372,25 @@ TEST_F(CameraServiceTest, StreamFramesDeliversIncreasingSequencesAtTheCameraRate
   auto reader = stub().StreamFrames(context.get(), request);
   v1::Frame frame;
   std::vector<uint64_t> sequences;
+  std::vector<int64_t> device_ns;
   std::vector<int64_t> host_ns;
-  const auto start = Clock::now();
   while (sequences.size() < 60 && reader->Read(&frame)) {
     sequences.push_back(frame.sequence());
+    device_ns.push_back(frame.device_timestamp_ns());
     host_ns.push_back(frame.host_timestamp_ns());
     EXPECT_EQ(frame.width(), 640);
     EXPECT_EQ(frame.data().size(), 640u * 480u);
   }
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   context->TryCancel();
   reader->Finish();
   ASSERT_EQ(sequences.size(), 60u);
   for (size_t i = 1; i < sequences.size(); ++i) {
     EXPECT_GT(sequences[i], sequences[i - 1]);
     EXPECT_GT(host_ns[i], host_ns[i - 1]);
+    // On the camera's clock each frame is 1/60 s after the one before it.
+    EXPECT_NEAR(double(device_ns[i] - device_ns[i - 1]),
+                double(sequences[i] - sequences[i - 1]) * 1e9 / 60, 1.0);
   }
-  EXPECT_LT(seconds, 60 / 60.0 * 2) << "60 frames of a 60 fps camera";
   EXPECT_TRUE(WaitUntilIdle("cam0"));
 }
 
@@ -394,22 +400,26 @@ TEST_F(CameraServiceTest, MaxFpsCapsTheRateAndCountsTheSkippedFrames) {
   request.set_max_fps(15);
   auto context = Context();
   auto reader = stub().StreamFrames(context.get(), request);
-  v1::Frame frame;
-  ASSERT_TRUE(reader->Read(&frame));
-  const auto start = Clock::now();
-  int frames = 0;
-  uint64_t dropped = 0;
-  while (Clock::now() - start < std::chrono::milliseconds(1500) && reader->Read(&frame)) {
-    ++frames;
-    dropped += frame.dropped_before();
-  }
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  constexpr int kFrames = 20;
+  std::vector<v1::Frame> frames(kFrames);
+  for (v1::Frame& frame : frames) ASSERT_TRUE(reader->Read(&frame));
   context->TryCancel();
   reader->Finish();
-  const double fps = frames / seconds;
-  EXPECT_GT(fps, 15 * 0.7);
-  EXPECT_LT(fps, 15 * 1.2);
-  EXPECT_GT(dropped, uint64_t(frames)) << "a 60 fps camera capped at 15 skips ~3 of 4";
+  // The cap goes by the frames' host timestamps: the nth frame after the
+  // first is at least n periods later, less the 1/8 period it lets pass early.
+  constexpr int64_t kPeriodNs = 1'000'000'000 / 15;
+  uint64_t dropped = 0;
+  for (int n = 1; n < kFrames; ++n) {
+    EXPECT_GE(frames[n].host_timestamp_ns() - frames[0].host_timestamp_ns(),
+              n * kPeriodNs - kPeriodNs / 8)
+        << "frame " << n;
+    // Skipped frames are counted, and they are frames the camera sent between the two.
+    EXPECT_LT(frames[n].dropped_before(), frames[n].sequence() - frames[n - 1].sequence());
+    dropped += frames[n].dropped_before();
+  }
+  // A 60 fps camera capped at 15 fps sends ~4 frames per frame let through.
+  EXPECT_GE(frames.back().sequence() - frames.front().sequence(), 3u * (kFrames - 1));
+  EXPECT_GT(dropped, 0u);
 }
 
 TEST_F(CameraServiceTest, ASlowClientDropsFramesWhileAFastOneKeepsTheFullRate) {
@@ -443,12 +453,11 @@ TEST_F(CameraServiceTest, ASlowClientDropsFramesWhileAFastOneKeepsTheFullRate) {
   const uint64_t first = frame.sequence();
   uint64_t fast_dropped = 0;
   int fast_frames = 0;
-  const auto start = Clock::now();
-  while (Clock::now() - start < std::chrono::seconds(3) && reader->Read(&frame)) {
+  while (fast_frames < 180 && reader->Read(&frame)) {  // 3 s of the camera's frames
     ++fast_frames;
     fast_dropped += frame.dropped_before();
   }
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  ASSERT_EQ(fast_frames, 180);
   const uint64_t camera_frames = frame.sequence() - first;
   context->TryCancel();
   reader->Finish();
@@ -456,8 +465,8 @@ TEST_F(CameraServiceTest, ASlowClientDropsFramesWhileAFastOneKeepsTheFullRate) {
   slow.join();
 
   EXPECT_GT(slow_dropped, 0u) << slow_frames << " slow frames";
+  // The full rate: the fast client gets nearly every frame the camera sent.
   EXPECT_GT(fast_frames, 0.8 * double(camera_frames)) << fast_dropped << " dropped";
-  EXPECT_GT(fast_frames / seconds, 60 * 0.7);
   EXPECT_TRUE(WaitUntilIdle("cam0"));
 }
 
@@ -595,9 +604,9 @@ TEST_F(CameraServiceTest, ALostCameraIsReopenedAndItsStreamGoesOn) {
   v1::Frame frame;
   int frames = 0, restarts = 0, after_restart = 0;
   std::optional<uint64_t> last;
-  const auto start = Clock::now();
-  // 30 frames at 60 fps, then unplugged; reopened 100 ms later.
-  while (Clock::now() - start < std::chrono::milliseconds(2500) && reader->Read(&frame)) {
+  // 30 frames, then unplugged; reopened 100 ms later, its sequence numbers
+  // starting afresh. The call's deadline ends a stream that never resumes.
+  while (after_restart < 10 && reader->Read(&frame)) {
     ++frames;
     if (last && frame.sequence() < *last) ++restarts;
     if (restarts > 0) ++after_restart;
@@ -606,7 +615,7 @@ TEST_F(CameraServiceTest, ALostCameraIsReopenedAndItsStreamGoesOn) {
   context->TryCancel();
   reader->Finish();
   EXPECT_GE(restarts, 1) << frames << " frames";
-  EXPECT_GE(after_restart, 10);
+  EXPECT_EQ(after_restart, 10) << frames << " frames";
   EXPECT_GE(Describe("cam1").statistics().reconnects(), 1u);
 }
 
@@ -655,16 +664,16 @@ TEST(CameraServiceStreams, TooManyStreamsPerCameraIsResourceExhausted) {
   // Closing one makes room.
   contexts[0]->TryCancel();
   readers[0]->Finish();
-  const auto deadline = Clock::now() + std::chrono::seconds(5);
-  bool streamed = false;
-  while (!streamed && Clock::now() < deadline) {
-    auto context = Context();
-    auto reader = server->stub->StreamFrames(context.get(), request);
-    streamed = reader->Read(&frame);
-    context->TryCancel();
-    reader->Finish();
-  }
-  EXPECT_TRUE(streamed);
+  EXPECT_TRUE(test_support::Eventually(
+      [&] {
+        auto context = Context();
+        auto reader = server->stub->StreamFrames(context.get(), request);
+        const bool streamed = reader->Read(&frame);
+        context->TryCancel();
+        reader->Finish();
+        return streamed;
+      },
+      std::chrono::seconds(5)));
   contexts[1]->TryCancel();
   readers[1]->Finish();
 }
@@ -674,32 +683,60 @@ TEST(CameraServiceStreams, ShuttingDownEndsOpenStreamsAtOnceAsUnavailable) {
   ASSERT_NE(server, nullptr);
   v1::StreamFramesRequest request;
   request.set_camera_id("cam0");
-  auto context = Context(60);
+  // The call's deadline is half the grace: a stream that lasted until the
+  // shutdown deadline ends DEADLINE_EXCEEDED instead.
+  constexpr double kGraceS = 30;
+  auto context = Context(kGraceS / 2);
   auto reader = server->stub->StreamFrames(context.get(), request);
   v1::Frame frame;
   ASSERT_TRUE(reader->Read(&frame));
-  const auto start = Clock::now();
-  constexpr double kGraceS = 30;
   std::thread stopper([&] { server->server->Shutdown(absl::Seconds(kGraceS)); });
   while (reader->Read(&frame)) {
   }
   const grpc::Status status = reader->Finish();
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   stopper.join();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << status.error_message();
   EXPECT_THAT(status.error_message(), HasSubstr("shutting down"));
-  EXPECT_LT(seconds, kGraceS / 2) << "the stream lasted until the shutdown deadline";
 }
+
+// Moves `clock` on by `step` every millisecond while it lives: a grabber
+// whose Grab waits on that clock then sees it time out, and can stop.
+class KeepMoving {
+ public:
+  KeepMoving(drivers::ManualClock& clock, absl::Duration step)
+      : thread_([this, &clock, step] {
+          while (!done_) {
+            clock.Advance(step);
+            std::this_thread::sleep_for(std::chrono::milliseconds(1));
+          }
+        }) {}
+  ~KeepMoving() {
+    done_ = true;
+    thread_.join();
+  }
+
+ private:
+  std::atomic<bool> done_{false};
+  std::thread thread_;
+};
 
 // Frames a 10 fps camera captured while the client paused for 1.5 s that
 // still reach it afterwards: those the stream held, plus what gRPC had in
-// flight. Counted by capture time, so a slow machine does not blur them with
-// the live frames that follow.
+// flight. The camera runs on the test's own clock, moved one frame at a time
+// through the pause and then held, so the frames of the pause are told from
+// later ones by their sequence numbers, however slow the machine.
 int FramesHeldThroughAPause(int stream_queue_frames) {
+  constexpr uint64_t kPauseFrames = 15;
+  auto clock = std::make_shared<drivers::ManualClock>();
+  drivers::CameraRegistry registry;
+  registry.Add(sim::MakeSimBackend({.clock = clock}));
+  std::optional<KeepMoving> keep_moving;  // while the server stops
   const std::string uri =
       fmt::format("sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=10&{}", kStill);
-  auto server = TestServer::Start({uri}, {.stream_queue_frames = stream_queue_frames});
+  auto server =
+      TestServer::Start({uri}, {.stream_queue_frames = stream_queue_frames}, nullptr, &registry);
   if (server == nullptr) return -1;
+  const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
   // A small receive window, so that gRPC itself holds little: what arrives
   // is then the stream's queue.
   auto stub = SmallWindowStub(*server);
@@ -707,14 +744,38 @@ int FramesHeldThroughAPause(int stream_queue_frames) {
   request.set_camera_id("cam0");
   auto context = Context();
   auto reader = stub->StreamFrames(context.get(), request);
+  // The stream's first frame: the next the camera sends once the stream is
+  // subscribed (frame 0 may have come before or after).
+  EXPECT_TRUE(test_support::Eventually(
+      [&] { return grabber.SubscriberCount() == 1 && clock->Sleepers() == 1; }));
+  const uint64_t first = grabber.Stats().frames_grabbed;  // no gaps: the next sequence number
+  clock->Advance(absl::Milliseconds(100));
   v1::Frame frame;
-  EXPECT_TRUE(reader->Read(&frame));
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-  const int64_t resumed_ns = drivers::MonotonicNowNs();
+  while (reader->Read(&frame) && frame.sequence() < first) {
+  }
+  EXPECT_EQ(frame.sequence(), first);
+  // The pause: the camera sends 15 frames, each once the grabber has
+  // published the one before and waits on the clock again.
+  for (uint64_t n = 1; n <= kPauseFrames; ++n) {
+    EXPECT_TRUE(test_support::Eventually([&] {
+      return grabber.Stats().frames_grabbed == first + n && clock->Sleepers() == 1;
+    })) << "frame "
+        << first + n - 1;
+    clock->Advance(absl::Milliseconds(100));
+  }
+  EXPECT_TRUE(test_support::Eventually([&] {
+    return grabber.Stats().frames_grabbed == first + kPauseFrames + 1 && clock->Sleepers() == 1;
+  }));
+  // The newest frame is never dropped, so the last of the pause comes last.
   int held = 0;
-  while (reader->Read(&frame) && frame.host_timestamp_ns() < resumed_ns) ++held;
+  while (reader->Read(&frame)) {
+    ++held;
+    if (frame.sequence() >= first + kPauseFrames) break;
+  }
+  EXPECT_EQ(frame.sequence(), first + kPauseFrames);
   context->TryCancel();
   reader->Finish();
+  keep_moving.emplace(*clock, absl::Milliseconds(100));
   return held;
 }
 
