@@ -209,6 +209,12 @@ std::shared_ptr<Script> PacedScript(absl::Duration period) {
 
 uint64_t Grabbed(const Grabber& grabber) { return grabber.Stats().frames_grabbed; }
 
+// Frames pushed into `queue` so far: delivered, dropped or waiting. (A frame
+// is counted as grabbed a moment before it is published.)
+uint64_t Pushed(const FrameQueue& queue) {
+  return queue.delivered() + queue.dropped() + queue.size();
+}
+
 // Reads frames until the queue closes; returns why it closed.
 absl::Status DrainUntilClosed(FrameQueue& queue, absl::Duration timeout = absl::Seconds(10)) {
   const absl::Time deadline = absl::Now() + timeout;
@@ -312,7 +318,7 @@ TEST(Grabber, LatestFrameQueueHoldsOnlyTheNewestFrame) {
   auto grabber = StartGrabber(script);
   auto queue = grabber->Subscribe(kLatest);
   script->Release(5);
-  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == 5; }));
+  ASSERT_TRUE(Eventually([&] { return Pushed(*queue) == 5; }));
   EXPECT_EQ(queue->size(), 1u);
   auto frame = queue->Next(absl::Seconds(10));
   ASSERT_TRUE(frame.ok()) << frame.status();
@@ -321,11 +327,6 @@ TEST(Grabber, LatestFrameQueueHoldsOnlyTheNewestFrame) {
   EXPECT_EQ(queue->dropped(), 4u);
   EXPECT_EQ(queue->Next(absl::Milliseconds(10)).status().code(),
             absl::StatusCode::kDeadlineExceeded);
-}
-
-// Frames pushed into `queue` so far: delivered, dropped or waiting.
-uint64_t Pushed(const FrameQueue& queue) {
-  return queue.delivered() + queue.dropped() + queue.size();
 }
 
 TEST(Grabber, SlowLatestFrameConsumerGetsOnlyFreshFrames) {
@@ -349,7 +350,7 @@ TEST(Grabber, DropOldestQueueNeverExceedsCapacityAndCountsDrops) {
   auto grabber = StartGrabber(script);
   auto queue = grabber->Subscribe(DropOldest(3));
   script->Release(10);
-  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == 10; }));
+  ASSERT_TRUE(Eventually([&] { return Pushed(*queue) == 10; }));
   EXPECT_EQ(queue->size(), 3u);
   EXPECT_EQ(queue->dropped(), 7u);
   for (uint64_t expected : {7u, 8u, 9u}) {
@@ -443,7 +444,7 @@ TEST(Grabber, ConsumerThatNeverReadsKeepsMemoryBounded) {
   auto stalled = grabber->Subscribe(DropOldest(kCapacity));
   auto stalled_latest = grabber->Subscribe(kLatest);
   script->Release(int(kFrames));
-  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == kFrames; }));
+  ASSERT_TRUE(Eventually([&] { return Pushed(*stalled) == kFrames; }));
   // The queue's frames (the latest-frame queue shares one of them), the one
   // the grabber is publishing and the one being made.
   EXPECT_LE(script->Read([](Script& s) { return s.max_outstanding; }), kCapacity + 2);
@@ -473,7 +474,7 @@ TEST(Grabber, CountsSequenceGapsAsMissedFrames) {
     s.skip_next = 10;  // 17
     s.released = 1;
   });
-  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == 6; }));
+  ASSERT_TRUE(Eventually([&] { return Pushed(*queue) == 6; }));
   const GrabberStats stats = grabber->Stats();
   EXPECT_EQ(stats.frames_missed, 12u);
   EXPECT_EQ(stats.frames_grabbed, 6u);
@@ -490,7 +491,7 @@ TEST(Grabber, OtherGrabErrorsAreCountedAndStreamingGoesOn) {
     s.errors_to_inject = 5;
     s.released = 3;  // after the errors
   });
-  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == 3; }));
+  ASSERT_TRUE(Eventually([&] { return Pushed(*queue) == 3; }));
   EXPECT_EQ(grabber->Stats().grab_errors, 5u);
   EXPECT_TRUE(grabber->Stats().connected);
   EXPECT_EQ(queue->size(), 3u);
