@@ -59,3 +59,12 @@ endif()
 # The simulated camera's time per 1280x960 frame: a full render beside the
 # noise-free held view it serves again without rendering.
 iris_add_bench(NAME sim_render_bench SRCS sim_render_bench.cc DEPS iris::sim fmt::fmt)
+
+# GigE Vision frames/s over loopback from Aravis's fake, through the aravis:
+# backend. Its smoke run binds 127.0.0.1:3956 like the aravis_* tests.
+if(IRIS_WITH_ARAVIS)
+  iris_add_bench(NAME aravis_loopback_bench SRCS aravis_loopback_bench.cc DEPS iris::aravis)
+  if(IRIS_BUILD_TESTS)
+    set_tests_properties(aravis_loopback_bench_smoke PROPERTIES RESOURCE_LOCK aravis_loopback)
+  endif()
+endif()

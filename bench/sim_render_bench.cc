@@ -4,7 +4,7 @@
 // sim camera serves again without rendering. The render time bounds the
 // frame rate a sim: camera with noise can deliver.
 //
-// Each run reports `ms_per_frame`.
+// Each iteration is one frame: the time column is per frame, in real time.
 //
 //   sim_render_bench [--benchmark_filter=Render] [--benchmark_min_time=0.5]
 #include <benchmark/benchmark.h>
@@ -35,11 +35,6 @@ sim::SimScene SceneOrExit(const std::string& uri) {
   return *scene;
 }
 
-void ReportPerFrame(benchmark::State& state) {
-  state.counters["ms_per_frame"] = benchmark::Counter(
-      double(state.iterations()) * 1e-3, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
-}
-
 // One full render per iteration, a new pose each time (motion=jump).
 void BM_Render(benchmark::State& state, const std::string& uri) {
   auto renderer = sim::Renderer::Create(SceneOrExit(uri));
@@ -54,7 +49,6 @@ void BM_Render(benchmark::State& state, const std::string& uri) {
     drivers::Frame frame = (*renderer)->Render(sequence++, {}, pool.get());
     benchmark::DoNotOptimize(frame.data.get());
   }
-  ReportPerFrame(state);
 }
 BENCHMARK_CAPTURE(BM_Render, checkerboard, std::string("sim:checkerboard?motion=jump"))
     ->Unit(benchmark::kMillisecond)
@@ -75,6 +69,7 @@ void BM_SimCameraHeldNoiseFreeGrab(benchmark::State& state) {
     state.SkipWithError("cannot open and start the sim camera");
     return;
   }
+  (void)(*camera)->Grab(absl::ZeroDuration());  // the one render
   for (auto _ : state) {
     clock->Advance(absl::Milliseconds(5));
     auto frame = (*camera)->Grab(absl::ZeroDuration());
@@ -84,7 +79,6 @@ void BM_SimCameraHeldNoiseFreeGrab(benchmark::State& state) {
     }
     benchmark::DoNotOptimize(frame->data.get());
   }
-  ReportPerFrame(state);
 }
 BENCHMARK(BM_SimCameraHeldNoiseFreeGrab)->Unit(benchmark::kMillisecond)->UseRealTime();
 

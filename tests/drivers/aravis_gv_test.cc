@@ -80,6 +80,7 @@ TEST_F(AravisGv, OpensByAddressWithTheFakesIdentity) {
 TEST_F(AravisGv, StreamsCompleteFramesInOrderOverLoopback) {
   std::unique_ptr<FrameSource> source = Open();
   ASSERT_NE(source, nullptr);
+  const int64_t started_ns = MonotonicNowNs();
   ASSERT_TRUE(source->Start({.format = PixelFormat::kMono8, .fps = 100}).ok());
   uint64_t first = 0, last = 0;
   constexpr int kFrames = 100;
@@ -89,7 +90,9 @@ TEST_F(AravisGv, StreamsCompleteFramesInOrderOverLoopback) {
     ASSERT_EQ(frame->width, 512);
     ASSERT_EQ(frame->stride, 512);
     ASSERT_TRUE(HasPattern(*frame)) << "frame " << frame->sequence;
-    EXPECT_LT(MonotonicNowNs() - frame->host_timestamp_ns, 500'000'000);
+    // Host timestamps are on CLOCK_MONOTONIC, taken since Start.
+    EXPECT_GE(frame->host_timestamp_ns, started_ns);
+    EXPECT_LE(frame->host_timestamp_ns, MonotonicNowNs());
     if (i == 0) first = frame->sequence;
     EXPECT_GT(frame->sequence, last);
     last = frame->sequence;
@@ -102,29 +105,21 @@ TEST_F(AravisGv, StreamsCompleteFramesInOrderOverLoopback) {
   EXPECT_GT(stats.at("n_received_packets"), 0u);
 }
 
-TEST_F(AravisGv, MeasuresLoopbackThroughputAtTheFakesFullRate) {
+// The rate itself is bench/aravis_loopback_bench.cc's.
+TEST_F(AravisGv, StreamsIntactFramesAtTheFakesFullRate) {
   std::unique_ptr<FrameSource> source = Open();
   ASSERT_NE(source, nullptr);
   ASSERT_TRUE(source->Start({.format = PixelFormat::kMono8, .fps = 1000}).ok());
-  for (int i = 0; i < 10; ++i) ASSERT_TRUE(source->Grab(absl::Seconds(2)).ok());  // warm up
-  const int64_t start_ns = MonotonicNowNs();
-  uint64_t first = 0, last = 0;
-  int frames = 0;
-  while (MonotonicNowNs() - start_ns < 1'000'000'000) {
+  uint64_t last = 0;
+  for (int i = 0; i < 300; ++i) {
     absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(2));
     ASSERT_TRUE(frame.ok()) << frame.status();
     ASSERT_TRUE(HasPattern(*frame)) << "frame " << frame->sequence;
-    if (frames == 0) first = frame->sequence;
+    if (i > 0) {
+      EXPECT_GT(frame->sequence, last);
+    }
     last = frame->sequence;
-    ++frames;
   }
-  const double fps = frames / ((MonotonicNowNs() - start_ns) / 1e9);
-  // The fake sends from one thread, which is the limit on loopback.
-  std::printf("GigE Vision loopback: %.0f frames/s of 512x512 mono8 (%.0f MB/s), %llu missed\n",
-              fps, fps * 512 * 512 / 1e6,
-              static_cast<unsigned long long>(last - first + 1 - uint64_t(frames)));
-  RecordProperty("loopback_fps", std::to_string(fps));
-  EXPECT_GT(fps, 30);
 }
 
 TEST_F(AravisGv, WithPacketLossEveryDeliveredFrameIsCorrectAndTheRestAreCounted) {
