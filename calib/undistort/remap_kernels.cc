@@ -15,7 +15,7 @@ constexpr int kRound = 1 << (2 * kFractionBits - 1);  // 512: half of the 1024 t
 
 // An output row crosses source rows diagonally, which the hardware
 // prefetchers do not follow: fetch the taps `kAhead` pixels on, both rows.
-// (Measured on 1080p BGR8: 5.9 -> 2.6 ms per frame.)
+// (bench/undistort_bench.cc shows the gain: BM_IrisUndistort on 1080p BGR8.)
 constexpr int kAhead = 96;
 
 inline void PrefetchTaps(const uint8_t* src, size_t stride, uint32_t entry, int channels) {

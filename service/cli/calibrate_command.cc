@@ -283,8 +283,8 @@ int RunCalibrate(const CalibrateOptions& options) {
   if (!fixed.ok()) return Report({2, std::string(fixed.status().message())});
   calibration.fixed_distortion = *fixed;
 
-  // Detection, with progress: a few hundred ms per image when the fallback
-  // detector has to run.
+  // Detection, with progress: slow per image when the fallback detector has
+  // to run (iris_detect_bench times both).
   calib::DetectOptions detect;
   detect.sector_based_fallback = options.sector_based;
   const bool interactive = isatty(STDERR_FILENO);

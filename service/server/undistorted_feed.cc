@@ -15,7 +15,7 @@ namespace {
 constexpr absl::Duration kPollInterval = absl::Milliseconds(100);
 
 // Threads sharing each frame's rows: the feed's own and one helper where
-// there are cores for it (a 1280x960 Mono8 frame takes about a millisecond).
+// there are cores for it (bench/undistort_bench.cc times a frame).
 int ApplyThreads() { return std::clamp(int(std::thread::hardware_concurrency()) / 2, 1, 4); }
 
 bool IsGrey(drivers::PixelFormat format) {

@@ -86,11 +86,10 @@ struct GreyImage {
 struct DetectOptions {
   // Checkerboards: OpenCV's classic detector (on a copy halved until its
   // shorter side is under 960 px, or less for small squares; whole boards
-  // only; ~1 ms per 1280x960 frame with the refinement), then the
-  // sector-based one (findChessboardCornersSB: more robust, ~200x slower:
-  // ~0.2-0.3 s per frame; first with its default flags, then normalised and
-  // exhaustive) where it fails, as on every view with part of the board out
-  // of sight. Turn it off for live previews.
+  // only), then the sector-based one (findChessboardCornersSB: more robust,
+  // far slower, as iris_detect_bench shows; first with its default flags,
+  // then normalised and exhaustive) where it fails, as on every view with
+  // part of the board out of sight. Turn it off for live previews.
   bool sector_based_fallback = true;
   // Refine each corner by the point symmetry of its X-junction (checkerboard
   // corners; aprilgrid tag corners that touch a black crossing square), and
