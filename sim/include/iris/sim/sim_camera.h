@@ -12,8 +12,12 @@
 namespace iris::sim {
 
 struct SimCameraOptions {
-  // Paces the frames and stamps their host_timestamp_ns; null is
-  // MonotonicClock(). A test gives a ManualClock and moves it itself.
+  // Paces the frames, stamps their host_timestamp_ns and counts Grab's
+  // timeout; null is MonotonicClock(). A test gives a ManualClock and moves
+  // it itself.
+  // WARNING: on a clock that stands still a Grab waits until a trigger or
+  // Stop(); a Grabber over such a camera can stop only once the clock passes
+  // its grab_timeout.
   std::shared_ptr<drivers::Clock> clock = drivers::MonotonicClock();
 };
 
