@@ -220,8 +220,8 @@ struct Detected {
   int height = 0;
 };
 
-// Detection, with progress: a few hundred ms per image when the fallback
-// detector has to run.
+// Detection, with progress: slow per image when the fallback detector has
+// to run (iris_detect_bench times both).
 std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs& inputs,
                                    Detected* detected) {
   calib::DetectOptions detect;
