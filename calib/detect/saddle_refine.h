@@ -14,8 +14,9 @@
 // 5x5) and 0.026 (quadratic) on the simulator's radtan5 views at blur 0.7 px,
 // noise 2; on OpenCV's 13 real sample views it lowers the calibration's
 // reprojection RMS from 0.196 to 0.160 px (tests/calib/
-// checkerboard_detect_test.cc). ~4 us per corner with a 16 px window through
-// RefineSaddlePoints (which reuses its disc and buffers), ~5 us alone.
+// checkerboard_detect_test.cc). RefineSaddlePoints reuses its disc and
+// buffers between corners, so it is cheaper per corner than calls one by one
+// (iris_detect_bench times detection as a whole).
 //
 // Coordinates are OpenCV's: pixel (0,0) is the centre of the top-left pixel.
 #pragma once

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -253,6 +254,7 @@ TEST(FrameQueue, NextTimesOutWithDeadlineExceeded) {
   const absl::Time start = absl::Now();
   auto frame = queue.Next(absl::Milliseconds(30));
   EXPECT_EQ(frame.status().code(), absl::StatusCode::kDeadlineExceeded);
+  // A lower bound only: load can lengthen the wait, never shorten it.
   EXPECT_GE(absl::Now() - start, absl::Milliseconds(25));
 }
 
@@ -549,16 +551,23 @@ TEST(Grabber, LostCameraWithoutReopenClosesQueuesWithUnavailable) {
   EXPECT_EQ(queue->Next(absl::ZeroDuration()).status().code(), absl::StatusCode::kUnavailable);
 }
 
-TEST(Grabber, LostCameraWithReopenReconnectsAndFramesResume) {
-  auto script = PacedScript(absl::Milliseconds(2));
-  std::atomic<int> open_attempts{0};
-  GrabberOptions options = FastOptions();
-  options.reopen = [script, &open_attempts]() -> absl::StatusOr<std::unique_ptr<FrameSource>> {
-    ++open_attempts;
+// A reopen function that fails while the script is unplugged, counting
+// its calls.
+std::function<absl::StatusOr<std::unique_ptr<FrameSource>>()> ReopenUnlessUnplugged(
+    std::shared_ptr<Script> script, std::atomic<int>* attempts) {
+  return [script, attempts]() -> absl::StatusOr<std::unique_ptr<FrameSource>> {
+    ++*attempts;
     if (script->Read([](Script& s) { return s.unplugged; }))
       return absl::UnavailableError("still unplugged");
     return std::make_unique<ScriptedSource>(script);
   };
+}
+
+TEST(Grabber, LostCameraWithReopenReconnectsAndFramesResume) {
+  auto script = PacedScript(absl::Milliseconds(2));
+  std::atomic<int> open_attempts{0};
+  GrabberOptions options = FastOptions();
+  options.reopen = ReopenUnlessUnplugged(script, &open_attempts);
   auto grabber = StartGrabber(script, options);
   auto queue = grabber->Subscribe(DropOldest(16));
   ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) >= 5; }));
@@ -596,12 +605,7 @@ TEST(Grabber, RetriesTheReopenEveryReconnectIntervalOnItsClock) {
   std::atomic<int> open_attempts{0};
   GrabberOptions options = OnClock(clock);
   options.reconnect_interval = absl::Milliseconds(500);
-  options.reopen = [script, &open_attempts]() -> absl::StatusOr<std::unique_ptr<FrameSource>> {
-    ++open_attempts;
-    if (script->Read([](Script& s) { return s.unplugged; }))
-      return absl::UnavailableError("still unplugged");
-    return std::make_unique<ScriptedSource>(script);
-  };
+  options.reopen = ReopenUnlessUnplugged(script, &open_attempts);
   auto grabber = StartGrabber(script, options);
   auto queue = grabber->Subscribe(DropOldest(8));
   script->Update([](Script& s) { s.unplugged = true; });

@@ -150,8 +150,8 @@ struct AprilTagOptions {
   // into one region and finds few tags. With this set, the image the library
   // sees is dilated (a 2x2 grey-level maximum), which parts regions that
   // touch at a corner, and the quads' edges are moved back out by the
-  // dilation's known shift. Costs ~1 ms per megapixel; black features shrink
-  // by a pixel, so tags need bits of ~3 px or more.
+  // dilation's known shift. It costs one more pass over the image; black
+  // features shrink by a pixel, so tags need bits of ~3 px or more.
   bool separate_touching_squares = false;
 };
 
