@@ -53,9 +53,43 @@ absl::StatusOr<T> Required(const YAML::Node& node, const char* key) {
 }
 
 absl::Status CheckPositive(double value, const char* key) {
-  if (value > 0) return absl::OkStatus();
+  if (value > 0 && std::isfinite(value)) return absl::OkStatus();
   return absl::InvalidArgumentError(
-      fmt::format("target.yaml: '{}' must be positive, got {}", key, value));
+      fmt::format("target.yaml: '{}' must be positive and finite, got {}", key, value));
+}
+
+absl::Status CheckCount(int value, int lo, int hi, const char* key, const char* what) {
+  if (value >= lo && value <= hi) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      fmt::format("target.yaml: '{}' is {}: expected {}..{} {}", key, value, lo, hi, what));
+}
+
+absl::Status CheckCheckerboard(const CheckerboardSpec& board) {
+  for (const auto& [key, value] :
+       {std::pair("targetCols", board.cols), std::pair("targetRows", board.rows)}) {
+    if (absl::Status s = CheckCount(value, 2, kMaxSquares, key, "inner corners"); !s.ok()) {
+      return s;
+    }
+  }
+  if (auto s = CheckPositive(board.row_spacing_m, "rowSpacingMeters"); !s.ok()) return s;
+  return CheckPositive(board.col_spacing_m, "colSpacingMeters");
+}
+
+absl::Status CheckAprilGrid(const AprilGridSpec& grid) {
+  for (const auto& [key, value] :
+       {std::pair("tagCols", grid.tag_cols), std::pair("tagRows", grid.tag_rows)}) {
+    if (absl::Status s = CheckCount(value, 1, kMaxSquares, key, "tags"); !s.ok()) return s;
+  }
+  if (grid.tag_cols * grid.tag_rows > 587) {
+    return absl::InvalidArgumentError(fmt::format(
+        "target.yaml: tag36h11 has 587 ids, the grid needs {}", grid.tag_cols * grid.tag_rows));
+  }
+  if (auto s = CheckPositive(grid.tag_size_m, "tagSize"); !s.ok()) return s;
+  if (!(grid.tag_spacing >= 0) || !std::isfinite(grid.tag_spacing)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "target.yaml: 'tagSpacing' must be finite and at least 0, got {}", grid.tag_spacing));
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<TargetSpec> ParseCheckerboard(const YAML::Node& root) {
@@ -71,14 +105,7 @@ absl::StatusOr<TargetSpec> ParseCheckerboard(const YAML::Node& root) {
   spec.rows = *rows;
   spec.row_spacing_m = *row_spacing;
   spec.col_spacing_m = *col_spacing;
-  if (spec.cols < 2 || spec.rows < 2) {
-    return absl::InvalidArgumentError(
-        fmt::format("target.yaml: a checkerboard needs at least 2x2 inner corners, got "
-                    "targetCols={} targetRows={}",
-                    spec.cols, spec.rows));
-  }
-  if (auto s = CheckPositive(spec.row_spacing_m, "rowSpacingMeters"); !s.ok()) return s;
-  if (auto s = CheckPositive(spec.col_spacing_m, "colSpacingMeters"); !s.ok()) return s;
+  if (absl::Status s = CheckCheckerboard(spec); !s.ok()) return s;
   return TargetSpec{spec};
 }
 
@@ -99,15 +126,7 @@ absl::StatusOr<TargetSpec> ParseAprilGrid(const YAML::Node& root) {
     if (!border.ok()) return border.status();
     spec.border_bits = *border;
   }
-  if (spec.tag_cols < 1 || spec.tag_rows < 1) {
-    return absl::InvalidArgumentError(fmt::format(
-        "target.yaml: tagCols and tagRows must be >= 1, got {}x{}", spec.tag_cols, spec.tag_rows));
-  }
-  if (spec.tag_cols * spec.tag_rows > 587) {
-    return absl::InvalidArgumentError(fmt::format(
-        "target.yaml: tag36h11 has 587 ids, the grid needs {}", spec.tag_cols * spec.tag_rows));
-  }
-  if (auto s = CheckPositive(spec.tag_size_m, "tagSize"); !s.ok()) return s;
+  if (absl::Status s = CheckAprilGrid(spec); !s.ok()) return s;
   if (auto s = CheckPositive(spec.tag_spacing, "tagSpacing"); !s.ok()) return s;
   if (spec.border_bits != 1 && spec.border_bits != 2) {
     return absl::InvalidArgumentError(
@@ -209,7 +228,7 @@ absl::Status CheckCharucoSpec(const CharucoSpec& spec) {
     return absl::InvalidArgumentError(
         fmt::format("'squareSizeMeters' must be positive, got {}", spec.square_size_m));
   }
-  if (!(spec.marker_size_m > 0)) {
+  if (!(spec.marker_size_m > 0) || !std::isfinite(spec.marker_size_m)) {
     return absl::InvalidArgumentError(
         fmt::format("'markerSizeMeters' must be positive, got {}", spec.marker_size_m));
   }
@@ -236,6 +255,17 @@ absl::Status CheckCharucoSpec(const CharucoSpec& spec) {
                     "a larger dictionary or fewer squares",
                     spec.squares_x, spec.squares_y, spec.NumMarkers(), spec.dictionary,
                     dictionary->num_markers));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckTargetSpec(const TargetSpec& spec) {
+  if (const auto* board = std::get_if<CheckerboardSpec>(&spec.board)) {
+    return CheckCheckerboard(*board);
+  }
+  if (const auto* grid = std::get_if<AprilGridSpec>(&spec.board)) return CheckAprilGrid(*grid);
+  if (absl::Status valid = CheckCharucoSpec(std::get<CharucoSpec>(spec.board)); !valid.ok()) {
+    return absl::InvalidArgumentError(fmt::format("target.yaml: {}", std::string(valid.message())));
   }
   return absl::OkStatus();
 }
@@ -286,6 +316,11 @@ std::array<double, 4> TargetSpec::PatternExtent() const {
 }
 
 absl::StatusOr<TargetSpec> ParseTargetYaml(std::string_view yaml_text) {
+  if (yaml_text.size() > kMaxTargetYamlBytes) {
+    return absl::InvalidArgumentError(
+        fmt::format("target.yaml is {} bytes; a target spec is at most {} bytes", yaml_text.size(),
+                    kMaxTargetYamlBytes));
+  }
   YAML::Node root;
   try {
     root = YAML::Load(std::string(yaml_text));
@@ -306,10 +341,17 @@ absl::StatusOr<TargetSpec> ParseTargetYaml(std::string_view yaml_text) {
 
 absl::StatusOr<TargetSpec> LoadTargetYaml(const std::string& path) {
   std::ifstream in(path);
-  if (!in) return absl::NotFoundError(fmt::format("cannot open target file '{}'", path));
-  std::stringstream text;
-  text << in.rdbuf();
-  auto spec = ParseTargetYaml(text.str());
+  if (!in) return absl::NotFoundError(fmt::format("{}: cannot open the file", path));
+  // Read one byte past the limit, so that a huge file is refused unread.
+  std::string text(kMaxTargetYamlBytes + 1, '\0');
+  in.read(text.data(), std::streamsize(text.size()));
+  text.resize(size_t(in.gcount()));
+  if (text.size() > kMaxTargetYamlBytes) {
+    return absl::InvalidArgumentError(
+        fmt::format("{}: larger than {} bytes, which no target spec is (a few hundred bytes)", path,
+                    kMaxTargetYamlBytes));
+  }
+  auto spec = ParseTargetYaml(text);
   if (!spec.ok()) {
     return absl::Status(spec.status().code(),
                         fmt::format("{}: {}", path, std::string(spec.status().message())));

@@ -191,8 +191,8 @@ std::optional<Failure> LoadInputs(const CalibrateOptions& options, Inputs* input
   }
   absl::StatusOr<geometry::TargetSpec> target = geometry::LoadTargetYaml(target_path);
   if (!target.ok()) {
-    return Failure{
-        2, fmt::format("target {}: {}", target_path, std::string(target.status().message()))};
+    // The message starts with the path.
+    return Failure{2, fmt::format("target {}", std::string(target.status().message()))};
   }
   inputs->target = *std::move(target);
 

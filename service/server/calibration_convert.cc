@@ -25,29 +25,22 @@ absl::StatusOr<geometry::TargetSpec> TargetFromProto(const v1::TargetSpec& targe
   switch (target.board_case()) {
     case v1::TargetSpec::kCheckerboard: {
       const v1::Checkerboard& board = target.checkerboard();
-      if (board.cols() < 2 || board.rows() < 2 || !(board.row_spacing_m() > 0) ||
-          !(board.col_spacing_m() > 0) || board.cols() > 1000 || board.rows() > 1000) {
-        return absl::InvalidArgumentError(fmt::format(
-            "checkerboard {}x{} inner corners with spacings {} x {} m: expected 2..1000 corners "
-            "each way and positive spacings",
-            board.cols(), board.rows(), board.col_spacing_m(), board.row_spacing_m()));
-      }
-      return geometry::TargetSpec{geometry::CheckerboardSpec{
+      geometry::TargetSpec spec{geometry::CheckerboardSpec{
           board.cols(), board.rows(), board.row_spacing_m(), board.col_spacing_m()}};
+      if (absl::Status valid = geometry::CheckTargetSpec(spec); !valid.ok()) return valid;
+      return spec;
     }
     case v1::TargetSpec::kAprilgrid: {
       const v1::AprilGrid& grid = target.aprilgrid();
       const int border = grid.border_bits() == 0 ? 2 : grid.border_bits();
-      if (grid.tag_cols() < 1 || grid.tag_rows() < 1 || grid.tag_cols() > 1000 ||
-          grid.tag_rows() > 1000 || !(grid.tag_size_m() > 0) || !(grid.tag_spacing() >= 0) ||
-          border < 1 || border > 4) {
-        return absl::InvalidArgumentError(fmt::format(
-            "aprilgrid {}x{} tags of {} m, spacing {}, border {} bits: expected 1..1000 tags "
-            "each way, a positive size, a spacing >= 0 and 1..4 border bits",
-            grid.tag_cols(), grid.tag_rows(), grid.tag_size_m(), grid.tag_spacing(), border));
+      if (border < 1 || border > 4) {
+        return absl::InvalidArgumentError(
+            fmt::format("aprilgrid border of {} bits: expected 1..4", border));
       }
-      return geometry::TargetSpec{geometry::AprilGridSpec{
+      geometry::TargetSpec spec{geometry::AprilGridSpec{
           grid.tag_cols(), grid.tag_rows(), grid.tag_size_m(), grid.tag_spacing(), border}};
+      if (absl::Status valid = geometry::CheckTargetSpec(spec); !valid.ok()) return valid;
+      return spec;
     }
     case v1::TargetSpec::kCharuco: {
       const v1::Charuco& board = target.charuco();

@@ -119,26 +119,14 @@ std::string_view SessionStateName(SessionState state) {
 
 absl::StatusOr<std::unique_ptr<CalibrationSession>> CalibrationSession::Create(
     SessionOptions options) {
-  const int corners = options.target.NumCorners();
-  if (const auto* board = std::get_if<geometry::CheckerboardSpec>(&options.target.board)) {
-    if (board->cols < 2 || board->rows < 2 || !(board->row_spacing_m > 0) ||
-        !(board->col_spacing_m > 0)) {
-      return absl::InvalidArgumentError(fmt::format(
-          "checkerboard {}x{} inner corners with spacing {} x {} m: expected at least 2x2 "
-          "corners and positive spacings",
-          board->cols, board->rows, board->col_spacing_m, board->row_spacing_m));
+  if (absl::Status valid = geometry::CheckTargetSpec(options.target); !valid.ok()) return valid;
+  if (const auto* grid = std::get_if<geometry::AprilGridSpec>(&options.target.board)) {
+    if (grid->border_bits < 1 || grid->border_bits > 4) {
+      return absl::InvalidArgumentError(
+          fmt::format("aprilgrid border of {} bits: expected 1..4", grid->border_bits));
     }
-  } else if (const auto* grid = std::get_if<geometry::AprilGridSpec>(&options.target.board)) {
-    if (grid->tag_cols < 1 || grid->tag_rows < 1 || !(grid->tag_size_m > 0) ||
-        !(grid->tag_spacing >= 0) || grid->border_bits < 1 || grid->border_bits > 4) {
-      return absl::InvalidArgumentError(fmt::format(
-          "aprilgrid {}x{} tags of {} m, spacing {}, border {} bits: expected at least one "
-          "tag, a positive size, a spacing >= 0 and a border of 1 to 4 bits",
-          grid->tag_cols, grid->tag_rows, grid->tag_size_m, grid->tag_spacing, grid->border_bits));
-    }
-  } else if (const auto* charuco = std::get_if<geometry::CharucoSpec>(&options.target.board)) {
-    if (absl::Status valid = geometry::CheckCharucoSpec(*charuco); !valid.ok()) return valid;
   }
+  const int corners = options.target.NumCorners();
   if (corners < 4) {
     return absl::InvalidArgumentError(
         fmt::format("the target has {} corners; calibration needs at least 4", corners));

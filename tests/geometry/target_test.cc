@@ -2,7 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <fstream>
+#include <limits>
+#include <string>
+#include <utility>
 
 namespace iris::geometry {
 namespace {
@@ -219,7 +223,28 @@ INSTANTIATE_TEST_SUITE_P(
                   "'targetCols' has a value of the wrong type"},
         BadTarget{"target_type: checkerboard\ntargetCols: 1\ntargetRows: 6\n"
                   "rowSpacingMeters: 0.02\ncolSpacingMeters: 0.02\n",
-                  "at least 2x2"},
+                  "'targetCols' is 1: expected 2..1000 inner corners"},
+        BadTarget{"target_type: checkerboard\ntargetCols: 100000\ntargetRows: 6\n"
+                  "rowSpacingMeters: 0.02\ncolSpacingMeters: 0.02\n",
+                  "'targetCols' is 100000: expected 2..1000 inner corners"},
+        BadTarget{"target_type: checkerboard\ntargetCols: 9\ntargetRows: 2147483647\n"
+                  "rowSpacingMeters: 0.02\ncolSpacingMeters: 0.02\n",
+                  "'targetRows' is 2147483647: expected 2..1000 inner corners"},
+        BadTarget{"target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
+                  "rowSpacingMeters: .inf\ncolSpacingMeters: 0.02\n",
+                  "'rowSpacingMeters' must be positive and finite, got inf"},
+        BadTarget{"target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
+                  "rowSpacingMeters: 0.02\ncolSpacingMeters: .nan\n",
+                  "'colSpacingMeters' must be positive and finite, got nan"},
+        BadTarget{"target_type: aprilgrid\ntagCols: 2147483647\ntagRows: 2147483647\n"
+                  "tagSize: 0.02\ntagSpacing: 0.3\n",
+                  "'tagCols' is 2147483647: expected 1..1000 tags"},
+        BadTarget{
+            "target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: .inf\ntagSpacing: 0.3\n",
+            "'tagSize' must be positive and finite, got inf"},
+        BadTarget{"target_type: charuco\nsquaresX: 5\nsquaresY: 7\nsquareSizeMeters: 0.04\n"
+                  "markerSizeMeters: .nan\ndictionary: DICT_6X6_250\n",
+                  "'markerSizeMeters' must be positive, got nan"},
         BadTarget{"target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
                   "rowSpacingMeters: -0.02\ncolSpacingMeters: 0.02\n",
                   "'rowSpacingMeters' must be positive"},
@@ -229,6 +254,55 @@ INSTANTIATE_TEST_SUITE_P(
         BadTarget{"target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: 0.02\ntagSpacing: 0.3\n"
                   "tagBorderBits: 3\n",
                   "tagBorderBits must be 1 or 2"}));
+
+TEST(TargetYaml, RefusesATextLongerThanAnyTargetSpecBeforeParsingIt) {
+  std::string text =
+      "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.02\n"
+      "colSpacingMeters: 0.02\n";
+  ASSERT_TRUE(ParseTargetYaml(text).ok());
+  for (size_t key = 0; text.size() <= kMaxTargetYamlBytes; ++key) {
+    text += "extra" + std::to_string(key) + ": 1\n";
+  }
+  auto spec = ParseTargetYaml(text);
+  ASSERT_FALSE(spec.ok());
+  EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(spec.status().message().find("a target spec is at most 16384 bytes"), std::string::npos)
+      << spec.status();
+}
+
+TEST(TargetYaml, RefusesAHugeFileUnread) {
+  const std::string path = ::testing::TempDir() + "/huge_target.yaml";
+  {
+    std::ofstream out(path);
+    out << "target_type: checkerboard\n" << std::string(8 << 20, '#') << "\n";
+  }
+  auto spec = LoadTargetYaml(path);
+  std::remove(path.c_str());
+  ASSERT_FALSE(spec.ok());
+  EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(spec.status().message().find("larger than 16384 bytes"), std::string::npos)
+      << spec.status();
+}
+
+TEST(CheckTargetSpec, AcceptsPrintableBoardsAndNamesTheKeyOfAnAbsurdOne) {
+  EXPECT_TRUE(CheckTargetSpec(TargetSpec{CheckerboardSpec{9, 6, 0.02, 0.02}}).ok());
+  EXPECT_TRUE(CheckTargetSpec(TargetSpec{AprilGridSpec{6, 6, 0.04, 0.0, 2}}).ok());
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const auto& [spec, key] : {
+           std::pair(TargetSpec{CheckerboardSpec{100000, 6, 0.02, 0.02}}, "targetCols"),
+           std::pair(TargetSpec{CheckerboardSpec{9, 6, 0.02, inf}}, "colSpacingMeters"),
+           std::pair(TargetSpec{AprilGridSpec{6, 6, 0.04, -0.1, 2}}, "tagSpacing"),
+           std::pair(TargetSpec{AprilGridSpec{6, 1 << 30, 0.04, 0.3, 2}}, "tagRows"),
+           std::pair(
+               TargetSpec{CharucoSpec{
+                   .squares_x = 5, .squares_y = 7, .square_size_m = inf, .marker_size_m = 0.02}},
+               "squareSizeMeters"),
+       }) {
+    const absl::Status status = CheckTargetSpec(spec);
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << key;
+    EXPECT_NE(status.message().find(key), std::string::npos) << status;
+  }
+}
 
 TEST(TargetYaml, MissingFileIsNotFoundWithThePath) {
   auto spec = LoadTargetYaml("no/such/target.yaml");

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -388,6 +389,17 @@ TEST(CalibrationSession, RefusesMalformedTargets) {
   options.target = geometry::TargetSpec{geometry::CheckerboardSpec{9, 6, 0.03, -1}};
   EXPECT_EQ(CalibrationSession::Create(options).status().code(),
             absl::StatusCode::kInvalidArgument);
+  // Absurd sizes are refused before anything is sized by them.
+  for (const geometry::TargetSpec& absurd :
+       {geometry::TargetSpec{geometry::CheckerboardSpec{100000, 6, 0.03, 0.03}},
+        geometry::TargetSpec{geometry::CheckerboardSpec{2147483647, 2147483647, 0.03, 0.03}},
+        geometry::TargetSpec{
+            geometry::CheckerboardSpec{9, 6, std::numeric_limits<double>::infinity(), 0.03}},
+        geometry::TargetSpec{geometry::AprilGridSpec{2147483647, 2147483647, 0.04, 0.3, 2}}}) {
+    options.target = absurd;
+    EXPECT_EQ(CalibrationSession::Create(options).status().code(),
+              absl::StatusCode::kInvalidArgument);
+  }
   options.target = geometry::TargetSpec{geometry::CharucoSpec{
       .squares_x = 5, .squares_y = 7, .square_size_m = 0.04, .marker_size_m = 0.04}};
   const absl::Status charuco = CalibrationSession::Create(options).status();

@@ -114,7 +114,21 @@ struct TargetSpec {
   std::array<double, 4> PatternExtent() const;
 };
 
-// Parses Kalibr's target.yaml text; errors name the missing or bad key.
+// A target spec is a few hundred bytes; a longer text is refused before it
+// is parsed, so that a hostile one costs nothing.
+inline constexpr size_t kMaxTargetYamlBytes = 16 << 10;
+
+// Whether `spec` describes a board that can be printed and detected:
+// checkerboards 2..1000 inner corners each way, aprilgrids 1..1000 tags each
+// way and at most 587 (tag36h11's ids), ChArUco boards as CheckCharucoSpec;
+// sizes and spacings finite and positive (an aprilgrid's tagSpacing may be
+// 0). InvalidArgument naming the target.yaml key and the value otherwise.
+// Every spec that comes from outside (a file, a request) goes through it.
+absl::Status CheckTargetSpec(const TargetSpec& spec);
+
+// Parses Kalibr's target.yaml text (at most kMaxTargetYamlBytes); errors name
+// the missing or bad key. The result has passed CheckTargetSpec, except that
+// the file format also wants tagSpacing > 0 and tagBorderBits 1 or 2.
 absl::StatusOr<TargetSpec> ParseTargetYaml(std::string_view yaml_text);
 absl::StatusOr<TargetSpec> LoadTargetYaml(const std::string& path);
 // The YAML text Kalibr would read for `spec`.
