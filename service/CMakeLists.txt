@@ -7,7 +7,7 @@ iris_add_library(NAME iris_store ALIAS iris::store
   SRCS store/calibration_store.cc
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/store/include
   PUBLIC_DEPS iris::calib Eigen3::Eigen absl::status absl::statusor
-  PRIVATE_DEPS fmt::fmt nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS fmt::fmt nlohmann_json::nlohmann_json OpenSSL::Crypto)
 iris_add_library(NAME iris_session ALIAS iris::session
   SRCS session/calibration_session.cc session/camera_feed.cc
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/session/include
@@ -19,7 +19,7 @@ iris_add_library(NAME iris_session ALIAS iris::session
 # and the services (server/include/iris/server/); the rest of server/ is
 # private.
 iris_add_library(NAME iris_server ALIAS iris::server
-  SRCS server/server.cc server/auth.cc server/camera_manager.cc server/camera_service.cc
+  SRCS server/server.cc server/auth.cc server/status.cc server/camera_manager.cc server/camera_service.cc
        server/proto_convert.cc
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server/include
   PUBLIC_DEPS iris::proto iris::drivers gRPC::grpc++ gRPC::grpc++_reflection

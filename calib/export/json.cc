@@ -3,8 +3,10 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <string_view>
 
 #include "iris/calib/export.h"
 
@@ -15,6 +17,52 @@ using nlohmann::json;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+// The length of the UTF-8 sequence that starts text[at], or 0 when the bytes
+// there are not one (a stray continuation byte, an overlong form, a
+// surrogate, a cut sequence).
+size_t Utf8SequenceAt(std::string_view text, size_t at) {
+  const auto byte = [&](size_t i) { return static_cast<unsigned char>(text[i]); };
+  const unsigned char lead = byte(at);
+  if (lead < 0x80) return 1;
+  size_t length = 0;
+  uint32_t code = 0;
+  if ((lead & 0xE0) == 0xC0) {
+    length = 2, code = lead & 0x1F;
+  } else if ((lead & 0xF0) == 0xE0) {
+    length = 3, code = lead & 0x0F;
+  } else if ((lead & 0xF8) == 0xF0) {
+    length = 4, code = lead & 0x07;
+  } else {
+    return 0;
+  }
+  if (at + length > text.size()) return 0;
+  for (size_t i = 1; i < length; ++i) {
+    if ((byte(at + i) & 0xC0) != 0x80) return 0;
+    code = (code << 6) | (byte(at + i) & 0x3F);
+  }
+  constexpr uint32_t kShortest[] = {0, 0, 0x80, 0x800, 0x10000};
+  if (code < kShortest[length] || code > 0x10FFFF || (code >= 0xD800 && code <= 0xDFFF)) return 0;
+  return length;
+}
+
+// JSON text is UTF-8, but file names on Linux are any bytes: a byte that is
+// not UTF-8 is written as the four characters \xNN, so that nothing is lost
+// and the file stays valid JSON.
+std::string JsonText(std::string_view text) {
+  std::string out;
+  out.reserve(text.size());
+  for (size_t at = 0; at < text.size();) {
+    if (const size_t length = Utf8SequenceAt(text, at); length > 0) {
+      out.append(text.substr(at, length));
+      at += length;
+    } else {
+      out += fmt::format("\\x{:02X}", static_cast<unsigned char>(text[at]));
+      ++at;
+    }
+  }
+  return out;
+}
 
 // JSON has no NaN or infinity: both become null.
 json Number(double value) { return std::isfinite(value) ? json(value) : json(nullptr); }
@@ -177,8 +225,8 @@ std::string ToJson(const CalibrationRecord& record) {
   const auto params = camera.Params();
   json root = CameraFields(camera);
   root["rms_px"] = Number(record.rms_px);
-  root["calibration_time"] = record.calibration_time;
-  root["camera_name"] = record.camera_name;
+  root["calibration_time"] = JsonText(record.calibration_time);
+  root["camera_name"] = JsonText(record.camera_name);
   if (record.param_std.size() == params.size()) {
     json distortion = json::array();
     for (size_t i = 4; i < params.size(); ++i) distortion.push_back(Number(record.param_std[i]));
@@ -190,17 +238,17 @@ std::string ToJson(const CalibrationRecord& record) {
   }
   json views = json::array();
   for (const ViewRecord& view : record.views) {
-    views.push_back({{"name", view.name},
+    views.push_back({{"name", JsonText(view.name)},
                      {"rms_px", Number(view.rms_px)},
                      {"corners", view.corners},
                      {"outliers", view.outliers},
                      {"rejected", view.rejected},
-                     {"reason", view.reason}});
+                     {"reason", JsonText(view.reason)}});
   }
   root["views"] = views;
   json warnings = json::array();
   for (const Warning& warning : record.warnings) {
-    warnings.push_back({{"code", warning.code}, {"message", warning.message}});
+    warnings.push_back({{"code", warning.code}, {"message", JsonText(warning.message)}});
   }
   root["warnings"] = warnings;
   if (record.quality) {

@@ -17,10 +17,6 @@ constexpr int kDefaultTargetViews = 15;
 constexpr int kMinViews = 3;
 constexpr int kMaxTargetViews = 200;
 
-grpc::Status Error(grpc::StatusCode code, std::string message) {
-  return grpc::Status(code, std::move(message));
-}
-
 std::string NewSessionId() {
   static std::mutex mutex;
   static std::mt19937_64 random{std::random_device{}()};
@@ -45,12 +41,13 @@ CalibrationServiceImpl::~CalibrationServiceImpl() {
 
 absl::StatusOr<std::shared_ptr<CalibrationServiceImpl::Entry>> CalibrationServiceImpl::Find(
     const std::string& session_id) const {
+  if (absl::Status s = CheckIdLength("session id", session_id); !s.ok()) return s;
   std::lock_guard lock(mutex_);
   const auto it = sessions_.find(session_id);
   if (it == sessions_.end()) {
     return absl::NotFoundError(
         fmt::format("no calibration session '{}' (closed, or never created); {} session(s) open",
-                    session_id, sessions_.size()));
+                    Echo(session_id), sessions_.size()));
   }
   return it->second;
 }
@@ -150,9 +147,9 @@ grpc::Status SizeSession(const ManagedCamera* camera, const v1::CreateSessionReq
   std::shared_ptr<drivers::FrameQueue> queue = camera->grabber->Subscribe();
   absl::StatusOr<drivers::Frame> frame = queue->Next(timeout);
   if (!frame.ok()) {
-    return Error(grpc::StatusCode::UNAVAILABLE,
-                 fmt::format("camera {} delivered no frame: {}", camera->id,
-                             std::string(frame.status().message())));
+    return GrpcError(grpc::StatusCode::UNAVAILABLE,
+                     fmt::format("camera {} delivered no frame: {}", camera->id,
+                                 std::string(frame.status().message())));
   }
   options->width = frame->width;
   options->height = frame->height;
@@ -230,14 +227,14 @@ grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
   // down) ends within ~0.1 s.
   while (!context->IsCancelled()) {
     if (context_.ShuttingDown())
-      return Error(grpc::StatusCode::UNAVAILABLE, "irisd is shutting down");
+      return GrpcError(grpc::StatusCode::UNAVAILABLE, "irisd is shutting down");
     const session::SessionProgress progress = session->WaitForChange(sent, absl::Milliseconds(100));
     if (progress.revision == sent) continue;
     if (!writer->Write(ToProto(progress))) break;
     sent = progress.revision;
     if (progress.state == session::SessionState::kClosed) return grpc::Status::OK;
   }
-  return Error(grpc::StatusCode::CANCELLED, "the watch was cancelled");
+  return GrpcError(grpc::StatusCode::CANCELLED, "the watch was cancelled");
 }
 
 grpc::Status CalibrationServiceImpl::Capture(grpc::ServerContext* context,
@@ -247,8 +244,8 @@ grpc::Status CalibrationServiceImpl::Capture(grpc::ServerContext* context,
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   if (!(*entry)->feed) {
-    return Error(grpc::StatusCode::FAILED_PRECONDITION,
-                 "this session has no camera: add views with AddImage");
+    return GrpcError(grpc::StatusCode::FAILED_PRECONDITION,
+                     "this session has no camera: add views with AddImage");
   }
   const double timeout_s = request->timeout_s() > 0 ? std::min(request->timeout_s(), 60.0) : 5.0;
   absl::StatusOr<session::ViewEvent> event = (*entry)->feed->CaptureNext(absl::Seconds(timeout_s));
@@ -265,7 +262,7 @@ grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   const std::string& bytes = request->image();
   if (int64_t(bytes.size()) > options_.max_image_bytes) {
-    return Error(
+    return GrpcError(
         grpc::StatusCode::RESOURCE_EXHAUSTED,
         fmt::format("image '{}' is {} bytes; at most {} ({} MiB) are accepted", request->name(),
                     bytes.size(), options_.max_image_bytes, options_.max_image_bytes >> 20));
@@ -313,14 +310,17 @@ grpc::Status CalibrationServiceImpl::CloseSession(grpc::ServerContext* context,
                                                   const v1::CloseSessionRequest* request,
                                                   v1::CloseSessionResponse* /*response*/) {
   if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckIdLength("session id", request->session_id()); !s.ok()) {
+    return ToGrpcStatus(s);
+  }
   std::shared_ptr<Entry> entry;
   {
     std::lock_guard lock(mutex_);
     const auto it = sessions_.find(request->session_id());
     if (it == sessions_.end()) {
-      return Error(grpc::StatusCode::NOT_FOUND,
-                   fmt::format("no calibration session '{}' (closed, or never created)",
-                               request->session_id()));
+      return GrpcError(grpc::StatusCode::NOT_FOUND,
+                       fmt::format("no calibration session '{}' (closed, or never created)",
+                                   Echo(request->session_id())));
     }
     entry = it->second;
     sessions_.erase(it);

@@ -4,6 +4,8 @@
 
 #include <set>
 
+#include "status.h"
+
 namespace iris::service {
 
 absl::StatusOr<std::unique_ptr<CameraManager>> CameraManager::Create(
@@ -41,13 +43,14 @@ absl::StatusOr<std::unique_ptr<CameraManager>> CameraManager::Create(
 }
 
 absl::StatusOr<ManagedCamera*> CameraManager::Find(std::string_view id) const {
+  if (absl::Status s = CheckIdLength("camera id", id); !s.ok()) return s;
   std::string ids;
   for (const auto& camera : cameras_) {
     if (camera->id == id) return camera.get();
     ids += fmt::format("{}{}", ids.empty() ? "" : ", ", camera->id);
   }
   return absl::NotFoundError(
-      fmt::format("no camera '{}'; this irisd has {}", id, ids.empty() ? "no cameras" : ids));
+      fmt::format("no camera '{}'; this irisd has {}", Echo(id), ids.empty() ? "no cameras" : ids));
 }
 
 }  // namespace iris::service

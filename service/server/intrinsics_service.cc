@@ -26,7 +26,7 @@ absl::StatusOr<store::CalibrationKey> IntrinsicsServiceImpl::KeyOf(const std::st
   if (serial.empty() || width == 0 || height == 0) {
     return absl::InvalidArgumentError(
         fmt::format("name a camera_id, or a serial with width and height (got serial '{}', {}x{})",
-                    serial, width, height));
+                    Echo(serial), width, height));
   }
   return store::CalibrationKey{serial, width, height};
 }

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <openssl/evp.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -37,6 +38,28 @@ std::string EscapeSerial(const std::string& serial) {
     }
   }
   return out;
+}
+
+// The folder of a serial: its escaped form, or, when that is longer than a
+// file name may be, the escaped form's start, '~' (which escaping never
+// writes) and the serial's SHA-256, so that long serials stay apart too.
+std::string SerialFolderName(const std::string& serial) {
+  constexpr size_t kMaxFolderName = 128, kKeptPrefix = 64;
+  std::string escaped = EscapeSerial(serial);
+  if (escaped.size() <= kMaxFolderName) return escaped;
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int digest_size = 0;
+  EVP_Digest(serial.data(), serial.size(), digest, &digest_size, EVP_sha256(), nullptr);
+  escaped.resize(kKeptPrefix);
+  escaped += '~';
+  for (unsigned int i = 0; i < digest_size; ++i) escaped += fmt::format("{:02x}", digest[i]);
+  return escaped;
+}
+
+// Stores written before long serials were hashed hold them under the
+// escaped name: both are the serial's.
+bool InItsSerialsFolder(const std::string& serial, const std::string& folder) {
+  return folder == SerialFolderName(serial) || folder == EscapeSerial(serial);
 }
 
 std::string VersionFileName(int version) {
@@ -275,7 +298,7 @@ absl::StatusOr<std::unique_ptr<CalibrationStore>> CalibrationStore::Open(
         if (stored.ok() &&
             (stored->version != *version || stored->key.width != size->first ||
              stored->key.height != size->second ||
-             EscapeSerial(stored->key.serial) != serial_dir.path().filename().string())) {
+             !InItsSerialsFolder(stored->key.serial, serial_dir.path().filename().string()))) {
           stored = Bad(fmt::format("it says {} version {}, which belongs elsewhere",
                                    KeyName(stored->key), stored->version));
         }
@@ -314,6 +337,10 @@ absl::StatusOr<StoredCalibration> CalibrationStore::Add(const CalibrationKey& ke
   if (key.serial.empty()) {
     return Bad("a calibration needs the camera's serial number to be stored");
   }
+  if (key.serial.size() > kMaxSerialBytes) {
+    return Bad(fmt::format("the serial number is {} bytes long; serials are at most {}",
+                           key.serial.size(), kMaxSerialBytes));
+  }
   if (record.camera.width != key.width || record.camera.height != key.height) {
     return Bad(fmt::format("the calibration is for {}x{} images, not {}x{}", record.camera.width,
                            record.camera.height, key.width, key.height));
@@ -326,13 +353,13 @@ absl::StatusOr<StoredCalibration> CalibrationStore::Add(const CalibrationKey& ke
   // A skipped (corrupt) file for this serial lives under its escaped name.
   int last = 0;
   for (const auto& [seen, version] : last_version_) {
-    if ((seen.serial == key.serial || seen.serial == EscapeSerial(key.serial)) &&
+    if ((seen.serial == key.serial || seen.serial == SerialFolderName(key.serial)) &&
         seen.width == key.width && seen.height == key.height) {
       last = std::max(last, version);
     }
   }
   const int version = last + 1;
-  const fs::path serial_dir = fs::path(folder_) / EscapeSerial(key.serial);
+  const fs::path serial_dir = fs::path(folder_) / SerialFolderName(key.serial);
   const fs::path size_dir = serial_dir / fmt::format("{}x{}", key.width, key.height);
   if (auto s = MakeFolder(serial_dir); !s.ok()) return s;
   if (auto s = MakeFolder(size_dir); !s.ok()) return s;
@@ -344,7 +371,7 @@ absl::StatusOr<StoredCalibration> CalibrationStore::Add(const CalibrationKey& ke
   }
   if (auto s = WriteNewFile(size_dir, VersionFileName(version), text); !s.ok()) return s;
   stored->file =
-      (fs::path(EscapeSerial(key.serial)) / size_dir.filename() / VersionFileName(version))
+      (fs::path(SerialFolderName(key.serial)) / size_dir.filename() / VersionFileName(version))
           .string();
   last_version_[key] = version;
   calibrations_[key].push_back(*stored);

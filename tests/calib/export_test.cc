@@ -255,6 +255,25 @@ TEST(Json, RoundTrips) {
   EXPECT_EQ(back->warnings[0].code, "view_rms_high");
 }
 
+TEST(Json, WritesANameThatIsNotUtf8AsEscapedBytes) {
+  CalibrationRecord record = RadTan5Record();
+  // Latin-1 "café", a stray continuation byte, an overlong '/', a cut
+  // sequence; and valid multi-byte UTF-8, kept as it is.
+  record.views[0].name = "caf\xE9.jpg";
+  record.views[1].name =
+      "a\x80"
+      "b\xC0\xAF\xE2\x82";
+  record.camera_name = "caméra ☺";
+  TempDir dir;
+  ASSERT_TRUE(WriteJson(record, dir.File("calib.json")).ok());
+  absl::StatusOr<CalibrationRecord> back = LoadJson(dir.File("calib.json"));
+  ASSERT_TRUE(back.ok()) << back.status();
+  ASSERT_EQ(back->views.size(), 2u);
+  EXPECT_EQ(back->views[0].name, "caf\\xE9.jpg");
+  EXPECT_EQ(back->views[1].name, "a\\x80b\\xC0\\xAF\\xE2\\x82");
+  EXPECT_EQ(back->camera_name, "caméra ☺");
+}
+
 TEST(Json, CameraAloneIsTheExportsLeadingFieldsAndLoadsBack) {
   const CalibrationRecord record = RadTan5Record();
   const nlohmann::json camera = nlohmann::json::parse(CameraToJson(record.camera));

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
@@ -347,7 +348,15 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
     EXPECT_EQ(CodeOf(status), grpc::StatusCode::NOT_FOUND) << status.error_message();
     EXPECT_NE(status.error_message().find("cam0"), std::string::npos) << status.error_message();
   }
-  for (const std::string& bad : {std::string("cols"), std::string("yaml"), std::string("none")}) {
+  // Malformed, absurd and oversized targets. The long one is a valid board
+  // with megabytes of extra keys: it is refused unparsed.
+  std::string huge_yaml =
+      "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.03\n"
+      "colSpacingMeters: 0.03\n";
+  for (int key = 0; huge_yaml.size() < (4 << 20); ++key) {
+    huge_yaml += "extra" + std::to_string(key) + ": 1\n";
+  }
+  for (const std::string bad : {"cols", "yaml", "none", "inf", "yaml_cols", "huge_yaml"}) {
     v1::CreateSessionRequest create;
     create.set_camera_id("cam0");
     if (bad == "cols") {
@@ -355,6 +364,16 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
       create.mutable_target()->mutable_checkerboard()->set_cols(1);
     } else if (bad == "yaml") {
       create.mutable_target()->set_target_yaml("target_type: [checkerboard");
+    } else if (bad == "inf") {
+      *create.mutable_target() = Checkerboard();
+      create.mutable_target()->mutable_checkerboard()->set_row_spacing_m(
+          std::numeric_limits<double>::infinity());
+    } else if (bad == "yaml_cols") {
+      create.mutable_target()->set_target_yaml(
+          "target_type: checkerboard\ntargetCols: 100000\ntargetRows: 6\n"
+          "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n");
+    } else if (bad == "huge_yaml") {
+      create.mutable_target()->set_target_yaml(huge_yaml);
     }
     Context context;
     const grpc::Status status = calibration->CreateSession(&context, create, &session);
@@ -367,6 +386,31 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
     v1::CalibrationResult result;
     Context context;
     EXPECT_EQ(CodeOf(calibration->Solve(&context, solve, &result)), grpc::StatusCode::NOT_FOUND);
+  }
+  {  // Megabyte ids: refused with a short message, not echoed whole (a status
+     // longer than gRPC's header limit would reach the client as another error).
+    const std::string huge_id(1 << 20, 'x');
+    v1::CreateSessionRequest create;
+    create.set_camera_id(huge_id);
+    *create.mutable_target() = Checkerboard();
+    Context create_context;
+    const grpc::Status created = calibration->CreateSession(&create_context, create, &session);
+    EXPECT_EQ(CodeOf(created), grpc::StatusCode::INVALID_ARGUMENT) << created.error_message();
+    EXPECT_NE(created.error_message().find("camera id 'xxxx"), std::string::npos);
+    EXPECT_LT(created.error_message().size(), 1024u);
+    v1::SolveRequest solve;
+    solve.set_session_id(huge_id);
+    v1::CalibrationResult result;
+    Context solve_context;
+    const grpc::Status solved = calibration->Solve(&solve_context, solve, &result);
+    EXPECT_EQ(CodeOf(solved), grpc::StatusCode::INVALID_ARGUMENT) << solved.error_message();
+    EXPECT_LT(solved.error_message().size(), 1024u);
+    v1::CloseSessionRequest close;
+    close.set_session_id(huge_id);
+    v1::CloseSessionResponse closed;
+    Context close_context;
+    EXPECT_EQ(CodeOf(calibration->CloseSession(&close_context, close, &closed)),
+              grpc::StatusCode::INVALID_ARGUMENT);
   }
 
   // A manual session on cam0: nothing is captured, so solve and commit are early.

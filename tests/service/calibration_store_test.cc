@@ -111,7 +111,42 @@ TEST(CalibrationStore, RejectsWhatCannotBeStored) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ((*store)->Add({"SN", 1280, 960}, Record(500), "").status().code(),
             absl::StatusCode::kInvalidArgument);
+  const absl::Status too_long =
+      (*store)->Add({std::string(kMaxSerialBytes + 1, 'S'), 640, 480}, Record(500), "").status();
+  EXPECT_EQ(too_long.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(too_long.message().find("serials are at most 1024"), std::string::npos) << too_long;
   EXPECT_TRUE((*store)->Keys().empty());
+}
+
+TEST(CalibrationStore, KeepsALongSerialApartUnderAShortFolderName) {
+  TempDir dir;
+  // 300 bytes: escaped, too long for a file name. Two that differ only at
+  // the end must not share a folder.
+  const std::string serial_a = std::string(299, 'A') + "1";
+  const std::string serial_b = std::string(299, 'A') + "2";
+  {
+    auto store = CalibrationStore::Open(dir.path());
+    ASSERT_TRUE(store.ok());
+    auto a = (*store)->Add({serial_a, 640, 480}, Record(500), "");
+    ASSERT_TRUE(a.ok()) << a.status();
+    auto b = (*store)->Add({serial_b, 640, 480}, Record(501), "");
+    ASSERT_TRUE(b.ok()) << b.status();
+    EXPECT_EQ(b->version, 1);
+  }
+  std::set<std::string> folders;
+  for (const fs::directory_entry& entry : fs::directory_iterator(dir.path())) {
+    if (!entry.is_directory()) continue;
+    folders.insert(entry.path().filename().string());
+    EXPECT_LE(entry.path().filename().string().size(), 255u);
+  }
+  EXPECT_EQ(folders.size(), 2u);
+  std::vector<std::string> problems;
+  auto reopened = CalibrationStore::Open(dir.path(), &problems);
+  ASSERT_TRUE(reopened.ok());
+  EXPECT_TRUE(problems.empty()) << problems.front();
+  const auto history = (*reopened)->History({serial_b, 640, 480});
+  ASSERT_EQ(history.size(), 1u);
+  EXPECT_DOUBLE_EQ(history.front().record.camera.params[0], 501);
 }
 
 TEST(CalibrationStore, SkipsCorruptFilesAndNeverReusesTheirVersion) {

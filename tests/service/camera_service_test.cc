@@ -266,6 +266,23 @@ TEST_F(CameraServiceTest, UnknownCameraIsNotFoundNamingTheCamerasThereAre) {
   EXPECT_EQ(FirstStreamStatus(stream).error_code(), grpc::StatusCode::NOT_FOUND);
 }
 
+TEST_F(CameraServiceTest, AHugeCameraIdIsRefusedWithAShortMessage) {
+  // Echoed whole, a megabyte id would overflow gRPC's header limit and reach
+  // the client as RESOURCE_EXHAUSTED instead.
+  const std::string huge_id(1 << 20, 'c');
+  v1::GetCameraRequest request;
+  request.set_camera_id(huge_id);
+  v1::CameraDescription description;
+  auto context = Context();
+  const grpc::Status status = stub().GetCamera(context.get(), request, &description);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("ids are at most 256"));
+  EXPECT_LT(status.error_message().size(), 1024u);
+  v1::StreamFramesRequest stream;
+  stream.set_camera_id(huge_id);
+  EXPECT_EQ(FirstStreamStatus(stream).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
 TEST_F(CameraServiceTest, ExposureControlChangesTheBrightnessOfTheNextFrames) {
   auto mean_of_next_frame = [&] {
     v1::Frame frame;

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -295,6 +296,19 @@ TEST_F(IrisCalibrateSim, WarnsAboutAnImageThatRepeatsAnother) {
   EXPECT_TRUE(Contains(result.output, "views    6 used, 0 rejected")) << result.output;
 }
 
+TEST_F(IrisCalibrateSim, WritesJsonForAFileNameThatIsNotUtf8) {
+  TempDir dir;
+  CopyFrames(5, dir);
+  // Latin-1 "é": a name Linux allows and JSON cannot hold as it is.
+  fs::rename(dir.File(FrameName(3)), dir.File("frame_caf\xE9.png"));
+  const CommandResult result =
+      RunIris("calibrate --images " + dir.path() + " --json " + dir.File("calib.json"));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  std::ifstream in(dir.File("calib.json"));
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(Contains(text, "\"frame_caf\\\\xE9.png\"")) << text;
+}
+
 TEST_F(IrisCalibrateSim, RefusesImagesOfDifferentSizes) {
   TempDir dir;
   CopyFrames(3, dir);
@@ -545,6 +559,19 @@ TEST(IrisCalibrate, MalformedTargetIsNamed) {
                                        dir.File("target.yaml") + " --images " + kRealImages);
   EXPECT_EQ(result.exit_code, 2) << result.output;
   EXPECT_TRUE(Contains(result.output, "target " + dir.File("target.yaml"))) << result.output;
+}
+
+TEST(IrisCalibrate, AbsurdTargetIsRefusedBeforeTheImagesAreRead) {
+  TempDir dir;
+  dir.File("target.yaml",
+           "target_type: checkerboard\ntargetCols: 100000\ntargetRows: 6\n"
+           "rowSpacingMeters: 0.025\ncolSpacingMeters: 0.025\n");
+  const CommandResult result = RunIris(std::string("calibrate --target ") +
+                                       dir.File("target.yaml") + " --images " + kRealImages);
+  EXPECT_EQ(result.exit_code, 2) << result.output;
+  EXPECT_TRUE(Contains(result.output, "'targetCols' is 100000: expected 2..1000 inner corners"))
+      << result.output;
+  EXPECT_FALSE(Contains(result.output, "detecting")) << result.output;
 }
 
 TEST(IrisCalibrate, MissingTargetSaysWhereItLooked) {

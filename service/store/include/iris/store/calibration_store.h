@@ -43,6 +43,10 @@
 
 namespace iris::store {
 
+// Serials longer than this are refused (InvalidArgument). A serial's folder
+// is its escaped form, or a hash of it when that would be too long a name.
+inline constexpr size_t kMaxSerialBytes = 1024;
+
 struct CalibrationKey {
   std::string serial;
   int width = 0;
@@ -81,9 +85,9 @@ class CalibrationStore {
 
   // Commits `record` (its camera must have key.width x key.height) as the
   // next version of `key`, durably, and returns it. `created_unix_ns` 0 means
-  // now. Errors: InvalidArgument for an empty serial or a size mismatch;
-  // Internal (naming the file and the system's reason) when writing fails,
-  // in which case nothing is added.
+  // now. Errors: InvalidArgument for an empty or too long serial or a size
+  // mismatch; Internal (naming the file and the system's reason) when
+  // writing fails, in which case nothing is added.
   absl::StatusOr<StoredCalibration> Add(const CalibrationKey& key,
                                         const calib::CalibrationRecord& record,
                                         const std::string& camera_id, int64_t created_unix_ns = 0);
