@@ -89,6 +89,10 @@ absl::Status CheckAprilGrid(const AprilGridSpec& grid) {
     return absl::InvalidArgumentError(fmt::format(
         "target.yaml: 'tagSpacing' must be finite and at least 0, got {}", grid.tag_spacing));
   }
+  if (grid.border_bits < 1 || grid.border_bits > 4) {
+    return absl::InvalidArgumentError(
+        fmt::format("target.yaml: 'tagBorderBits' is {}: expected 1..4 bits", grid.border_bits));
+  }
   return absl::OkStatus();
 }
 

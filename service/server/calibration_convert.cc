@@ -33,10 +33,6 @@ absl::StatusOr<geometry::TargetSpec> TargetFromProto(const v1::TargetSpec& targe
     case v1::TargetSpec::kAprilgrid: {
       const v1::AprilGrid& grid = target.aprilgrid();
       const int border = grid.border_bits() == 0 ? 2 : grid.border_bits();
-      if (border < 1 || border > 4) {
-        return absl::InvalidArgumentError(
-            fmt::format("aprilgrid border of {} bits: expected 1..4", border));
-      }
       geometry::TargetSpec spec{geometry::AprilGridSpec{
           grid.tag_cols(), grid.tag_rows(), grid.tag_size_m(), grid.tag_spacing(), border}};
       if (absl::Status valid = geometry::CheckTargetSpec(spec); !valid.ok()) return valid;

@@ -120,12 +120,6 @@ std::string_view SessionStateName(SessionState state) {
 absl::StatusOr<std::unique_ptr<CalibrationSession>> CalibrationSession::Create(
     SessionOptions options) {
   if (absl::Status valid = geometry::CheckTargetSpec(options.target); !valid.ok()) return valid;
-  if (const auto* grid = std::get_if<geometry::AprilGridSpec>(&options.target.board)) {
-    if (grid->border_bits < 1 || grid->border_bits > 4) {
-      return absl::InvalidArgumentError(
-          fmt::format("aprilgrid border of {} bits: expected 1..4", grid->border_bits));
-    }
-  }
   const int corners = options.target.NumCorners();
   if (corners < 4) {
     return absl::InvalidArgumentError(

@@ -349,17 +349,20 @@ absl::StatusOr<StoredCalibration> CalibrationStore::Add(const CalibrationKey& ke
   calib::CalibrationRecord copy = record;
   if (copy.calibration_time.empty()) copy.calibration_time = IsoTime(created_unix_ns);
 
+  const std::string folder = SerialFolderName(key.serial);
+  const std::string escaped = EscapeSerial(key.serial);
   std::lock_guard lock(mutex_);
-  // A skipped (corrupt) file for this serial lives under its escaped name.
+  // A skipped (corrupt) file for this serial is counted under its folder's
+  // name, hashed or (in an older store) escaped.
   int last = 0;
   for (const auto& [seen, version] : last_version_) {
-    if ((seen.serial == key.serial || seen.serial == SerialFolderName(key.serial)) &&
+    if ((seen.serial == key.serial || seen.serial == folder || seen.serial == escaped) &&
         seen.width == key.width && seen.height == key.height) {
       last = std::max(last, version);
     }
   }
   const int version = last + 1;
-  const fs::path serial_dir = fs::path(folder_) / SerialFolderName(key.serial);
+  const fs::path serial_dir = fs::path(folder_) / folder;
   const fs::path size_dir = serial_dir / fmt::format("{}x{}", key.width, key.height);
   if (auto s = MakeFolder(serial_dir); !s.ok()) return s;
   if (auto s = MakeFolder(size_dir); !s.ok()) return s;
@@ -370,9 +373,7 @@ absl::StatusOr<StoredCalibration> CalibrationStore::Add(const CalibrationKey& ke
                                            std::string(stored.status().message())));
   }
   if (auto s = WriteNewFile(size_dir, VersionFileName(version), text); !s.ok()) return s;
-  stored->file =
-      (fs::path(SerialFolderName(key.serial)) / size_dir.filename() / VersionFileName(version))
-          .string();
+  stored->file = (fs::path(folder) / size_dir.filename() / VersionFileName(version)).string();
   last_version_[key] = version;
   calibrations_[key].push_back(*stored);
   return stored;

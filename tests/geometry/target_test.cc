@@ -293,6 +293,7 @@ TEST(CheckTargetSpec, AcceptsPrintableBoardsAndNamesTheKeyOfAnAbsurdOne) {
            std::pair(TargetSpec{CheckerboardSpec{9, 6, 0.02, inf}}, "colSpacingMeters"),
            std::pair(TargetSpec{AprilGridSpec{6, 6, 0.04, -0.1, 2}}, "tagSpacing"),
            std::pair(TargetSpec{AprilGridSpec{6, 1 << 30, 0.04, 0.3, 2}}, "tagRows"),
+           std::pair(TargetSpec{AprilGridSpec{6, 6, 0.04, 0.3, 5}}, "tagBorderBits"),
            std::pair(
                TargetSpec{CharucoSpec{
                    .squares_x = 5, .squares_y = 7, .square_size_m = inf, .marker_size_m = 0.02}},

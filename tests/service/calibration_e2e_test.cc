@@ -16,6 +16,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -356,7 +357,7 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
   for (int key = 0; huge_yaml.size() < (4 << 20); ++key) {
     huge_yaml += "extra" + std::to_string(key) + ": 1\n";
   }
-  for (const std::string bad : {"cols", "yaml", "none", "inf", "yaml_cols", "huge_yaml"}) {
+  for (const std::string_view bad : {"cols", "yaml", "none", "inf", "yaml_cols", "huge_yaml"}) {
     v1::CreateSessionRequest create;
     create.set_camera_id("cam0");
     if (bad == "cols") {

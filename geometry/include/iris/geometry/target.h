@@ -120,7 +120,8 @@ inline constexpr size_t kMaxTargetYamlBytes = 16 << 10;
 
 // Whether `spec` describes a board that can be printed and detected:
 // checkerboards 2..1000 inner corners each way, aprilgrids 1..1000 tags each
-// way and at most 587 (tag36h11's ids), ChArUco boards as CheckCharucoSpec;
+// way and at most 587 (tag36h11's ids) with a border of 1..4 bits, ChArUco
+// boards as CheckCharucoSpec;
 // sizes and spacings finite and positive (an aprilgrid's tagSpacing may be
 // 0). InvalidArgument naming the target.yaml key and the value otherwise.
 // Every spec that comes from outside (a file, a request) goes through it.
