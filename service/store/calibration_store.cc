@@ -16,6 +16,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <string_view>
 
 namespace iris::store {
 namespace {
@@ -108,76 +109,98 @@ int64_t UnixNowNs() {
       .count();
 }
 
-absl::Status SystemError(const std::string& what, const fs::path& path) {
-  return absl::InternalError(fmt::format("{} {}: {}", what, path.string(), std::strerror(errno)));
+// A failed step of a commit, naming the step, the path and the system's
+// reason: ResourceExhausted for a full disk or quota (freeing space is what
+// fixes it), Internal for the rest (an I/O error, a read-only file system).
+absl::Status WriteError(std::string_view step, const fs::path& path, int error) {
+  std::string message = fmt::format("cannot {} {}: {}", step, path.string(), std::strerror(error));
+  if (error == ENOSPC || error == EDQUOT) return absl::ResourceExhaustedError(std::move(message));
+  return absl::InternalError(std::move(message));
 }
 
-void SyncFolder(const fs::path& folder) {
-  if (const int fd = open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); fd >= 0) {
-    fsync(fd);
-    close(fd);
-  }
+absl::Status SyncFolder(StoreSyscalls& sys, const fs::path& folder) {
+  const int fd = sys.OpenFolder(folder.c_str());
+  if (fd < 0) return WriteError("open the folder", folder, errno);
+  const bool synced = sys.Fsync(fd) == 0;
+  const int fsync_errno = errno;
+  sys.Close(fd);
+  return synced ? absl::OkStatus() : WriteError("fsync the folder", folder, fsync_errno);
 }
 
-// mkdir that makes the new entry durable in its parent.
-absl::Status MakeFolder(const fs::path& folder) {
-  if (mkdir(folder.c_str(), 0755) == 0) {
-    SyncFolder(folder.parent_path());
-    return absl::OkStatus();
+// mkdir, then an fsync of the parent so that the new entry survives a power
+// cut: always when this call made the folder, and for an existing one unless
+// `parent_synced` (a previous process may have made it and died before its
+// fsync).
+absl::Status MakeDurableFolder(StoreSyscalls& sys, const fs::path& folder, bool parent_synced) {
+  if (sys.MakeFolder(folder.c_str(), 0755) == 0) return SyncFolder(sys, folder.parent_path());
+  const int mkdir_errno = errno;
+  if (mkdir_errno != EEXIST || !fs::is_directory(folder)) {
+    return WriteError("create the folder", folder, mkdir_errno);
   }
-  if (errno == EEXIST && fs::is_directory(folder)) return absl::OkStatus();
-  return SystemError("cannot create folder", folder);
+  return parent_synced ? absl::OkStatus() : SyncFolder(sys, folder.parent_path());
 }
 
 // Writes `contents` as `folder`/`name`, which must not exist: a temporary
-// file, fsync, then an atomic rename that refuses to replace anything.
-absl::Status WriteNewFile(const fs::path& folder, const std::string& name,
-                          const std::string& contents) {
+// file, fsync, an atomic rename that refuses to replace anything, then an
+// fsync of the folder. On any failure the temporary file is removed and so
+// is the new name, so that the folder holds what it held before; only when
+// that last removal fails too is `*left_behind` set (the complete file stays
+// under its name).
+absl::Status WriteNewFile(StoreSyscalls& sys, const fs::path& folder, const std::string& name,
+                          const std::string& contents, bool* left_behind) {
+  *left_behind = false;
   const fs::path destination = folder / name;
   std::string temp_path = (folder / fmt::format(".{}.tmp.XXXXXX", name)).string();
-  const int fd = mkostemp(temp_path.data(), O_CLOEXEC);
-  if (fd < 0) return SystemError("cannot create a temporary file in", folder);
-  bool written = true;
+  const int fd = sys.CreateTemp(temp_path.data());
+  if (fd < 0) return WriteError("create a temporary file in", folder, errno);
+  auto discard = [&](std::string_view step, int error, bool close_fd) {
+    if (close_fd) sys.Close(fd);
+    sys.Unlink(temp_path.c_str());
+    return WriteError(step, temp_path, error);
+  };
   for (size_t done = 0; done < contents.size();) {
-    const ssize_t n = write(fd, contents.data() + done, contents.size() - done);
+    const ssize_t n = sys.Write(fd, contents.data() + done, contents.size() - done);
     if (n < 0 && errno == EINTR) continue;
-    if (n < 0) {
-      written = false;
-      break;
-    }
+    if (n <= 0) return discard("write", n < 0 ? errno : EIO, true);
     done += size_t(n);
   }
   // mkstemp makes the file private; a calibration is for everyone to read.
-  written = written && fchmod(fd, 0644) == 0 && fsync(fd) == 0;
-  const int saved_errno = errno;
-  written = (close(fd) == 0) && written;
-  if (!written) {
-    errno = saved_errno;
-    const absl::Status status = SystemError("cannot write", temp_path);
-    unlink(temp_path.c_str());
-    return status;
-  }
-  if (renameat2(AT_FDCWD, temp_path.c_str(), AT_FDCWD, destination.c_str(), RENAME_NOREPLACE) !=
-      0) {
+  if (sys.Chmod(fd, 0644) != 0) return discard("set the permissions of", errno, true);
+  if (sys.Fsync(fd) != 0) return discard("fsync", errno, true);
+  // NFS and some FUSE file systems report write errors only at close.
+  if (sys.Close(fd) != 0) return discard("close", errno, false);
+
+  bool renamed = sys.RenameNoReplace(temp_path.c_str(), destination.c_str()) == 0;
+  int rename_errno = errno;
+  if (!renamed && (rename_errno == EINVAL || rename_errno == ENOSYS)) {
     // File systems without RENAME_NOREPLACE: a hard link fails the same way
-    // on an existing name; a crash before the unlink leaves only a temp file.
-    if (errno == EINVAL || errno == ENOSYS) {
-      if (link(temp_path.c_str(), destination.c_str()) == 0) {
-        unlink(temp_path.c_str());
-        SyncFolder(folder);
-        return absl::OkStatus();
-      }
-    }
-    const int rename_errno = errno;
-    unlink(temp_path.c_str());
+    // on an existing name; a crash before the unlink leaves only a temporary
+    // file beside the version, which Open removes.
+    renamed = sys.Link(temp_path.c_str(), destination.c_str()) == 0;
+    rename_errno = errno;
+    if (renamed) sys.Unlink(temp_path.c_str());
+  }
+  if (!renamed) {
+    sys.Unlink(temp_path.c_str());
     if (rename_errno == EEXIST) {
       return absl::AlreadyExistsError(fmt::format(
           "{} already exists: another process writes to this store", destination.string()));
     }
-    errno = rename_errno;
-    return SystemError("cannot rename into", destination);
+    return WriteError("rename a temporary file to", destination, rename_errno);
   }
-  SyncFolder(folder);
+  if (absl::Status synced = SyncFolder(sys, folder); !synced.ok()) {
+    // The name may not be on disk: take the version back rather than
+    // acknowledge what a power cut could lose.
+    if (sys.Unlink(destination.c_str()) != 0) {
+      *left_behind = true;
+      return absl::Status(synced.code(),
+                          fmt::format("{}; {} could not be removed either and may be loaded as a "
+                                      "version at the next start",
+                                      std::string(synced.message()), destination.string()));
+    }
+    SyncFolder(sys, folder).IgnoreError();
+    return synced;
+  }
   return absl::OkStatus();
 }
 
@@ -192,7 +215,30 @@ absl::StatusOr<std::string> ReadWholeFile(const fs::path& path) {
 
 absl::Status Bad(std::string message) { return absl::InvalidArgumentError(std::move(message)); }
 
+class KernelSyscalls : public StoreSyscalls {
+ public:
+  int MakeFolder(const char* path, mode_t mode) override { return ::mkdir(path, mode); }
+  int CreateTemp(char* path_template) override { return ::mkostemp(path_template, O_CLOEXEC); }
+  ssize_t Write(int fd, const void* data, size_t size) override { return ::write(fd, data, size); }
+  int Chmod(int fd, mode_t mode) override { return ::fchmod(fd, mode); }
+  int Fsync(int fd) override { return ::fsync(fd); }
+  int Close(int fd) override { return ::close(fd); }
+  int OpenFolder(const char* path) override {
+    return ::open(path, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  }
+  int RenameNoReplace(const char* from, const char* to) override {
+    return ::renameat2(AT_FDCWD, from, AT_FDCWD, to, RENAME_NOREPLACE);
+  }
+  int Link(const char* from, const char* to) override { return ::link(from, to); }
+  int Unlink(const char* path) override { return ::unlink(path); }
+};
+
 }  // namespace
+
+std::shared_ptr<StoreSyscalls> KernelStoreSyscalls() {
+  static const std::shared_ptr<StoreSyscalls> kernel = std::make_shared<KernelSyscalls>();
+  return kernel;
+}
 
 std::string KeyName(const CalibrationKey& key) {
   return fmt::format("{} {}x{}", key.serial, key.width, key.height);
@@ -259,7 +305,8 @@ absl::StatusOr<StoredCalibration> ParseStoredCalibration(const std::string& json
 }
 
 absl::StatusOr<std::unique_ptr<CalibrationStore>> CalibrationStore::Open(
-    const std::string& folder, std::vector<std::string>* problems) {
+    const std::string& folder, std::vector<std::string>* problems,
+    std::shared_ptr<StoreSyscalls> syscalls) {
   auto report = [&](std::string problem) {
     if (problems != nullptr) problems->push_back(std::move(problem));
   };
@@ -269,7 +316,8 @@ absl::StatusOr<std::unique_ptr<CalibrationStore>> CalibrationStore::Open(
     return absl::InternalError(fmt::format("cannot create the store folder {}: {}", folder,
                                            ec ? ec.message() : "not a folder"));
   }
-  auto store = std::unique_ptr<CalibrationStore>(new CalibrationStore(folder));
+  auto store = std::unique_ptr<CalibrationStore>(new CalibrationStore(
+      folder, syscalls != nullptr ? std::move(syscalls) : KernelStoreSyscalls()));
   const fs::path root(folder);
   for (const fs::directory_entry& serial_dir : fs::directory_iterator(root, ec)) {
     if (!serial_dir.is_directory()) continue;
@@ -287,7 +335,11 @@ absl::StatusOr<std::unique_ptr<CalibrationStore>> CalibrationStore::Open(
         const std::string relative = fmt::format("{}/{}", relative_size, name);
         if (IsTempFile(name)) {
           // An interrupted write: never a calibration.
-          fs::remove(file.path(), ec);
+          std::error_code remove_error;
+          if (!fs::remove(file.path(), remove_error) && remove_error) {
+            report(fmt::format("{}: an interrupted write that cannot be removed: {}", relative,
+                               remove_error.message()));
+          }
           continue;
         }
         const std::optional<int> version = ParseVersionFileName(name);
@@ -364,15 +416,24 @@ absl::StatusOr<StoredCalibration> CalibrationStore::Add(const CalibrationKey& ke
   const int version = last + 1;
   const fs::path serial_dir = fs::path(folder_) / folder;
   const fs::path size_dir = serial_dir / fmt::format("{}x{}", key.width, key.height);
-  if (auto s = MakeFolder(serial_dir); !s.ok()) return s;
-  if (auto s = MakeFolder(size_dir); !s.ok()) return s;
+  for (const fs::path& made : {serial_dir, size_dir}) {
+    const bool parent_synced = synced_folders_.contains(made.string());
+    if (auto s = MakeDurableFolder(*syscalls_, made, parent_synced); !s.ok()) return s;
+    synced_folders_.insert(made.string());
+  }
   const std::string text = StoredCalibrationToJson(key, version, created_unix_ns, camera_id, copy);
   absl::StatusOr<StoredCalibration> stored = ParseStoredCalibration(text);
   if (!stored.ok()) {
     return absl::InternalError(fmt::format("the calibration does not survive a round trip: {}",
                                            std::string(stored.status().message())));
   }
-  if (auto s = WriteNewFile(size_dir, VersionFileName(version), text); !s.ok()) return s;
+  bool left_behind = false;
+  if (auto s = WriteNewFile(*syscalls_, size_dir, VersionFileName(version), text, &left_behind);
+      !s.ok()) {
+    // A file that may come back at the next start keeps its number taken.
+    if (left_behind) last_version_[key] = version;
+    return s;
+  }
   stored->file = (fs::path(folder) / size_dir.filename() / VersionFileName(version)).string();
   last_version_[key] = version;
   calibrations_[key].push_back(*stored);

@@ -35,7 +35,7 @@ endif()
 # The calibration store and sessions (no server), then CalibrationService and
 # IntrinsicsService end to end through the irisd binary, in C++ and Python.
 iris_add_test(NAME calibration_store_test SRCS calibration_store_test.cc
-  DEPS iris::test_support iris::store TIMEOUT 120)
+  DEPS iris::test_support iris::store fmt::fmt TIMEOUT 120)
 iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
   DEPS iris::session iris::sim iris::opencv fmt::fmt TIMEOUT 120)
 iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc

@@ -2,18 +2,24 @@
 // at any moment loses or corrupts a committed version.
 #include "iris/store/calibration_store.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <mutex>
 #include <random>
 #include <set>
 #include <thread>
 
+#include "iris/store/store_syscalls.h"
 #include "test_support.h"
 
 namespace iris::store {
@@ -184,6 +190,219 @@ TEST(CalibrationStore, CreatesAMissingFolder) {
   auto store = CalibrationStore::Open(nested);
   ASSERT_TRUE(store.ok()) << store.status();
   EXPECT_TRUE(fs::is_directory(nested));
+}
+
+// The kernel's calls with one step made to fail, the `nth` time it is
+// called, with `error`. A failing write first writes half of what it was
+// given (a partial file). `rename_unsupported` makes every rename EINVAL, as
+// on file systems without RENAME_NOREPLACE, so that the store links instead.
+enum class Step {
+  kMakeFolder,
+  kCreateTemp,
+  kWrite,
+  kChmod,
+  kFsyncFile,
+  kClose,
+  kRename,
+  kLink,
+  kOpenFolder,
+  kFsyncFolder,
+};
+constexpr Step kSteps[] = {Step::kMakeFolder, Step::kCreateTemp, Step::kWrite,  Step::kChmod,
+                           Step::kFsyncFile,  Step::kClose,      Step::kRename, Step::kLink,
+                           Step::kOpenFolder, Step::kFsyncFolder};
+
+std::string StepName(Step step) {
+  constexpr const char* kNames[] = {"mkdir", "mkostemp", "write", "fchmod",      "fsync file",
+                                    "close", "rename",   "link",  "open folder", "fsync folder"};
+  return kNames[int(step)];
+}
+
+class FaultySyscalls : public StoreSyscalls {
+ public:
+  void Arm(Step step, int error, int nth) {
+    std::lock_guard lock(mutex_);
+    step_ = step;
+    error_ = error;
+    calls_left_ = nth;
+    hits_ = 0;
+  }
+  void Disarm() { Arm(Step::kMakeFolder, 0, 0); }
+  int hits() const {
+    std::lock_guard lock(mutex_);
+    return hits_;
+  }
+  bool rename_unsupported = false;
+
+  int MakeFolder(const char* path, mode_t mode) override {
+    return Fails(Step::kMakeFolder) ? -1 : kernel_->MakeFolder(path, mode);
+  }
+  int CreateTemp(char* path_template) override {
+    return Fails(Step::kCreateTemp) ? -1 : kernel_->CreateTemp(path_template);
+  }
+  ssize_t Write(int fd, const void* data, size_t size) override {
+    {
+      std::lock_guard lock(mutex_);
+      if (step_ == Step::kWrite && calls_left_ == 1 && !half_written_ && size > 1) {
+        half_written_ = true;
+        return kernel_->Write(fd, data, size / 2);
+      }
+    }
+    return Fails(Step::kWrite) ? -1 : kernel_->Write(fd, data, size);
+  }
+  int Chmod(int fd, mode_t mode) override {
+    return Fails(Step::kChmod) ? -1 : kernel_->Chmod(fd, mode);
+  }
+  int Fsync(int fd) override {
+    bool folder = false;
+    {
+      std::lock_guard lock(mutex_);
+      folder = folder_fds_.contains(fd);
+    }
+    return Fails(folder ? Step::kFsyncFolder : Step::kFsyncFile) ? -1 : kernel_->Fsync(fd);
+  }
+  int Close(int fd) override {
+    bool folder = false;
+    {
+      std::lock_guard lock(mutex_);
+      folder = folder_fds_.erase(fd) > 0;
+    }
+    if (!folder && Fails(Step::kClose)) {
+      kernel_->Close(fd);  // close(2) frees the descriptor even when it fails
+      return -1;
+    }
+    return kernel_->Close(fd);
+  }
+  int OpenFolder(const char* path) override {
+    if (Fails(Step::kOpenFolder)) return -1;
+    const int fd = kernel_->OpenFolder(path);
+    std::lock_guard lock(mutex_);
+    if (fd >= 0) folder_fds_.insert(fd);
+    return fd;
+  }
+  int RenameNoReplace(const char* from, const char* to) override {
+    if (Fails(Step::kRename)) return -1;
+    if (rename_unsupported) {
+      errno = EINVAL;
+      return -1;
+    }
+    return kernel_->RenameNoReplace(from, to);
+  }
+  int Link(const char* from, const char* to) override {
+    return Fails(Step::kLink) ? -1 : kernel_->Link(from, to);
+  }
+  int Unlink(const char* path) override { return kernel_->Unlink(path); }
+
+ private:
+  bool Fails(Step step) {
+    std::lock_guard lock(mutex_);
+    if (calls_left_ == 0 || step != step_ || --calls_left_ > 0) return false;
+    ++hits_;
+    half_written_ = false;
+    errno = error_;
+    return true;
+  }
+
+  const std::shared_ptr<StoreSyscalls> kernel_ = KernelStoreSyscalls();
+  mutable std::mutex mutex_;
+  Step step_ = Step::kMakeFolder;
+  int error_ = 0;
+  int calls_left_ = 0;  // 0: disarmed
+  int hits_ = 0;
+  bool half_written_ = false;
+  std::set<int> folder_fds_;
+};
+
+// Every file under `root` (temporary ones included), relative path ->
+// contents.
+std::map<std::string, std::string> FilesUnder(const std::string& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (!entry.is_regular_file()) continue;
+    std::ifstream in(entry.path(), std::ios::binary);
+    files[fs::relative(entry.path(), root).string()] =
+        std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  }
+  return files;
+}
+
+// Each step of a commit fails in turn, every time it is called in that
+// commit, with a full disk and with an I/O error: to a key with versions
+// (in the process that made its folders, and after a restart) and to a new
+// serial (whose folders the commit makes). Each failure is an error naming
+// the reason, with the store's code for it; the store and the disk keep
+// exactly what they had; and the same commit succeeds once the fault is gone.
+TEST(CalibrationStore, AFailedWriteLeavesTheStoreAsItWasAndTheNextCommitSucceeds) {
+  const CalibrationKey existing{"SN-FAULT", 640, 480};
+  const CalibrationKey fresh{"SN-NEW", 640, 480};
+  int cases = 0;
+  for (const Step step : kSteps) {
+    for (const int error : {ENOSPC, EIO}) {
+      for (const std::string target : {"existing", "existing, restarted", "new serial"}) {
+        // The nth call of the step in this commit; past the last one the
+        // commit succeeds without meeting the fault.
+        for (int nth = 1;; ++nth) {
+          SCOPED_TRACE(fmt::format("{} fails with {} on call {}, commit to the {} key",
+                                   StepName(step), std::strerror(error), nth, target));
+          TempDir dir;
+          auto syscalls = std::make_shared<FaultySyscalls>();
+          syscalls->rename_unsupported = step == Step::kLink;
+          auto store = CalibrationStore::Open(dir.path(), nullptr, syscalls);
+          ASSERT_TRUE(store.ok()) << store.status();
+          ASSERT_TRUE((*store)->Add(existing, Record(500), "cam0").ok());
+          if (target == "existing, restarted") {
+            store = CalibrationStore::Open(dir.path(), nullptr, syscalls);
+            ASSERT_TRUE(store.ok()) << store.status();
+          }
+          const CalibrationKey key = target == "new serial" ? fresh : existing;
+          const int next_version = target == "new serial" ? 1 : 2;
+          const auto files_before = FilesUnder(dir.path());
+          const std::string first_text = (*store)->Latest(existing)->json_text;
+
+          syscalls->Arm(step, error, nth);
+          const absl::StatusOr<StoredCalibration> failed = (*store)->Add(key, Record(501), "cam0");
+          if (syscalls->hits() == 0) {
+            // No nth call: the commit went through, by link where rename is
+            // unsupported.
+            ASSERT_TRUE(failed.ok()) << failed.status();
+            EXPECT_EQ(failed->version, next_version);
+            EXPECT_GT(nth, 1) << "the step is never called";
+            break;
+          }
+          ++cases;
+          ASSERT_FALSE(failed.ok());
+          EXPECT_EQ(failed.status().code(), error == ENOSPC ? absl::StatusCode::kResourceExhausted
+                                                            : absl::StatusCode::kInternal)
+              << failed.status();
+          EXPECT_NE(failed.status().message().find(std::strerror(error)), std::string::npos)
+              << failed.status();
+          EXPECT_NE(failed.status().message().find(dir.path()), std::string::npos)
+              << failed.status();
+          // Nothing half-written: the same files, no temporary one, the same
+          // history in memory and after a restart.
+          EXPECT_EQ(FilesUnder(dir.path()), files_before);
+          EXPECT_EQ((*store)->History(key).size(), size_t(next_version - 1));
+          std::vector<std::string> problems;
+          auto reopened = CalibrationStore::Open(dir.path(), &problems);
+          ASSERT_TRUE(reopened.ok()) << reopened.status();
+          EXPECT_TRUE(problems.empty()) << problems.front();
+          EXPECT_EQ((*reopened)->Keys(), std::vector<CalibrationKey>{existing});
+          ASSERT_EQ((*reopened)->History(existing).size(), 1u);
+          EXPECT_EQ((*reopened)->History(existing)[0].json_text, first_text);
+
+          syscalls->Disarm();
+          const absl::StatusOr<StoredCalibration> retried = (*store)->Add(key, Record(501), "cam0");
+          ASSERT_TRUE(retried.ok()) << retried.status();
+          EXPECT_EQ(retried->version, next_version);
+          auto after = CalibrationStore::Open(dir.path());
+          ASSERT_TRUE(after.ok());
+          ASSERT_TRUE((*after)->Latest(key).has_value());
+          EXPECT_EQ((*after)->Latest(key)->json_text, retried->json_text);
+        }
+      }
+    }
+  }
+  std::cout << "fault test: " << cases << " failed commits, each left the store as it was\n";
 }
 
 // A child commits calibrations as fast as it can, reporting each committed

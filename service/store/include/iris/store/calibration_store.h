@@ -12,7 +12,9 @@
 //
 // Durability: a version is written to a temporary file in its folder,
 // fsynced, then linked to its final name without replacing anything (a
-// version is never overwritten), and the folder is fsynced. A process
+// version is never overwritten), and the folder is fsynced; a folder made
+// for a new serial or size is fsynced into its parent. A commit returns
+// only once all of that is done. A process
 // killed at any moment leaves every committed version whole; what it was
 // writing is either complete or a leftover temporary file (".v*.tmp.*"),
 // which Open removes. Open skips files it cannot parse (reported in
@@ -35,11 +37,13 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "iris/calib/export.h"
+#include "iris/store/store_syscalls.h"
 
 namespace iris::store {
 
@@ -80,14 +84,24 @@ class CalibrationStore {
   // it. Leftover temporary files are removed; unreadable or inconsistent
   // files are skipped, each with a line in `problems` (may be null) naming
   // the file and what is wrong. Errors: the folder cannot be created or read.
+  // Commits write through `syscalls` (null: the kernel's).
   static absl::StatusOr<std::unique_ptr<CalibrationStore>> Open(
-      const std::string& folder, std::vector<std::string>* problems = nullptr);
+      const std::string& folder, std::vector<std::string>* problems = nullptr,
+      std::shared_ptr<StoreSyscalls> syscalls = nullptr);
 
   // Commits `record` (its camera must have key.width x key.height) as the
   // next version of `key`, durably, and returns it. `created_unix_ns` 0 means
   // now. Errors: InvalidArgument for an empty or too long serial or a size
-  // mismatch; Internal (naming the file and the system's reason) when
-  // writing fails, in which case nothing is added.
+  // mismatch. When a step of the write fails: ResourceExhausted for a full
+  // disk or quota (ENOSPC, EDQUOT), AlreadyExists when another process took
+  // the version, Internal for the rest (EIO, ...); the message names the
+  // step, the file and the system's reason. Nothing is added then, in memory
+  // or on disk, and the next commit takes the same version number (see
+  // WARNING).
+  //
+  // WARNING: when the folder's fsync fails after the rename and removing the
+  // new file fails too, the complete file stays and is loaded at the next
+  // start; its number is not reused.
   absl::StatusOr<StoredCalibration> Add(const CalibrationKey& key,
                                         const calib::CalibrationRecord& record,
                                         const std::string& camera_id, int64_t created_unix_ns = 0);
@@ -102,10 +116,14 @@ class CalibrationStore {
   const std::string& folder() const { return folder_; }
 
  private:
-  explicit CalibrationStore(std::string folder) : folder_(std::move(folder)) {}
+  CalibrationStore(std::string folder, std::shared_ptr<StoreSyscalls> syscalls)
+      : folder_(std::move(folder)), syscalls_(std::move(syscalls)) {}
 
   const std::string folder_;
+  const std::shared_ptr<StoreSyscalls> syscalls_;
   mutable std::mutex mutex_;
+  // Folders whose entry in their parent this process has fsynced.
+  std::set<std::string> synced_folders_;
   std::map<CalibrationKey, std::vector<StoredCalibration>> calibrations_;
   // Highest version number seen per key, parseable or not: never reused.
   std::map<CalibrationKey, int> last_version_;
