@@ -50,3 +50,12 @@ if(IRIS_PYTHON_STUBS_DIR AND EXISTS ${IRIS_TEST_PYTHON})
   set_tests_properties(irisd_python_calibrate_test PROPERTIES
     ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 90)
 endif()
+
+# kill -9 while committing: store_commit_loop commits in a loop, the test
+# kills it at random moments and checks what survives.
+iris_add_executable(NAME store_commit_loop SRCS store_commit_loop.cc DEPS iris::store)
+iris_add_test(NAME store_kill_test SRCS store_kill_test.cc DEPS iris::test_support iris::store
+  TIMEOUT 120)
+target_compile_definitions(store_kill_test PRIVATE
+  STORE_COMMIT_LOOP_PATH="$<TARGET_FILE:store_commit_loop>")
+add_dependencies(store_kill_test store_commit_loop)

@@ -1,23 +1,17 @@
-// The calibration store: keys, history, the file layout, and that no kill
-// at any moment loses or corrupts a committed version.
+// The calibration store: keys, history, the file layout, and that a failed
+// write leaves it as it was (kill -9 is store_kill_test).
 #include "iris/store/calibration_store.h"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cerrno>
-#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <mutex>
-#include <random>
 #include <set>
-#include <thread>
 
 #include "iris/store/store_syscalls.h"
 #include "test_support.h"
@@ -403,77 +397,6 @@ TEST(CalibrationStore, AFailedWriteLeavesTheStoreAsItWasAndTheNextCommitSucceeds
     }
   }
   std::cout << "fault test: " << cases << " failed commits, each left the store as it was\n";
-}
-
-// A child commits calibrations as fast as it can, reporting each committed
-// version on a pipe, until it is SIGKILLed at a random moment. Every version
-// it reported (and any it committed without reporting) must load intact; no
-// partial file may count as a calibration; leftovers are cleaned.
-TEST(CalibrationStore, SurvivesKillAtAnyMoment) {
-  TempDir dir;
-  const CalibrationKey key{"SN-KILL", 640, 480};
-  std::mt19937 random(12345);
-  std::uniform_int_distribution<int> delay_us(1000, 120000);
-  int reported_max = 0;
-  int rounds_with_leftovers = 0;
-  constexpr int kRounds = 20;
-  for (int round = 0; round < kRounds; ++round) {
-    int pipe_fds[2];
-    ASSERT_EQ(pipe(pipe_fds), 0);
-    const pid_t child = fork();
-    ASSERT_GE(child, 0);
-    if (child == 0) {
-      close(pipe_fds[0]);
-      auto store = CalibrationStore::Open(dir.path());
-      if (!store.ok()) _exit(3);
-      for (;;) {
-        const int next = (*store)->Latest(key) ? (*store)->Latest(key)->version + 1 : 1;
-        // Each version's content is a function of its number, so it can be checked.
-        auto stored = (*store)->Add(key, Record(400.0 + next), "cam0");
-        if (!stored.ok() || stored->version != next) _exit(4);
-        const int version = stored->version;
-        if (write(pipe_fds[1], &version, sizeof version) != sizeof version) _exit(5);
-      }
-    }
-    close(pipe_fds[1]);
-    std::this_thread::sleep_for(std::chrono::microseconds(delay_us(random)));
-    kill(child, SIGKILL);
-    int status = 0;
-    ASSERT_EQ(waitpid(child, &status, 0), child);
-    ASSERT_TRUE(WIFSIGNALED(status)) << "the writer failed with exit code " << WEXITSTATUS(status);
-    int version = 0;
-    while (read(pipe_fds[0], &version, sizeof version) == sizeof version) {
-      reported_max = std::max(reported_max, version);
-    }
-    close(pipe_fds[0]);
-
-    for (const auto& entry : fs::recursive_directory_iterator(dir.path())) {
-      if (entry.path().filename().string().starts_with(".v")) {
-        ++rounds_with_leftovers;
-        break;
-      }
-    }
-    std::vector<std::string> problems;
-    auto store = CalibrationStore::Open(dir.path(), &problems);
-    ASSERT_TRUE(store.ok()) << store.status();
-    EXPECT_TRUE(problems.empty()) << problems.front();
-    const std::vector<StoredCalibration> history = (*store)->History(key);
-    ASSERT_GE(int(history.size()), reported_max) << "round " << round;
-    for (size_t i = 0; i < history.size(); ++i) {
-      ASSERT_EQ(history[i].version, int(i) + 1) << "a gap in the history, round " << round;
-      ASSERT_DOUBLE_EQ(history[i].record.camera.params[0], 400.0 + history[i].version);
-    }
-    for (const auto& entry : fs::recursive_directory_iterator(dir.path())) {
-      EXPECT_FALSE(entry.path().filename().string().starts_with(".v"))
-          << "leftover " << entry.path();
-    }
-  }
-  RecordProperty("versions_committed", reported_max);
-  RecordProperty("rounds_with_leftover_temp_files", rounds_with_leftovers);
-  std::cout << "kill test: " << kRounds << " kills, " << reported_max
-            << " versions reported committed, all intact; " << rounds_with_leftovers
-            << " round(s) left a temporary file, removed on load\n";
-  EXPECT_GT(reported_max, 0);
 }
 
 }  // namespace
