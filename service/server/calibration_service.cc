@@ -139,6 +139,13 @@ absl::StatusOr<session::SessionOptions> SessionOptionsOf(const v1::CreateSession
 grpc::Status SizeSession(const ManagedCamera* camera, const v1::CreateSessionRequest& request,
                          absl::Duration timeout, session::SessionOptions* options) {
   if (camera == nullptr) {
+    // Refused now rather than at Commit, after the views were uploaded.
+    if (request.serial().size() > store::kMaxSerialBytes) {
+      return GrpcError(
+          grpc::StatusCode::INVALID_ARGUMENT,
+          fmt::format("serial '{}' is {} bytes long; serials are at most {}",
+                      Echo(request.serial()), request.serial().size(), store::kMaxSerialBytes));
+    }
     options->width = request.width();
     options->height = request.height();
     options->serial = request.serial();

@@ -28,6 +28,11 @@ absl::StatusOr<store::CalibrationKey> IntrinsicsServiceImpl::KeyOf(const std::st
         fmt::format("name a camera_id, or a serial with width and height (got serial '{}', {}x{})",
                     Echo(serial), width, height));
   }
+  if (serial.size() > store::kMaxSerialBytes) {
+    return absl::InvalidArgumentError(
+        fmt::format("serial '{}' is {} bytes long; serials are at most {}", Echo(serial),
+                    serial.size(), store::kMaxSerialBytes));
+  }
   return store::CalibrationKey{serial, width, height};
 }
 
@@ -73,8 +78,8 @@ grpc::Status IntrinsicsServiceImpl::ListHistory(grpc::ServerContext* context,
   if (!key.ok()) return ToGrpcStatus(key.status());
   const std::vector<store::StoredCalibration> history = context_.store->History(*key);
   if (history.empty()) {
-    return grpc::Status(grpc::StatusCode::NOT_FOUND,
-                        fmt::format("no calibration is stored for {}", store::KeyName(*key)));
+    return GrpcError(grpc::StatusCode::NOT_FOUND,
+                     fmt::format("no calibration is stored for {}", store::KeyName(*key)));
   }
   for (const store::StoredCalibration& stored : history) {
     *response->add_calibrations() = ToProto(stored);

@@ -59,3 +59,10 @@ iris_add_test(NAME store_kill_test SRCS store_kill_test.cc DEPS iris::test_suppo
 target_compile_definitions(store_kill_test PRIVATE
   STORE_COMMIT_LOOP_PATH="$<TARGET_FILE:store_commit_loop>")
 add_dependencies(store_kill_test store_commit_loop)
+
+# Empty, huge, NUL-containing and path-traversing ids and serials in every
+# RPC of the irisd binary; nothing may be written outside --store.
+iris_add_test(NAME hostile_ids_test SRCS hostile_ids_test.cc
+  DEPS iris::test_support iris::proto iris::store gRPC::grpc++ fmt::fmt TIMEOUT 120)
+target_compile_definitions(hostile_ids_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
+add_dependencies(hostile_ids_test irisd)
