@@ -66,3 +66,7 @@ iris_add_test(NAME hostile_ids_test SRCS hostile_ids_test.cc
   DEPS iris::test_support iris::proto iris::store gRPC::grpc++ fmt::fmt TIMEOUT 120)
 target_compile_definitions(hostile_ids_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
 add_dependencies(hostile_ids_test irisd)
+
+# Commit over gRPC on a store whose disk is full or failing.
+iris_add_test(NAME commit_faults_test SRCS commit_faults_test.cc
+  DEPS iris::server iris::camera_backends iris::test_support fmt::fmt TIMEOUT 60)
