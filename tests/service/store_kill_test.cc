@@ -1,8 +1,8 @@
 // The store under kill -9: a writer process (store_commit_loop) commits
 // calibrations in a loop and is SIGKILLed at a random moment, then started
-// again, 100 times. After each kill every commit it acknowledged must load,
-// byte for byte what was committed, the versions of each key must run 1..n
-// without a gap, and no temporary file may outlive the next start.
+// again, 100 times (see the README for the figures). After each kill every commit it acknowledged
+// must load, byte for byte what was committed, the versions of each key must run 1..n without a
+// gap, and no temporary file may outlive the next start.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -13,6 +13,7 @@
 #include <random>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include "commit_loop_records.h"
 #include "test_support.h"
@@ -48,11 +49,25 @@ TEST(CalibrationStore, EveryAcknowledgedCommitSurvivesAHundredKills) {
     ASSERT_NE(writer, nullptr);
     const std::string opened = writer->ReadLine(std::chrono::seconds(20));
     ASSERT_TRUE(opened.starts_with("open ")) << "the writer said '" << opened << "'";
+    // Even kills count from the start (they also hit the first commit of a
+    // process, which fsyncs the folders), odd ones from the first commit
+    // acknowledged, so that half the rounds commit whatever the machine's
+    // speed.
+    std::string first_ack;
+    if (kill % 2 == 1) {
+      first_ack = writer->ReadLine(std::chrono::seconds(20));
+      ASSERT_TRUE(first_ack.starts_with("ack ")) << "the writer said '" << first_ack << "'";
+    }
     std::this_thread::sleep_for(std::chrono::microseconds(delay_us(random)));
     ASSERT_EQ(writer->Stop(SIGKILL), 128 + SIGKILL) << "the writer stopped by itself";
     // Its pipe still holds what it said before it died; each line is one
     // write(2), so it is whole or absent.
+    std::vector<std::string> lines;
+    if (!first_ack.empty()) lines.push_back(first_ack);
     for (std::string line; !(line = writer->ReadLine(std::chrono::seconds(5))).empty();) {
+      lines.push_back(line);
+    }
+    for (const std::string& line : lines) {
       std::istringstream in(line);
       std::string word;
       size_t key = 0;
@@ -97,7 +112,7 @@ TEST(CalibrationStore, EveryAcknowledgedCommitSurvivesAHundredKills) {
             << " kills left a temporary file, removed at the next start\n";
   RecordProperty("kills", kKills);
   RecordProperty("commits_acknowledged", acks);
-  EXPECT_GT(acks, kKills) << "the kills came before the writer committed anything";
+  EXPECT_GE(acks, kKills / 2);
   EXPECT_GT(rounds_with_temporary, 0) << "no kill landed inside a write";
 }
 
