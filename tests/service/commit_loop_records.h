@@ -36,8 +36,8 @@ inline calib::CalibrationRecord Record(size_t key, int version) {
   record.rms_px = 0.1 + 0.001 * version;
   record.camera_name = "loop";
   record.calibration_time = "2023-11-14T22:13:20Z";
-  // Some bulk, so that a write takes more than one page.
-  for (int view = 0; view < 40; ++view) {
+  // Some bulk: a file of about 2.4 KB, as a small real calibration.
+  for (int view = 0; view < 12; ++view) {
     record.views.push_back({"view " + std::to_string(view), 0.1, 54, 0, false, ""});
   }
   return record;

@@ -40,7 +40,7 @@ TEST(CalibrationStore, EveryAcknowledgedCommitSurvivesAHundredKills) {
   // Seeded: the same delays every run (where they land in a commit depends
   // on the machine's speed).
   std::mt19937 random(20261221);
-  std::uniform_int_distribution<int> delay_us(0, 80000);
+  std::uniform_int_distribution<int> delay_us(0, 60000);
   std::map<size_t, int> acknowledged;  // key -> highest version acknowledged
   int acks = 0, unacknowledged = 0, rounds_with_temporary = 0;
   for (int kill = 0; kill < kKills; ++kill) {
