@@ -94,12 +94,29 @@ absl::StatusOr<double> Grabber::GetControl(std::string_view name) const {
 }
 
 absl::Status Grabber::SetControl(std::string_view name, double value) {
+  // A reconnect restores either the values before this call, or this one
+  // too after the call set it on the new source.
+  std::lock_guard lock(controls_mutex_);
   std::shared_ptr<FrameSource> source = CurrentSource();
   if (source == nullptr) {
     return absl::UnavailableError(fmt::format(
         "camera '{}' is not streaming; cannot set control {} = {}", info_.uri, name, value));
   }
-  return source->SetControl(name, value);
+  if (absl::Status status = source->SetControl(name, value); !status.ok()) return status;
+  std::erase_if(controls_set_, [name](const auto& control) { return control.first == name; });
+  controls_set_.emplace_back(std::string(name), value);
+  return absl::OkStatus();
+}
+
+void Grabber::RestoreControls(FrameSource& source) {
+  std::vector<std::string> failed;
+  for (const auto& [name, value] : controls_set_) {
+    if (absl::Status status = source.SetControl(name, value); !status.ok()) {
+      failed.push_back(fmt::format("{} = {}: {}", name, value, std::string(status.message())));
+    }
+  }
+  std::lock_guard lock(stats_mutex_);
+  stats_.controls_not_restored = std::move(failed);
 }
 
 void Grabber::Stop() {
@@ -188,6 +205,8 @@ bool Grabber::Reconnect() {
     std::shared_ptr<FrameSource> source = std::move(*opened);
     if (!source->Start(options_.stream).ok()) continue;  // its destructor stops it
     {
+      std::lock_guard controls_lock(controls_mutex_);
+      RestoreControls(*source);
       std::lock_guard lock(source_mutex_);
       source_ = std::move(source);
     }

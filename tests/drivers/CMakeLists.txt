@@ -5,7 +5,7 @@ iris_add_test(NAME camera_uri_test SRCS camera_uri_test.cc DEPS iris::drivers)
 iris_add_test(NAME camera_registry_test SRCS camera_registry_test.cc DEPS iris::drivers)
 iris_add_test(NAME convert_test SRCS convert_test.cc DEPS iris::drivers iris::opencv)
 iris_add_test(NAME worker_pool_test SRCS worker_pool_test.cc DEPS iris::drivers)
-iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers iris::test_support)
+iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers iris::test_support fmt::fmt)
 
 if(IRIS_WITH_ARAVIS)
   iris_add_test(NAME aravis_frame_ids_test SRCS aravis_frame_ids_test.cc DEPS iris::aravis)

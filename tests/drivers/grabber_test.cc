@@ -1,5 +1,6 @@
 #include "iris/drivers/grabber.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -46,6 +47,8 @@ struct Script {
   std::shared_ptr<BufferPool> pool;  // frames' buffers come from here when set
 
   std::map<std::string, double, std::less<>> controls = {{"exposure_us", 1000}, {"gain_db", 0}};
+  std::vector<std::string> controls_log;  // "name=value", each SetControl accepted
+  std::string refused_control;            // SetControl of this one fails
   int starts = 0;
   int stops = 0;
   int destroyed = 0;
@@ -158,7 +161,11 @@ class ScriptedSource : public FrameSource {
     if (info == all.end()) return UnknownControlError(name, all);
     if (absl::Status status = CheckControlRange(*info, value); !status.ok()) return status;
     std::lock_guard lock(script_->mutex);
+    if (name == script_->refused_control) {
+      return absl::FailedPreconditionError("the camera is in trigger mode");
+    }
     script_->controls[std::string(name)] = value;
+    script_->controls_log.push_back(fmt::format("{}={}", name, value));
     if (script_->in_grab) ++script_->sets_during_grab;
     return absl::OkStatus();
   }
@@ -597,6 +604,56 @@ TEST(Grabber, LostCameraWithReopenReconnectsAndFramesResume) {
   EXPECT_TRUE(stats.connected);
   EXPECT_EQ(script->Read([](Script& s) { return s.starts; }), 2);
   EXPECT_TRUE(grabber->SetControl("gain_db", 3).ok());
+}
+
+TEST(Grabber, AReopenedCameraGetsTheControlsSetBeforeInTheOrderLastSet) {
+  auto script = PacedScript(absl::Milliseconds(2));
+  std::atomic<int> open_attempts{0};
+  GrabberOptions options = FastOptions();
+  options.reopen = ReopenUnlessUnplugged(script, &open_attempts);
+  auto grabber = StartGrabber(script, options);
+  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) >= 1; }));
+  ASSERT_TRUE(grabber->SetControl("exposure_us", 5000).ok());
+  ASSERT_TRUE(grabber->SetControl("gain_db", 12).ok());
+  ASSERT_TRUE(grabber->SetControl("exposure_us", 7000).ok());
+  EXPECT_FALSE(grabber->SetControl("gain_db", 99).ok());  // refused: not remembered
+  // Unplugged, the camera forgets: it comes back with its defaults.
+  script->Update([](Script& s) {
+    s.unplugged = true;
+    s.controls = {{"exposure_us", 1000}, {"gain_db", 0}};
+    s.controls_log.clear();
+  });
+  ASSERT_TRUE(Eventually([&] { return !grabber->Stats().connected; }));
+  script->Update([](Script& s) { s.unplugged = false; });
+  ASSERT_TRUE(Eventually([&] { return grabber->Stats().connected; }));
+  EXPECT_EQ(script->Read([](Script& s) { return s.controls_log; }),
+            (std::vector<std::string>{"gain_db=12", "exposure_us=7000"}));
+  EXPECT_EQ(*grabber->GetControl("gain_db"), 12);
+  EXPECT_EQ(*grabber->GetControl("exposure_us"), 7000);
+  EXPECT_TRUE(grabber->Stats().controls_not_restored.empty());
+}
+
+TEST(Grabber, AControlTheReopenedCameraRefusesIsReportedAndTheRestAreSet) {
+  auto script = PacedScript(absl::Milliseconds(2));
+  std::atomic<int> open_attempts{0};
+  GrabberOptions options = FastOptions();
+  options.reopen = ReopenUnlessUnplugged(script, &open_attempts);
+  auto grabber = StartGrabber(script, options);
+  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) >= 1; }));
+  ASSERT_TRUE(grabber->SetControl("gain_db", 12).ok());
+  ASSERT_TRUE(grabber->SetControl("exposure_us", 5000).ok());
+  script->Update([](Script& s) {
+    s.unplugged = true;
+    s.controls = {{"exposure_us", 1000}, {"gain_db", 0}};
+    s.refused_control = "gain_db";
+  });
+  ASSERT_TRUE(Eventually([&] { return !grabber->Stats().connected; }));
+  script->Update([](Script& s) { s.unplugged = false; });
+  ASSERT_TRUE(Eventually([&] { return grabber->Stats().connected; }));
+  EXPECT_EQ(*grabber->GetControl("exposure_us"), 5000);
+  EXPECT_EQ(*grabber->GetControl("gain_db"), 0);
+  EXPECT_EQ(grabber->Stats().controls_not_restored,
+            std::vector<std::string>{"gain_db = 12: the camera is in trigger mode"});
 }
 
 TEST(Grabber, RetriesTheReopenEveryReconnectIntervalOnItsClock) {

@@ -13,6 +13,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -31,6 +32,9 @@ struct GrabberStats {
   uint64_t reconnects = 0;
   double fps = 0;  // over the last second or so
   bool connected = false;
+  // Controls set through SetControl that the camera refused when they were
+  // set again after the last reconnect: "gain_db = 12: <the camera's error>".
+  std::vector<std::string> controls_not_restored;
   // The source's own counters (FrameSource::Statistics); empty while
   // reconnecting.
   std::map<std::string, uint64_t> source;
@@ -71,7 +75,10 @@ class Grabber {
   // is published.
   size_t SubscriberCount() const;
 
-  // Control access while streaming; Unavailable while reconnecting.
+  // Control access while streaming; Unavailable while reconnecting. Every
+  // value SetControl set is set again on a reopened camera (a camera comes
+  // back with its defaults), in the order last set; what the camera refuses
+  // then is in GrabberStats::controls_not_restored.
   std::vector<ControlInfo> Controls() const;
   absl::StatusOr<double> GetControl(std::string_view name) const;
   absl::Status SetControl(std::string_view name, double value);
@@ -84,6 +91,7 @@ class Grabber {
   Grabber(std::unique_ptr<FrameSource> source, GrabberOptions options);
   void Run();
   bool Reconnect();  // false when stopped first
+  void RestoreControls(FrameSource& source);
   void Record(const Frame& frame);
   std::shared_ptr<FrameSource> CurrentSource() const;
   bool WaitForStop(absl::Duration timeout);  // true once stopping
@@ -93,6 +101,11 @@ class Grabber {
   const CameraInfo info_;
   mutable std::mutex source_mutex_;  // guards the pointer, not the source's calls
   std::shared_ptr<FrameSource> source_;
+  // What SetControl set, oldest first. SetControl and the restore on a
+  // reconnect hold controls_mutex_ (not source_mutex_: a slow camera must not
+  // hold up the grabs), so a value set meanwhile is never lost.
+  std::mutex controls_mutex_;
+  std::vector<std::pair<std::string, double>> controls_set_;
 
   FrameFanout fanout_;
 
