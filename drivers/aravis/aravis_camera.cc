@@ -370,10 +370,11 @@ class AravisSource final : public FrameSource {
       return absl::FailedPreconditionError(
           fmt::format("Grab() before Start() on camera {}", info_.uri));
     }
-    const absl::Time deadline = absl::Now() + timeout;
+    // On the monotonic clock: a wall clock set back must not stretch the wait.
+    const int64_t deadline_ns = MonotonicClock()->DeadlineNs(timeout);
     while (true) {
       if (events_->control_lost) return LostError();
-      const absl::Duration left = deadline - absl::Now();
+      const absl::Duration left = absl::Nanoseconds(deadline_ns - MonotonicNowNs());
       if (left <= absl::ZeroDuration()) {
         return absl::DeadlineExceededError(fmt::format("no frame from camera {} within {}",
                                                        info_.uri, absl::FormatDuration(timeout)));
@@ -509,10 +510,8 @@ class AravisSource final : public FrameSource {
     frame.sequence = unwrapper_.Next(arv_buffer_get_frame_id(buffer));
     frame.device_timestamp_ns = int64_t(arv_buffer_get_timestamp(buffer));
     // Aravis stamps arrival in wall-clock time; move it onto CLOCK_MONOTONIC.
-    const int64_t monotonic_now = MonotonicNowNs();
-    const int64_t arrived_real = int64_t(arv_buffer_get_system_timestamp(buffer));
-    const int64_t age = arrived_real > 0 ? std::max<int64_t>(RealtimeNowNs() - arrived_real, 0) : 0;
-    frame.host_timestamp_ns = monotonic_now - age;
+    frame.host_timestamp_ns = ArrivalOnMonotonicClock(
+        MonotonicNowNs(), RealtimeNowNs(), int64_t(arv_buffer_get_system_timestamp(buffer)));
 
     if (NeedsRescale(*format)) {
       frame.stride = packed;

@@ -30,4 +30,12 @@ uint64_t FrameIdUnwrapper::Next(uint64_t frame_id) {
   return sequence_;
 }
 
+int64_t ArrivalOnMonotonicClock(int64_t monotonic_now_ns, int64_t realtime_now_ns,
+                                int64_t arrived_realtime_ns) {
+  if (arrived_realtime_ns <= 0) return monotonic_now_ns;
+  const int64_t age_ns = realtime_now_ns - arrived_realtime_ns;
+  if (age_ns < 0 || age_ns > kMaxFrameAgeNs) return monotonic_now_ns;
+  return monotonic_now_ns - age_ns;
+}
+
 }  // namespace iris::drivers::aravis

@@ -78,5 +78,23 @@ TEST(FrameIdUnwrapper, ResetStartsANewCount) {
   EXPECT_EQ(unwrapper.Next(7), 7u);
 }
 
+TEST(ArrivalOnMonotonicClock, MovesTheWallClockArrivalOntoTheMonotonicClock) {
+  constexpr int64_t kMs = 1'000'000;
+  // Arrived 3 ms ago on the wall clock: 3 ms ago on the monotonic one.
+  EXPECT_EQ(ArrivalOnMonotonicClock(500 * kMs, 1'700'000'000'000 * kMs,
+                                    1'700'000'000'000 * kMs - 3 * kMs),
+            497 * kMs);
+  EXPECT_EQ(ArrivalOnMonotonicClock(500 * kMs, 1'700'000'000'000 * kMs, 0), 500 * kMs);
+}
+
+TEST(ArrivalOnMonotonicClock, AWallClockJumpOfAnHourNeitherStampsTheFutureNorAnHourBack) {
+  constexpr int64_t kMs = 1'000'000, kHour = 3'600'000 * kMs;
+  const int64_t arrived = 1'700'000'000'000 * kMs;
+  // The wall clock set back an hour after the frame arrived (age -1 h).
+  EXPECT_EQ(ArrivalOnMonotonicClock(500 * kMs, arrived - kHour + 2 * kMs, arrived), 500 * kMs);
+  // Set forward an hour (age +1 h): not an hour before now.
+  EXPECT_EQ(ArrivalOnMonotonicClock(500 * kMs, arrived + kHour + 2 * kMs, arrived), 500 * kMs);
+}
+
 }  // namespace
 }  // namespace iris::drivers::aravis

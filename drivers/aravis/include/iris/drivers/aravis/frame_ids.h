@@ -46,4 +46,15 @@ class FrameIdUnwrapper {
   uint64_t sequence_ = 0;
 };
 
+// Aravis stamps a buffer's arrival on the wall clock (CLOCK_REALTIME); Iris's
+// host timestamps are on CLOCK_MONOTONIC. The arrival on the monotonic clock
+// is `monotonic_now_ns` less the frame's age on the wall clock. A wall clock
+// set back or forward between the arrival and now gives an age below 0 or
+// above `kMaxFrameAgeNs` (no frame waits that long in Aravis's queue): the
+// frame is then stamped `monotonic_now_ns`, never in the future or an hour
+// back. `arrived_realtime_ns` <= 0 (no stamp) likewise.
+inline constexpr int64_t kMaxFrameAgeNs = 1'000'000'000;
+int64_t ArrivalOnMonotonicClock(int64_t monotonic_now_ns, int64_t realtime_now_ns,
+                                int64_t arrived_realtime_ns);
+
 }  // namespace iris::drivers::aravis
