@@ -11,6 +11,10 @@ store: /var/lib/iris/store
 # (1: the newest only, least latency).
 max_streams_per_camera: 32
 stream_queue_frames: 1
+# Frame calls one client connection may have open on one camera, and the
+# seconds a stream may wait on a client that takes no frame (0: forever).
+max_streams_per_client: 4
+stream_idle_timeout_s: 30
 # TLS and bearer-token authentication (both optional).
 # tls_cert: /etc/iris/tls/server.crt
 # tls_key: /etc/iris/tls/server.key

@@ -27,7 +27,8 @@ iris_add_library(NAME iris_server ALIAS iris::server
 # Frames (GrabFrame, StreamFrames): per-stream encoding, shared undistortion
 # feeds on the grabber side.
 target_sources(iris_server PRIVATE
-  server/frame_encoding.cc server/frame_streams.cc server/undistorted_feed.cc)
+  server/frame_encoding.cc server/frame_streams.cc server/stream_watchdog.cc
+  server/undistorted_feed.cc)
 target_link_libraries(iris_server PUBLIC iris::calib iris::geometry)
 # Calibration sessions and the intrinsics store (CalibrationService,
 # IntrinsicsService).

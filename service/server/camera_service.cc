@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <string>
 
 #include "auth.h"
@@ -11,6 +12,7 @@
 #include "frame_streams.h"
 #include "proto_convert.h"
 #include "status.h"
+#include "stream_watchdog.h"
 
 namespace iris::service {
 namespace {
@@ -61,8 +63,11 @@ grpc::Status StreamEnded(const ManagedCamera& camera, const absl::Status& reason
 
 CameraServiceImpl::CameraServiceImpl(ServiceContext context, CameraServiceOptions options)
     : context_(std::move(context)),
+      clock_(options.clock ? options.clock : drivers::MonotonicClock()),
       streams_(std::make_unique<FrameStreams>(options.max_streams_per_camera,
-                                              options.stream_queue_frames)) {}
+                                              options.stream_queue_frames,
+                                              options.max_streams_per_client)),
+      watchdog_(std::make_unique<StreamWatchdog>(clock_, options.stream_idle_timeout)) {}
 
 CameraServiceImpl::~CameraServiceImpl() = default;
 
@@ -112,6 +117,9 @@ grpc::Status CameraServiceImpl::GetCamera(grpc::ServerContext* context,
   out->set_fps(stats.fps);
   out->set_subscribers(int(grabber.SubscriberCount()));
   out->set_streams(streams_->Streams(**camera));
+  for (const std::string& control : stats.controls_not_restored) {
+    out->add_controls_not_restored(control);
+  }
   return grpc::Status::OK;
 }
 
@@ -134,15 +142,18 @@ grpc::Status CameraServiceImpl::SetControl(grpc::ServerContext* context,
 }
 
 absl::StatusOr<FrameSubscription> CameraServiceImpl::Subscribe(const ManagedCamera& camera,
-                                                               const FrameSpec& spec) {
-  if (!spec.undistort) return streams_->SubscribeRaw(camera);
+                                                               const FrameSpec& spec,
+                                                               std::string_view client,
+                                                               bool stream) {
+  const Subscriber subscriber{.client = client, .stream = stream};
+  if (!spec.undistort) return streams_->SubscribeRaw(camera, subscriber);
   const std::optional<geometry::Camera> lens = CalibrationOf(camera);
   if (!lens) {
     return absl::FailedPreconditionError(
         fmt::format("camera {} has no calibration; run a calibration session first", camera.id));
   }
   const std::array<int, 2> size = OutputSize(spec, lens->width, lens->height);
-  return streams_->SubscribeUndistorted(camera,
+  return streams_->SubscribeUndistorted(camera, subscriber,
                                         {*lens, size[0], size[1], spec.balance, spec.format});
 }
 
@@ -178,12 +189,14 @@ grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
                         fmt::format("timeout_s = {}: expected 0 < timeout_s <= {} (0: {} s)",
                                     request->timeout_s(), kMaxGrabTimeoutS, kDefaultGrabTimeoutS));
   }
-  auto subscription = Subscribe(**camera, *spec);
+  auto subscription = Subscribe(**camera, *spec, context->peer(), /*stream=*/false);
   if (!subscription.ok()) return ToGrpcStatus(subscription.status());
 
-  const absl::Time deadline = absl::Now() + absl::Seconds(timeout_s);
+  // On the steady clock: a wall clock set back must not hold the call, nor
+  // one set forward end it.
+  const int64_t deadline_ns = clock_->DeadlineNs(absl::Seconds(timeout_s));
   while (!context->IsCancelled() && !context_.ShuttingDown()) {
-    const absl::Duration left = deadline - absl::Now();
+    const absl::Duration left = absl::Nanoseconds(deadline_ns - clock_->NowNs());
     if (left <= absl::ZeroDuration()) break;
     absl::StatusOr<drivers::Frame> frame =
         subscription->queue().Next(std::min(left, kPollInterval));
@@ -226,8 +239,10 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
                                     max_fps, kMinMaxFps));
   }
 
-  auto subscription = Subscribe(**camera, *spec);
+  auto subscription = Subscribe(**camera, *spec, context->peer(), /*stream=*/true);
   if (!subscription.ok()) return ToGrpcStatus(subscription.status());
+  const std::unique_ptr<StreamWatchdog::Watch> watch = watchdog_->Add(context);
+  const std::string client = context->peer();  // "unknown" once cancelled
 
   // The queue holds the newest frame (or --stream-queue-frames): while Write
   // blocks on a slow client, newer frames displace older ones there
@@ -259,7 +274,20 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
     upstream_dropped = upstream_now;
     skipped = 0;
     message.set_sent_timestamp_ns(drivers::MonotonicNowNs());
-    if (!writer->Write(message)) break;  // the client went away
+    watch->BeginWrite();
+    const bool written = writer->Write(message);
+    watch->EndWrite();
+    if (!written) break;  // the client went away, or took nothing for too long
+  }
+  if (watch->TimedOut()) {
+    // The client reads nothing, so it sees the call cancelled; this is for
+    // the log, and for a client that reads again before the reset reaches it.
+    const std::string why = fmt::format(
+        "the stream of camera {} to {} ended: its client took no frame for {} "
+        "(--stream-idle-timeout)",
+        (*camera)->id, Echo(client), absl::FormatDuration(watchdog_->idle_timeout()));
+    std::cerr << "irisd: " << why << "\n";
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, why);
   }
   return grpc::Status::OK;
 }

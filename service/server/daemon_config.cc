@@ -4,6 +4,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cctype>
+#include <cmath>
 #include <fstream>
 
 namespace iris::service {
@@ -42,6 +43,8 @@ absl::Status ReadConfigFile(const std::string& path, DaemonConfig* config) {
            ReadSetting(root, "token_file", path, &config->token_file),
            ReadSetting(root, "max_streams_per_camera", path, &config->max_streams_per_camera),
            ReadSetting(root, "stream_queue_frames", path, &config->stream_queue_frames),
+           ReadSetting(root, "max_streams_per_client", path, &config->max_streams_per_client),
+           ReadSetting(root, "stream_idle_timeout_s", path, &config->stream_idle_timeout_s),
        }) {
     if (!status.ok()) return status;
   }
@@ -71,6 +74,8 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
   Override(flags.token_file, &config.token_file);
   Override(flags.max_streams_per_camera, &config.max_streams_per_camera);
   Override(flags.stream_queue_frames, &config.stream_queue_frames);
+  Override(flags.max_streams_per_client, &config.max_streams_per_client);
+  Override(flags.stream_idle_timeout_s, &config.stream_idle_timeout_s);
   if (config.stream_queue_frames < 1 || config.stream_queue_frames > kMaxStreamQueueFrames) {
     return absl::InvalidArgumentError(fmt::format("stream_queue_frames = {}: expected 1 to {}",
                                                   config.stream_queue_frames,
@@ -79,6 +84,17 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
   if (config.max_streams_per_camera < 1) {
     return absl::InvalidArgumentError(fmt::format(
         "max_streams_per_camera = {}: expected at least 1", config.max_streams_per_camera));
+  }
+  if (config.max_streams_per_client < 1 ||
+      config.max_streams_per_client > config.max_streams_per_camera) {
+    return absl::InvalidArgumentError(
+        fmt::format("max_streams_per_client = {}: expected 1 to max_streams_per_camera ({})",
+                    config.max_streams_per_client, config.max_streams_per_camera));
+  }
+  if (!(config.stream_idle_timeout_s >= 0 && std::isfinite(config.stream_idle_timeout_s))) {
+    return absl::InvalidArgumentError(
+        fmt::format("stream_idle_timeout_s = {}: expected seconds >= 0 (0: never)",
+                    config.stream_idle_timeout_s));
   }
   return config;
 }

@@ -5,6 +5,8 @@
 #include <string>
 #include <utility>
 
+#include "status.h"
+
 namespace iris::service {
 namespace {
 
@@ -14,7 +16,7 @@ constexpr size_t kMaxCachedMaps = 8;
 }  // namespace
 
 FrameSubscription::Slot::~Slot() {
-  if (streams != nullptr) streams->ReleaseSlot(camera);
+  if (streams != nullptr) streams->ReleaseSlot(*this);
 }
 
 uint64_t FrameSubscription::upstream_dropped() const {
@@ -31,26 +33,42 @@ FrameStreams::FeedKey FrameStreams::KeyOf(const UndistortRequest& request) {
 }
 
 absl::StatusOr<std::unique_ptr<FrameSubscription::Slot>> FrameStreams::TakeSlot(
-    const ManagedCamera& camera) {
+    const ManagedCamera& camera, const Subscriber& subscriber) {
   std::lock_guard lock(mutex_);
   CameraState& state = cameras_[&camera];
-  if (state.streams >= max_streams_) {
+  if (subscriber.stream && state.streams >= max_streams_) {
     return absl::ResourceExhaustedError(
         fmt::format("camera {} already has {} frame streams, the most this irisd allows "
                     "(--max-streams-per-camera); close one, or share a stream",
                     camera.id, state.streams));
   }
-  ++state.streams;
-  return std::make_unique<FrameSubscription::Slot>(this, &camera);
+  auto client = state.per_client.find(subscriber.client);
+  if (client == state.per_client.end()) {
+    client = state.per_client.emplace(std::string(subscriber.client), 0).first;
+  }
+  if (client->second >= max_per_client_) {
+    return absl::ResourceExhaustedError(
+        fmt::format("this client ({}) already has {} frame calls open on camera {}, the most "
+                    "this irisd allows one connection (--max-streams-per-client); close one",
+                    Echo(subscriber.client), client->second, camera.id));
+  }
+  ++client->second;
+  if (subscriber.stream) ++state.streams;
+  return std::make_unique<FrameSubscription::Slot>(this, &camera, subscriber.client,
+                                                   subscriber.stream);
 }
 
-void FrameStreams::ReleaseSlot(const ManagedCamera* camera) {
+void FrameStreams::ReleaseSlot(const FrameSubscription::Slot& slot) {
   std::lock_guard lock(mutex_);
-  --cameras_[camera].streams;
+  CameraState& state = cameras_[slot.camera];
+  if (slot.counts_for_camera) --state.streams;
+  auto client = state.per_client.find(slot.client);
+  if (client != state.per_client.end() && --client->second <= 0) state.per_client.erase(client);
 }
 
-absl::StatusOr<FrameSubscription> FrameStreams::SubscribeRaw(const ManagedCamera& camera) {
-  auto slot = TakeSlot(camera);
+absl::StatusOr<FrameSubscription> FrameStreams::SubscribeRaw(const ManagedCamera& camera,
+                                                             const Subscriber& subscriber) {
+  auto slot = TakeSlot(camera, subscriber);
   if (!slot.ok()) return slot.status();
   FrameSubscription subscription;
   subscription.slot_ = *std::move(slot);
@@ -88,8 +106,8 @@ absl::StatusOr<std::shared_ptr<const calib::UndistortMap>> FrameStreams::MapFor(
 }
 
 absl::StatusOr<FrameSubscription> FrameStreams::SubscribeUndistorted(
-    const ManagedCamera& camera, const UndistortRequest& request) {
-  auto slot = TakeSlot(camera);
+    const ManagedCamera& camera, const Subscriber& subscriber, const UndistortRequest& request) {
+  auto slot = TakeSlot(camera, subscriber);
   if (!slot.ok()) return slot.status();
   const FeedKey key = KeyOf(request);
   FrameSubscription subscription;

@@ -1,10 +1,10 @@
 // Where the frame calls of CameraService (GrabFrame, StreamFrames) get their
 // frames: a latest-frame queue of the camera's grabber for raw frames, or of
 // the camera's shared UndistortedFeed for undistorted ones. It counts the
-// streams of each camera against a limit, keeps one feed per (calibration,
-// output size, balance, format) while anyone reads it, and keeps the
-// undistortion maps of recent calibrations so that a new feed does not
-// recompute them.
+// streams of each camera against a limit, and those of each client (its
+// connection, grpc::ServerContext::peer()) on a camera against another, keeps one feed per
+// (calibration, output size, balance, format) while anyone reads it, and keeps the undistortion
+// maps of recent calibrations so that a new feed does not recompute them.
 //
 // Thread-safe. Subscriptions borrow the FrameStreams: they must end first.
 #pragma once
@@ -15,6 +15,8 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <string>
+#include <string_view>
 
 #include "absl/status/statusor.h"
 #include "iris/calib/undistort.h"
@@ -48,8 +50,11 @@ class FrameSubscription {
   struct Slot {
     FrameStreams* streams = nullptr;
     const ManagedCamera* camera = nullptr;
+    std::string client;
+    bool counts_for_camera = true;
     ~Slot();
-    Slot(FrameStreams* s, const ManagedCamera* c) : streams(s), camera(c) {}
+    Slot(FrameStreams* s, const ManagedCamera* c, std::string_view peer, bool for_camera)
+        : streams(s), camera(c), client(peer), counts_for_camera(for_camera) {}
     Slot(const Slot&) = delete;
     Slot& operator=(const Slot&) = delete;
   };
@@ -71,23 +76,38 @@ struct UndistortRequest {
   std::optional<drivers::PixelFormat> format;  // kMono8, kBgr8, or as the camera
 };
 
+// Who asks for frames, and how long for.
+struct Subscriber {
+  std::string_view client;  // grpc::ServerContext::peer(): one per connection
+  // A stream (StreamFrames) counts against the camera's limit; a single
+  // frame (GrabFrame) only against its client's, so that streams filling a
+  // camera never stop others from grabbing a frame.
+  bool stream = true;
+};
+
 class FrameStreams {
  public:
-  // At most `max_streams_per_camera` subscriptions per camera at a time,
-  // each holding up to `queue_frames` frames (1: the newest only; more: the
-  // oldest is dropped when full).
-  explicit FrameStreams(int max_streams_per_camera, int queue_frames = 1)
-      : max_streams_(max_streams_per_camera), queue_(QueueOptions(queue_frames)) {}
+  // At most `max_streams_per_camera` streams per camera at a time, and
+  // `max_streams_per_client` subscriptions of one client on one camera; each
+  // holds up to `queue_frames` frames (1: the newest only; more: the oldest
+  // is dropped when full).
+  FrameStreams(int max_streams_per_camera, int queue_frames, int max_streams_per_client)
+      : max_streams_(max_streams_per_camera),
+        max_per_client_(max_streams_per_client),
+        queue_(QueueOptions(queue_frames)) {}
   ~FrameStreams();
 
-  // ResourceExhausted when the camera has its maximum of subscriptions.
-  absl::StatusOr<FrameSubscription> SubscribeRaw(const ManagedCamera& camera);
+  // ResourceExhausted when the camera, or the subscriber's client on it, has
+  // its maximum of subscriptions.
+  absl::StatusOr<FrameSubscription> SubscribeRaw(const ManagedCamera& camera,
+                                                 const Subscriber& subscriber);
   // Also InvalidArgument when no map can be made for the lens (e.g. a lens
   // whose border cannot be inverted).
   absl::StatusOr<FrameSubscription> SubscribeUndistorted(const ManagedCamera& camera,
+                                                         const Subscriber& subscriber,
                                                          const UndistortRequest& request);
 
-  // Subscriptions and running undistortion feeds of `camera` now.
+  // Streams (not single frames) and running undistortion feeds of `camera` now.
   int Streams(const ManagedCamera& camera) const;
   int Feeds(const ManagedCamera& camera) const;
   int max_streams_per_camera() const { return max_streams_; }
@@ -105,18 +125,21 @@ class FrameStreams {
   };
   struct CameraState {
     int streams = 0;
+    std::map<std::string, int, std::less<>> per_client;  // every subscription
     std::map<FeedKey, std::weak_ptr<UndistortedFeed>> feeds;
   };
   friend struct FrameSubscription::Slot;
   static FeedKey KeyOf(const UndistortRequest& request);
 
-  absl::StatusOr<std::unique_ptr<FrameSubscription::Slot>> TakeSlot(const ManagedCamera& camera);
-  void ReleaseSlot(const ManagedCamera* camera);
+  absl::StatusOr<std::unique_ptr<FrameSubscription::Slot>> TakeSlot(const ManagedCamera& camera,
+                                                                    const Subscriber& subscriber);
+  void ReleaseSlot(const FrameSubscription::Slot& slot);
   // The map for `key`, from the cache or made now (outside the lock).
   absl::StatusOr<std::shared_ptr<const calib::UndistortMap>> MapFor(
       const FeedKey& key, const UndistortRequest& request);
 
   const int max_streams_;
+  const int max_per_client_;
   const drivers::SubscriptionOptions queue_;
   mutable std::mutex mutex_;
   std::map<const ManagedCamera*, CameraState> cameras_;

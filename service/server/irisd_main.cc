@@ -47,6 +47,12 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
       ->check(CLI::PositiveNumber);
   app.add_option("--stream-queue-frames", flags->stream_queue_frames,
                  "Frames a stream holds while its client is busy (1: newest only)");
+  app.add_option("--max-streams-per-client", flags->max_streams_per_client,
+                 "Frame calls one connection has open on one camera; more are "
+                 "RESOURCE_EXHAUSTED")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--stream-idle-timeout", flags->stream_idle_timeout_s,
+                 "Seconds a stream's client may take no frame before the stream ends (0: never)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -86,8 +92,11 @@ std::vector<std::unique_ptr<grpc::Service>> MakeServices(const ServiceContext& c
                                                          const DaemonConfig& config) {
   std::vector<std::unique_ptr<grpc::Service>> services;
   services.push_back(std::make_unique<CameraServiceImpl>(
-      context, CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera,
-                                    .stream_queue_frames = config.stream_queue_frames}));
+      context,
+      CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera,
+                           .max_streams_per_client = config.max_streams_per_client,
+                           .stream_idle_timeout = absl::Seconds(config.stream_idle_timeout_s),
+                           .stream_queue_frames = config.stream_queue_frames}));
   services.push_back(std::make_unique<CalibrationServiceImpl>(context));
   services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
   return services;

@@ -636,6 +636,35 @@ TEST_F(CameraServiceTest, ALostCameraIsReopenedAndItsStreamGoesOn) {
   EXPECT_GE(Describe("cam1").statistics().reconnects(), 1u);
 }
 
+TEST_F(CameraServiceTest, ControlsSetBeforeAReconnectAreSetAgainOnTheReopenedCamera) {
+  // cam1 is unplugged every 30 frames (half a second) and comes back with
+  // the defaults of its URI.
+  v1::SetControlRequest request;
+  request.set_camera_id("cam1");
+  request.set_name("gain_db");
+  request.set_value(12);
+  v1::Control control;
+  ASSERT_TRUE(test_support::Eventually([&] {
+    auto context = Context();
+    return stub().SetControl(context.get(), request, &control).ok();  // fails while it is away
+  }));
+  const uint64_t reconnects = Describe("cam1").statistics().reconnects();
+  ASSERT_TRUE(test_support::Eventually(
+      [&] { return Describe("cam1").statistics().reconnects() >= reconnects + 2; }));
+  // Read while it is connected (a lost camera lists no controls).
+  v1::CameraDescription description;
+  std::optional<double> gain;
+  ASSERT_TRUE(test_support::Eventually([&] {
+    description = Describe("cam1");
+    for (const v1::Control& c : description.controls()) {
+      if (c.name() == "gain_db") gain = c.value();
+    }
+    return gain.has_value();
+  }));
+  EXPECT_EQ(*gain, 12);
+  EXPECT_EQ(description.statistics().controls_not_restored_size(), 0);
+}
+
 TEST_F(CameraServiceTest, HealthServiceSaysServing) {
   auto health = grpc::health::v1::Health::NewStub(server_->channel);
   grpc::health::v1::HealthCheckRequest request;
@@ -693,6 +722,110 @@ TEST(CameraServiceStreams, TooManyStreamsPerCameraIsResourceExhausted) {
       std::chrono::seconds(5)));
   contexts[1]->TryCancel();
   readers[1]->Finish();
+}
+
+// A stub on a connection of its own: to irisd, another client.
+std::unique_ptr<v1::CameraService::Stub> OtherClientStub(const TestServer& server) {
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  arguments.SetMaxReceiveMessageSize(64 << 20);
+  return v1::CameraService::NewStub(
+      grpc::CreateCustomChannel(fmt::format("127.0.0.1:{}", server.server->port()),
+                                grpc::InsecureChannelCredentials(), arguments));
+}
+
+// Streams opened by one stub, each read once; ends them when destroyed.
+struct OpenStreams {
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::Frame>>> readers;
+
+  // The first frame of a new stream, or the status it ended with.
+  grpc::Status Open(v1::CameraService::Stub& stub) {
+    v1::StreamFramesRequest request;
+    request.set_camera_id("cam0");
+    contexts.push_back(Context());
+    readers.push_back(stub.StreamFrames(contexts.back().get(), request));
+    v1::Frame frame;
+    if (readers.back()->Read(&frame)) return grpc::Status::OK;
+    const grpc::Status status = readers.back()->Finish();
+    readers.pop_back();  // finished: not again at the end
+    contexts.pop_back();
+    return status;
+  }
+  ~OpenStreams() {
+    for (auto& context : contexts) context->TryCancel();
+    for (auto& reader : readers) reader->Finish();
+  }
+};
+
+TEST(CameraServiceStreams, OneClientCannotTakeEveryStreamOfACamera) {
+  auto server = TestServer::Start({CameraUris()[0]},
+                                  {.max_streams_per_camera = 4, .max_streams_per_client = 2});
+  ASSERT_NE(server, nullptr);
+  OpenStreams greedy;
+  ASSERT_TRUE(greedy.Open(*server->stub).ok());
+  ASSERT_TRUE(greedy.Open(*server->stub).ok());
+  const grpc::Status third = greedy.Open(*server->stub);
+  EXPECT_EQ(third.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(third.error_message(), HasSubstr("--max-streams-per-client"));
+  EXPECT_THAT(third.error_message(), HasSubstr("already has 2 frame calls open on camera cam0"));
+  // Another connection still gets its streams.
+  auto other = OtherClientStub(*server);
+  OpenStreams polite;
+  EXPECT_TRUE(polite.Open(*other).ok());
+  EXPECT_TRUE(polite.Open(*other).ok());
+}
+
+TEST(CameraServiceStreams, GrabFrameStillWorksWhileStreamsFillTheCamera) {
+  auto server = TestServer::Start({CameraUris()[0]},
+                                  {.max_streams_per_camera = 2, .max_streams_per_client = 2});
+  ASSERT_NE(server, nullptr);
+  OpenStreams full;
+  ASSERT_TRUE(full.Open(*server->stub).ok());
+  ASSERT_TRUE(full.Open(*server->stub).ok());
+  auto other = OtherClientStub(*server);
+  OpenStreams refused;
+  EXPECT_EQ(refused.Open(*other).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  v1::GrabFrameRequest request;
+  request.set_camera_id("cam0");
+  v1::Frame frame;
+  auto context = Context();
+  const grpc::Status status = other->GrabFrame(context.get(), request, &frame);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(frame.width(), 640);
+}
+
+TEST(CameraServiceStreams, AStreamWhoseClientTakesNoFrameEndsAfterTheIdleTimeout) {
+  auto clock = std::make_shared<drivers::ManualClock>();
+  auto server = TestServer::Start(
+      {CameraUris()[0]},
+      {.max_streams_per_client = 1, .stream_idle_timeout = absl::Seconds(30), .clock = clock});
+  ASSERT_NE(server, nullptr);
+  const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
+  // A client that reads one frame and then nothing: its small window fills
+  // and irisd's Write blocks.
+  auto stalled = SmallWindowStub(*server);
+  v1::StreamFramesRequest request;
+  request.set_camera_id("cam0");
+  auto context = Context(60);
+  auto reader = stalled->StreamFrames(context.get(), request);
+  v1::Frame frame;
+  ASSERT_TRUE(reader->Read(&frame));
+  // Real time passing does not end it: only the service's clock counts.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(grabber.SubscriberCount(), 1u);
+  // Once its Write has blocked for 30 s on the clock, the stream ends and
+  // frees its slot.
+  EXPECT_TRUE(test_support::Eventually([&] {
+    clock->Advance(absl::Seconds(31));
+    return grabber.SubscriberCount() == 0;
+  }));
+  while (reader->Read(&frame)) {
+  }
+  EXPECT_FALSE(reader->Finish().ok());
+  // The same client may open a stream again (its one slot is free).
+  OpenStreams again;
+  EXPECT_TRUE(again.Open(*stalled).ok());
 }
 
 TEST(CameraServiceStreams, ShuttingDownEndsOpenStreamsAtOnceAsUnavailable) {
@@ -794,6 +927,45 @@ int FramesHeldThroughAPause(int stream_queue_frames) {
   reader->Finish();
   keep_moving.emplace(*clock, absl::Milliseconds(100));
   return held;
+}
+
+// GrabFrame's timeout runs on the service's clock (the monotonic one in
+// irisd), not on the wall clock: setting the wall clock back or forward
+// neither holds the call nor ends it early.
+TEST(CameraServiceStreams, GrabFrameTimesOutOnTheServiceClockNotTheWallClock) {
+  // A camera on a clock that stands still sends no frame.
+  auto camera_clock = std::make_shared<drivers::ManualClock>();
+  drivers::CameraRegistry registry;
+  registry.Add(sim::MakeSimBackend({.clock = camera_clock}));
+  auto service_clock = std::make_shared<drivers::ManualClock>();
+  std::optional<KeepMoving> keep_moving;  // while the server stops
+  auto server = TestServer::Start(
+      {fmt::format("sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=10&{}", kStill)},
+      {.clock = service_clock}, nullptr, &registry);
+  ASSERT_NE(server, nullptr);
+  // Its first frame comes at once; then it waits on its clock for the next.
+  const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
+  ASSERT_TRUE(test_support::Eventually(
+      [&] { return grabber.Stats().frames_grabbed == 1 && camera_clock->Sleepers() == 1; }));
+  v1::GrabFrameRequest request;
+  request.set_camera_id("cam0");
+  request.set_timeout_s(1);
+  std::atomic<bool> done{false};
+  grpc::Status status;
+  std::thread grab([&] {
+    v1::Frame frame;
+    auto context = Context(60);
+    status = server->stub->GrabFrame(context.get(), request, &frame);
+    done = true;
+  });
+  // Two seconds of real time, none on the service clock: still waiting.
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  EXPECT_FALSE(done);
+  service_clock->Advance(absl::Seconds(2));
+  EXPECT_TRUE(test_support::Eventually([&] { return done.load(); }));
+  grab.join();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << status.error_message();
+  keep_moving.emplace(*camera_clock, absl::Milliseconds(100));
 }
 
 TEST(CameraServiceStreams, AStreamHoldsAsManyFramesAsItsQueueAllows) {

@@ -27,6 +27,8 @@ tls_key: server.key
 token_file: token
 max_streams_per_camera: 4
 stream_queue_frames: 8
+max_streams_per_client: 2
+stream_idle_timeout_s: 12.5
 )";
 
 TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
@@ -41,6 +43,8 @@ TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
   EXPECT_EQ(config->token_file, "");
   EXPECT_EQ(config->max_streams_per_camera, CameraServiceOptions{}.max_streams_per_camera);
   EXPECT_EQ(config->stream_queue_frames, CameraServiceOptions{}.stream_queue_frames);
+  EXPECT_EQ(config->max_streams_per_client, CameraServiceOptions{}.max_streams_per_client);
+  EXPECT_EQ(config->stream_idle_timeout_s, 30);
 }
 
 TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
@@ -57,6 +61,8 @@ TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
   EXPECT_EQ(config->token_file, "token");
   EXPECT_EQ(config->max_streams_per_camera, 4);
   EXPECT_EQ(config->stream_queue_frames, 8);
+  EXPECT_EQ(config->max_streams_per_client, 2);
+  EXPECT_EQ(config->stream_idle_timeout_s, 12.5);
 }
 
 TEST(LoadDaemonConfig, FlagsOverrideTheFileAndLeaveTheRest) {
@@ -66,6 +72,7 @@ TEST(LoadDaemonConfig, FlagsOverrideTheFileAndLeaveTheRest) {
   flags.cameras = {"sim:charuco"};
   flags.discover = false;
   flags.stream_queue_frames = 2;
+  flags.stream_idle_timeout_s = 0;
   absl::StatusOr<DaemonConfig> config = LoadDaemonConfig(flags);
   ASSERT_TRUE(config.ok()) << config.status();
   EXPECT_EQ(config->listen, "127.0.0.1:0");
@@ -75,6 +82,21 @@ TEST(LoadDaemonConfig, FlagsOverrideTheFileAndLeaveTheRest) {
   EXPECT_EQ(config->store_dir, "/var/lib/iris/store");
   EXPECT_EQ(config->max_streams_per_camera, 4);
   EXPECT_EQ(config->token_file, "token");
+  EXPECT_EQ(config->stream_idle_timeout_s, 0);
+  EXPECT_EQ(config->max_streams_per_client, 2);
+}
+
+TEST(LoadDaemonConfig, StreamsPerClientAndIdleTimeoutOutOfRangeAreRefusedNamingTheSetting) {
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({.max_streams_per_client = 0});
+  ASSERT_FALSE(config.ok());
+  EXPECT_THAT(config.status().message(),
+              HasSubstr("max_streams_per_client = 0: expected 1 to max_streams_per_camera (32)"));
+  config = LoadDaemonConfig({.max_streams_per_camera = 3, .max_streams_per_client = 4});
+  ASSERT_FALSE(config.ok());
+  EXPECT_THAT(config.status().message(), HasSubstr("max_streams_per_client = 4"));
+  config = LoadDaemonConfig({.stream_idle_timeout_s = -1});
+  ASSERT_FALSE(config.ok());
+  EXPECT_THAT(config.status().message(), HasSubstr("stream_idle_timeout_s = -1: expected"));
 }
 
 TEST(LoadDaemonConfig, AMissingFileIsAnErrorNamingIt) {

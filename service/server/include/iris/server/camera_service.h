@@ -3,9 +3,12 @@
 
 #include <memory>
 #include <optional>
+#include <string_view>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "iris/drivers/clock.h"
 #include "iris/drivers/frame.h"
 #include "iris/geometry/camera_models.h"
 #include "iris/server/server.h"
@@ -18,14 +21,25 @@ namespace iris::service {
 struct FrameSpec;
 class FrameSubscription;
 class FrameStreams;
+class StreamWatchdog;
 
 struct CameraServiceOptions {
   // GrabFrame and StreamFrames calls open at once on one camera; more are
   // RESOURCE_EXHAUSTED. Each costs a thread and at most a few frames.
   int max_streams_per_camera = 32;
+  // GrabFrame and StreamFrames calls one client (one connection,
+  // grpc::ServerContext::peer()) has open at once on one camera; more are
+  // RESOURCE_EXHAUSTED. GrabFrame counts here only, not against
+  // max_streams_per_camera, so it keeps working while streams fill a camera.
+  int max_streams_per_client = 4;
+  // A stream whose client takes no frame for this long (its Write blocked on
+  // a full receive window) is ended; zero or less: never.
+  absl::Duration stream_idle_timeout = absl::Seconds(30);
   // Frames each stream may hold while its client is busy: 1 keeps only the
   // newest (least latency); more ride out short stalls (at most 64).
   int stream_queue_frames = 1;
+  // Times GrabFrame's timeout and the idle timeout; null is MonotonicClock().
+  std::shared_ptr<drivers::Clock> clock;
 };
 
 class CameraServiceImpl final : public v1::CameraService::Service {
@@ -49,13 +63,16 @@ class CameraServiceImpl final : public v1::CameraService::Service {
   std::optional<geometry::Camera> CalibrationOf(const ManagedCamera& camera) const;
   // The camera's frames as `spec` asks: NotFound, FailedPrecondition (no
   // calibration), ResourceExhausted (too many streams).
-  absl::StatusOr<FrameSubscription> Subscribe(const ManagedCamera& camera, const FrameSpec& spec);
+  absl::StatusOr<FrameSubscription> Subscribe(const ManagedCamera& camera, const FrameSpec& spec,
+                                              std::string_view client, bool stream);
   // The message for one frame of `subscription`.
   absl::Status ToMessage(const drivers::Frame& frame, const FrameSpec& spec,
                          const FrameSubscription& subscription, v1::Frame* out) const;
 
   ServiceContext context_;
+  const std::shared_ptr<drivers::Clock> clock_;
   std::unique_ptr<FrameStreams> streams_;
+  std::unique_ptr<StreamWatchdog> watchdog_;
 };
 
 }  // namespace iris::service

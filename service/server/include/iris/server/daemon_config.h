@@ -30,6 +30,10 @@ struct DaemonConfig {
   std::string token_file;  // first line: the bearer token; empty: none
   int max_streams_per_camera = CameraServiceOptions{}.max_streams_per_camera;  // >= 1
   int stream_queue_frames = CameraServiceOptions{}.stream_queue_frames;  // 1..kMaxStreamQueueFrames
+  // >= 1, at most max_streams_per_camera
+  int max_streams_per_client = CameraServiceOptions{}.max_streams_per_client;
+  // Seconds, >= 0; 0: never
+  double stream_idle_timeout_s = absl::ToDoubleSeconds(CameraServiceOptions{}.stream_idle_timeout);
 };
 
 // What the command line gave; nullopt keeps the config file's value, or the
@@ -45,19 +49,23 @@ struct DaemonFlags {
   std::optional<std::string> token_file;
   std::optional<int> max_streams_per_camera;
   std::optional<int> stream_queue_frames;
+  std::optional<int> max_streams_per_client;
+  std::optional<double> stream_idle_timeout_s;
 };
 
 // The defaults, then the config file at `flags.config_path` (when given),
 // then the flags. The file is a YAML map with the flags' names: listen,
 // cameras (a list), discover, store, tls_cert, tls_key, token_file,
-// max_streams_per_camera, stream_queue_frames. Other keys are ignored.
+// max_streams_per_camera, stream_queue_frames, max_streams_per_client,
+// stream_idle_timeout_s. Other keys are ignored.
 //
 // Errors (InvalidArgument):
 // - "config <path>: ..." for a file that cannot be read, is not YAML or not
 //   a map, or has a value of the wrong type (naming its key);
-// - "<setting> = <value>: expected ..." for max_streams_per_camera below 1
-//   or stream_queue_frames outside 1..kMaxStreamQueueFrames, from the file
-//   or the flags.
+// - "<setting> = <value>: expected ..." for max_streams_per_camera below 1,
+//   stream_queue_frames outside 1..kMaxStreamQueueFrames,
+//   max_streams_per_client outside 1..max_streams_per_camera or
+//   stream_idle_timeout_s negative or not finite, from the file or the flags.
 absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags);
 
 // The bearer token on the first line of the file at `path`, without
