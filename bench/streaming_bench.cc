@@ -5,6 +5,13 @@
 // irisd) to the client's receipt (same host, CLOCK_MONOTONIC), and frames
 // dropped. Targets: >= 200 fps raw to one client, median latency < 5 ms.
 //
+// BM_CaptureUnderLoad: 32 raw streams (the most a camera allows) of one
+// simulated 30 fps camera that renders every frame (noise on), with the
+// grabber at normal priority (the baseline) and raised (irisd's default,
+// CameraManagerOptions::capture_realtime_priority). Serving must not slow
+// capture: the camera keeps >= 95% of its 30 fps, and the clients share what
+// is left (min and max rate per client).
+//
 // BM_StalledClientMemory: a client in another process opens a stream and
 // never reads, while one here reads at full rate; irisd's RSS must not grow.
 //
@@ -46,6 +53,10 @@ namespace {
 constexpr const char* kCameraUri =
     "sim:checkerboard?width=1280&height=960&fps=240&noise=0&shot_noise=0&hold=1000000000";
 
+// Renders every frame (noise): the capture has work of its own to do.
+constexpr const char* kRenderingCameraUri = "sim:checkerboard?width=1280&height=960&fps=30";
+constexpr double kRenderingCameraFps = 30;
+
 double g_duration_s = 3;  // per streaming run
 double g_stall_s = 60;    // BM_StalledClientMemory
 
@@ -57,25 +68,29 @@ std::shared_ptr<grpc::Channel> NewChannel(const std::string& address) {
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
 }
 
-// The server, started once for every benchmark.
 struct Server {
   std::unique_ptr<CameraManager> cameras;
   TokenAuth auth{""};
   std::unique_ptr<IrisServer> server;
   std::string address;
 
+  // The server of kCameraUri, started once for every benchmark.
   static Server& Get() {
-    static Server* instance = [] {
+    static Server* instance = Start(kCameraUri, CameraManagerOptions{}).release();
+    return *instance;
+  }
+
+  static std::unique_ptr<Server> Start(const char* uri, CameraManagerOptions options) {
+    return std::unique_ptr<Server>([&] {
       auto* s = new Server;
-      CameraManagerOptions options;
-      options.uris = {kCameraUri};
+      options.uris = {uri};
       auto cameras = CameraManager::Create(backends::AllBackends(), options);
       if (!cameras.ok()) {
         fmt::print(stderr, "streaming_bench: {}\n", std::string(cameras.status().message()));
         std::exit(1);
       }
       s->cameras = *std::move(cameras);
-      const geometry::Camera lens = sim::SceneFromUri(*drivers::ParseCameraUri(kCameraUri))->camera;
+      const geometry::Camera lens = sim::SceneFromUri(*drivers::ParseCameraUri(uri))->camera;
       ServiceContext context{s->cameras.get(), &s->auth,
                              [lens](const ManagedCamera&) { return std::optional(lens); }};
       std::vector<std::unique_ptr<grpc::Service>> services;
@@ -90,8 +105,7 @@ struct Server {
       s->server = *std::move(server);
       s->address = fmt::format("127.0.0.1:{}", s->server->port());
       return s;
-    }();
-    return *instance;
+    }());
   }
 };
 
@@ -179,6 +193,53 @@ BENCHMARK(BM_Stream)
     ->Args({0, 8})
     ->Args({1, 1})
     ->Args({1, 8})
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+
+// Args: {clients, capture priority (GrabberOptions::realtime_priority)}.
+void BM_CaptureUnderLoad(benchmark::State& state) {
+  const int clients = int(state.range(0));
+  CameraManagerOptions options;
+  options.capture_realtime_priority = int(state.range(1));
+  // Its own server, stopped after the run: its camera renders all the time.
+  std::unique_ptr<Server> server = Server::Start(kRenderingCameraUri, options);
+  const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the grabber has started
+  for (auto _ : state) {
+    std::vector<ClientResult> results(static_cast<size_t>(clients));
+    std::vector<std::thread> threads;
+    const uint64_t grabbed_before = grabber.Stats().frames_grabbed;
+    const auto start = std::chrono::steady_clock::now();
+    for (int i = 0; i < clients; ++i) {
+      threads.emplace_back(
+          [&, i] { results[size_t(i)] = RunClient(server->address, false, g_duration_s); });
+    }
+    for (auto& thread : threads) thread.join();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double camera_fps = double(grabber.Stats().frames_grabbed - grabbed_before) / seconds;
+    double min_fps = 1e9, max_fps = 0, total = 0;
+    for (const ClientResult& r : results) {
+      const double fps = r.seconds > 0 ? double(r.frames) / r.seconds : 0;
+      min_fps = std::min(min_fps, fps);
+      max_fps = std::max(max_fps, fps);
+      total += fps;
+    }
+    state.SetIterationTime(seconds);
+    state.counters["camera_fps"] = camera_fps;
+    state.counters["camera_frac"] = camera_fps / kRenderingCameraFps;
+    state.counters["client_fps_min"] = min_fps;
+    state.counters["client_fps_max"] = max_fps;
+    state.counters["client_fps_mean"] = total / clients;
+  }
+  state.SetLabel(fmt::format("{} clients, grabber {}", clients, grabber.Stats().priority));
+  server->server->Shutdown(absl::Seconds(1));
+}
+BENCHMARK(BM_CaptureUnderLoad)
+    ->ArgNames({"clients", "priority"})
+    ->Args({32, 0})
+    ->Args({32, 10})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);

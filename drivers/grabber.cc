@@ -1,6 +1,10 @@
 #include "iris/drivers/grabber.h"
 
 #include <fmt/format.h>
+#include <pthread.h>
+#include <sched.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <string>
@@ -141,7 +145,27 @@ bool Grabber::WaitForStop(absl::Duration timeout) {
   return stopping_;
 }
 
+void Grabber::RaisePriority() {
+  std::string priority = "normal";
+  if (options_.realtime_priority > 0) {
+    sched_param param{};
+    param.sched_priority =
+        std::clamp(options_.realtime_priority, sched_get_priority_min(SCHED_FIFO),
+                   sched_get_priority_max(SCHED_FIFO));
+    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &param) == 0) {
+      priority = fmt::format("SCHED_FIFO {}", param.sched_priority);
+    } else if (setpriority(PRIO_PROCESS, id_t(gettid()), -10) == 0) {
+      priority = "nice -10";
+    } else {
+      priority = "normal (neither SCHED_FIFO nor nice -10 is permitted)";
+    }
+  }
+  std::lock_guard lock(stats_mutex_);
+  stats_.priority = std::move(priority);
+}
+
 void Grabber::Run() {
+  RaisePriority();
   absl::Status lost = absl::OkStatus();  // why the camera went away, while it is away
   while (!stopping_) {
     std::shared_ptr<FrameSource> source = CurrentSource();

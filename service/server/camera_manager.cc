@@ -28,6 +28,7 @@ absl::StatusOr<std::unique_ptr<CameraManager>> CameraManager::Create(
     }
     drivers::GrabberOptions grabber_options;
     grabber_options.reconnect_interval = options.reconnect_interval;
+    grabber_options.realtime_priority = options.capture_realtime_priority;
     // A lost camera is reopened from its URI; clients see UNAVAILABLE meanwhile.
     grabber_options.reopen = [&registry, uri] { return registry.Open(uri); };
     auto grabber = drivers::Grabber::Start(std::move(*source), grabber_options);

@@ -35,6 +35,9 @@ struct GrabberStats {
   // Controls set through SetControl that the camera refused when they were
   // set again after the last reconnect: "gain_db = 12: <the camera's error>".
   std::vector<std::string> controls_not_restored;
+  // How the grabber thread is scheduled (GrabberOptions::realtime_priority):
+  // "SCHED_FIFO 10", "nice -10", or "normal" with the reason.
+  std::string priority;
   // The source's own counters (FrameSource::Statistics); empty while
   // reconnecting.
   std::map<std::string, uint64_t> source;
@@ -52,6 +55,14 @@ struct GrabberOptions {
   // Times the reconnect_interval, the pause after a failed grab and the fps
   // estimate; null is MonotonicClock(). grab_timeout is the source's own.
   std::shared_ptr<Clock> clock = MonotonicClock();
+  // Capture before serving: > 0 asks for SCHED_FIFO at this priority for the
+  // grabber thread (and the threads it starts, such as a renderer's helpers,
+  // which inherit it), else for nice -10; where neither is permitted
+  // (CAP_SYS_NICE, or RLIMIT_RTPRIO / RLIMIT_NICE) it stays as it is. 0
+  // leaves it alone.
+  // WARNING: a source whose Grab spins instead of blocking would then keep a
+  // core to itself (the kernel's real-time throttling leaves others 5%).
+  int realtime_priority = 0;
 };
 
 class Grabber {
@@ -92,6 +103,7 @@ class Grabber {
   void Run();
   bool Reconnect();  // false when stopped first
   void RestoreControls(FrameSource& source);
+  void RaisePriority();  // on the grabber thread
   void Record(const Frame& frame);
   std::shared_ptr<FrameSource> CurrentSource() const;
   bool WaitForStop(absl::Duration timeout);  // true once stopping

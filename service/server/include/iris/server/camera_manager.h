@@ -24,6 +24,9 @@ struct CameraManagerOptions {
   std::vector<std::string> uris;
   bool discover = false;  // also open every camera the backends enumerate
   absl::Duration reconnect_interval = absl::Milliseconds(500);
+  // GrabberOptions::realtime_priority of every camera: capture runs before
+  // the streams that serve it, so that clients share what capture leaves.
+  int capture_realtime_priority = 10;
 };
 
 class CameraManager {
