@@ -19,8 +19,13 @@ if(IRIS_WITH_ARAVIS)
     DEPS iris::test_support iris::aravis iris::aravis_fake TIMEOUT 120)
   iris_add_test(NAME aravis_gv_calibration_test SRCS aravis_gv_calibration_test.cc
     DEPS iris::aravis iris::aravis_fake iris::sim iris::calib iris::opencv TIMEOUT 120)
+  # The 1% packet loss run for a minute (the normal suite runs it for 10 s).
+  add_test(NAME aravis_gv_packet_loss_long
+    COMMAND aravis_gv_test --gtest_filter=*OnePercentPacketLoss*)
+  set_tests_properties(aravis_gv_packet_loss_long PROPERTIES LABELS long TIMEOUT 180
+    ENVIRONMENT IRIS_PACKET_LOSS_SECONDS=60)
   set_tests_properties(aravis_fake_test aravis_gv_test aravis_gv_recovery_test
-    aravis_gv_calibration_test PROPERTIES RESOURCE_LOCK aravis_loopback)
+    aravis_gv_calibration_test aravis_gv_packet_loss_long PROPERTIES RESOURCE_LOCK aravis_loopback)
 endif()
 
 if(IRIS_WITH_V4L2)

@@ -3,9 +3,13 @@
 // this process. One fake per address: CTest runs these one at a time.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -158,6 +162,68 @@ TEST_F(AravisGv, WithPacketLossEveryDeliveredFrameIsCorrectAndTheRestAreCounted)
   EXPECT_GT(source_stats.at("missing_packets"), 0u);
   EXPECT_GT(source_stats.at("n_resend_requests"), 0u);  // resend is on
   EXPECT_GT(stats.frames_missed, 0u);
+}
+
+// Seconds of the 1% loss run: 10 in the normal suite, 60 in the CTest entry
+// aravis_gv_packet_loss_long (label long), which sets IRIS_PACKET_LOSS_SECONDS.
+double PacketLossSeconds() {
+  const char* seconds = std::getenv("IRIS_PACKET_LOSS_SECONDS");
+  return seconds != nullptr ? std::atof(seconds) : 10;
+}
+
+TEST_F(AravisGv, WithOnePercentPacketLossEveryDeliveredFrameIsBitExactAndEveryLostOneCounted) {
+  // Every frame id the fake filled and sent (or began to), in order.
+  std::mutex mutex;
+  std::vector<uint64_t> sent;
+  fake_->SetImageSource([&](const FakeFrameRequest& request) {
+    FillPattern(request);
+    std::lock_guard lock(mutex);
+    sent.push_back(request.frame_id);
+  });
+  fake_->SetLostPacketRatio(0.01);
+  std::unique_ptr<FrameSource> source = Open();
+  ASSERT_NE(source, nullptr);
+  ASSERT_TRUE(source->Start({.format = PixelFormat::kMono8, .fps = 100}).ok());
+  const double seconds = PacketLossSeconds();
+  std::vector<uint64_t> delivered;
+  uint64_t gaps = 0;  // what the Grabber counts as frames_missed
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < end) {
+    absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(5));
+    if (absl::IsDeadlineExceeded(frame.status())) continue;  // a run of spoilt frames
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_TRUE(HasPattern(*frame)) << "corrupt frame " << frame->sequence << " handed on";
+    if (!delivered.empty()) {
+      ASSERT_GT(frame->sequence, delivered.back());
+      gaps += frame->sequence - delivered.back() - 1;
+    }
+    delivered.push_back(frame->sequence);
+  }
+  const std::map<std::string, uint64_t> stats = source->Statistics();
+  source->Stop();
+  ASSERT_GE(delivered.size(), 2u);
+  // The frames sent from the first delivered to the last: 16-bit ids wrap,
+  // but no id repeats within a few minutes at 100 fps.
+  uint64_t sent_between = 0;
+  {
+    std::lock_guard lock(mutex);
+    const auto first = std::find(sent.begin(), sent.end(), FrameIdOf(delivered.front()));
+    ASSERT_NE(first, sent.end());
+    const auto last = std::find(first, sent.end(), FrameIdOf(delivered.back()));
+    ASSERT_NE(last, sent.end());
+    sent_between = uint64_t(last - first) + 1;
+  }
+  const uint64_t lost = sent_between - delivered.size();
+  std::printf(
+      "1%% GVSP loss for %.0f s: %llu frames sent, %zu delivered bit-exact, %llu lost, %llu "
+      "counted as sequence gaps; %llu buffers rejected, %llu failures, %llu underruns\n",
+      seconds, static_cast<unsigned long long>(sent_between), delivered.size(),
+      static_cast<unsigned long long>(lost), static_cast<unsigned long long>(gaps),
+      static_cast<unsigned long long>(stats.at("buffers_rejected")),
+      static_cast<unsigned long long>(stats.at("failures")),
+      static_cast<unsigned long long>(stats.at("underruns")));
+  EXPECT_GT(lost, 0u);
+  EXPECT_EQ(gaps, lost) << "every frame sent and not delivered shows as a sequence gap";
 }
 
 TEST_F(AravisGv, SoftwareTriggerReleasesOneFrameAtATime) {
