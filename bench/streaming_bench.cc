@@ -216,10 +216,11 @@ void BM_CaptureUnderLoad(benchmark::State& state) {
           [&, i] { results[size_t(i)] = RunClient(server->address, false, g_duration_s); });
     }
     for (auto& thread : threads) thread.join();
+    if (clients == 0) std::this_thread::sleep_for(std::chrono::duration<double>(g_duration_s));
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const double camera_fps = double(grabber.Stats().frames_grabbed - grabbed_before) / seconds;
-    double min_fps = 1e9, max_fps = 0, total = 0;
+    double min_fps = clients > 0 ? 1e9 : 0, max_fps = 0, total = 0;
     for (const ClientResult& r : results) {
       const double fps = r.seconds > 0 ? double(r.frames) / r.seconds : 0;
       min_fps = std::min(min_fps, fps);
@@ -231,13 +232,15 @@ void BM_CaptureUnderLoad(benchmark::State& state) {
     state.counters["camera_frac"] = camera_fps / kRenderingCameraFps;
     state.counters["client_fps_min"] = min_fps;
     state.counters["client_fps_max"] = max_fps;
-    state.counters["client_fps_mean"] = total / clients;
+    state.counters["client_fps_mean"] = clients > 0 ? total / clients : 0;
   }
   state.SetLabel(fmt::format("{} clients, grabber {}", clients, grabber.Stats().priority));
   server->server->Shutdown(absl::Seconds(1));
 }
 BENCHMARK(BM_CaptureUnderLoad)
     ->ArgNames({"clients", "priority"})
+    ->Args({0, 0})  // the camera alone: its rate on this machine now
+    ->Args({0, 10})
     ->Args({32, 0})
     ->Args({32, 10})
     ->Iterations(1)
