@@ -822,7 +822,10 @@ TEST(CameraServiceStreams, AStreamWhoseClientTakesNoFrameEndsAfterTheIdleTimeout
   }));
   while (reader->Read(&frame)) {
   }
-  EXPECT_FALSE(reader->Finish().ok());
+  // A client that reads nothing cannot be sent a status: the call is reset.
+  const grpc::Status status = reader->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::CANCELLED) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("server side"));
   // The same client may open a stream again (its one slot is free).
   OpenStreams again;
   EXPECT_TRUE(again.Open(*stalled).ok());
