@@ -1,6 +1,10 @@
 #include "iris/drivers/grabber.h"
 
 #include <fmt/format.h>
+#include <pthread.h>
+#include <sched.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <string>
@@ -94,12 +98,29 @@ absl::StatusOr<double> Grabber::GetControl(std::string_view name) const {
 }
 
 absl::Status Grabber::SetControl(std::string_view name, double value) {
+  // A reconnect restores either the values before this call, or this one
+  // too after the call set it on the new source.
+  std::lock_guard lock(controls_mutex_);
   std::shared_ptr<FrameSource> source = CurrentSource();
   if (source == nullptr) {
     return absl::UnavailableError(fmt::format(
         "camera '{}' is not streaming; cannot set control {} = {}", info_.uri, name, value));
   }
-  return source->SetControl(name, value);
+  if (absl::Status status = source->SetControl(name, value); !status.ok()) return status;
+  std::erase_if(controls_set_, [name](const auto& control) { return control.first == name; });
+  controls_set_.emplace_back(std::string(name), value);
+  return absl::OkStatus();
+}
+
+void Grabber::RestoreControls(FrameSource& source) {
+  std::vector<std::string> failed;
+  for (const auto& [name, value] : controls_set_) {
+    if (absl::Status status = source.SetControl(name, value); !status.ok()) {
+      failed.push_back(fmt::format("{} = {}: {}", name, value, std::string(status.message())));
+    }
+  }
+  std::lock_guard lock(stats_mutex_);
+  stats_.controls_not_restored = std::move(failed);
 }
 
 void Grabber::Stop() {
@@ -124,7 +145,27 @@ bool Grabber::WaitForStop(absl::Duration timeout) {
   return stopping_;
 }
 
+void Grabber::RaisePriority() {
+  std::string priority = "normal";
+  if (options_.realtime_priority > 0) {
+    sched_param param{};
+    param.sched_priority =
+        std::clamp(options_.realtime_priority, sched_get_priority_min(SCHED_FIFO),
+                   sched_get_priority_max(SCHED_FIFO));
+    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &param) == 0) {
+      priority = fmt::format("SCHED_FIFO {}", param.sched_priority);
+    } else if (setpriority(PRIO_PROCESS, id_t(gettid()), -10) == 0) {
+      priority = "nice -10";
+    } else {
+      priority = "normal (neither SCHED_FIFO nor nice -10 is permitted)";
+    }
+  }
+  std::lock_guard lock(stats_mutex_);
+  stats_.priority = std::move(priority);
+}
+
 void Grabber::Run() {
+  RaisePriority();
   absl::Status lost = absl::OkStatus();  // why the camera went away, while it is away
   while (!stopping_) {
     std::shared_ptr<FrameSource> source = CurrentSource();
@@ -188,6 +229,8 @@ bool Grabber::Reconnect() {
     std::shared_ptr<FrameSource> source = std::move(*opened);
     if (!source->Start(options_.stream).ok()) continue;  // its destructor stops it
     {
+      std::lock_guard controls_lock(controls_mutex_);
+      RestoreControls(*source);
       std::lock_guard lock(source_mutex_);
       source_ = std::move(source);
     }

@@ -5,7 +5,7 @@ iris_add_test(NAME camera_uri_test SRCS camera_uri_test.cc DEPS iris::drivers)
 iris_add_test(NAME camera_registry_test SRCS camera_registry_test.cc DEPS iris::drivers)
 iris_add_test(NAME convert_test SRCS convert_test.cc DEPS iris::drivers iris::opencv)
 iris_add_test(NAME worker_pool_test SRCS worker_pool_test.cc DEPS iris::drivers)
-iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers iris::test_support)
+iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers iris::test_support fmt::fmt)
 
 if(IRIS_WITH_ARAVIS)
   iris_add_test(NAME aravis_frame_ids_test SRCS aravis_frame_ids_test.cc DEPS iris::aravis)
@@ -19,8 +19,13 @@ if(IRIS_WITH_ARAVIS)
     DEPS iris::test_support iris::aravis iris::aravis_fake TIMEOUT 120)
   iris_add_test(NAME aravis_gv_calibration_test SRCS aravis_gv_calibration_test.cc
     DEPS iris::aravis iris::aravis_fake iris::sim iris::calib iris::opencv TIMEOUT 120)
+  # The 1% packet loss run for a minute (the normal suite runs it for 10 s).
+  add_test(NAME aravis_gv_packet_loss_long
+    COMMAND aravis_gv_test --gtest_filter=*OnePercentPacketLoss*)
+  set_tests_properties(aravis_gv_packet_loss_long PROPERTIES LABELS long TIMEOUT 180
+    ENVIRONMENT IRIS_PACKET_LOSS_SECONDS=60)
   set_tests_properties(aravis_fake_test aravis_gv_test aravis_gv_recovery_test
-    aravis_gv_calibration_test PROPERTIES RESOURCE_LOCK aravis_loopback)
+    aravis_gv_calibration_test aravis_gv_packet_loss_long PROPERTIES RESOURCE_LOCK aravis_loopback)
 endif()
 
 if(IRIS_WITH_V4L2)
