@@ -346,6 +346,9 @@ void AddLiveCalibrateOptions(CLI::App* calibrate, LiveCalibrateOptions* options)
       ->capture_default_str();
   calibrate->add_flag("--no-commit", options->no_commit,
                       "Live: solve and report, but do not store the result in irisd");
+  calibrate->add_flag("--take-over", options->take_over,
+                      "Live: close the camera's current session (e.g. of a client that died) "
+                      "and start this one");
   calibrate->add_option("--timeout", options->timeout_s, "Live: seconds to collect the views")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
@@ -373,6 +376,7 @@ int RunLiveCalibrate(const LiveCalibrateOptions& live, const SharedCalibrateOpti
   request.set_camera_id(live.camera_id);
   request.mutable_target()->set_target_yaml(target_text.str());
   request.set_target_views(live.views);
+  request.set_take_over(live.take_over);
   v1::CalibrationOptions* options = request.mutable_options();
   options->set_model(std::string(geometry::ModelName(*model)));
   options->set_fix_principal_point(shared.fix_principal_point);

@@ -5,10 +5,12 @@
 // the same in both.
 //
 //   iris calibrate --camera cam0 --target target.yaml [--model radtan5]
-//                  [--views 15] [--no-commit] [--json F] [--server host:port]
+//                  [--views 15] [--no-commit] [--take-over] [--json F] [--server host:port]
 //
 // Progress (views, coverage, rejections) goes to stderr, redrawn with '\r'
 // on a terminal; the result summary to stdout. Ctrl-C closes the session.
+// The open WatchSession keeps the session's lease while views are collected,
+// and Solve and Commit follow at once, so a session in use never expires.
 #pragma once
 
 #include <string>
@@ -26,6 +28,7 @@ struct LiveCalibrateOptions {
   std::string camera_id;  // set: the live path
   int views = 15;
   bool no_commit = false;
+  bool take_over = false;  // close the camera's current session first
   double timeout_s = 300;  // for collecting the views
   ClientOptions client;
 };

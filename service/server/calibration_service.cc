@@ -2,8 +2,11 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <iostream>
+#include <limits>
 #include <random>
+#include <vector>
 
 #include "auth.h"
 #include "calibration_convert.h"
@@ -24,32 +27,124 @@ std::string NewSessionId() {
   return fmt::format("{:016x}", random());
 }
 
+int64_t LeaseEndNs(int64_t idle_since_ns, absl::Duration lease) {
+  const int64_t lease_ns = absl::ToInt64Nanoseconds(lease);
+  return idle_since_ns > std::numeric_limits<int64_t>::max() - lease_ns
+             ? std::numeric_limits<int64_t>::max()
+             : idle_since_ns + lease_ns;
+}
+
 }  // namespace
 
+CalibrationServiceImpl::CalibrationServiceImpl(ServiceContext context,
+                                               CalibrationServiceOptions options)
+    : context_(context), options_(std::move(options)), lease_waiter_(options_.clock->NewWaiter()) {
+  lease_thread_ = std::thread([this] { ExpireIdleSessions(); });
+}
+
 CalibrationServiceImpl::~CalibrationServiceImpl() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+  }
+  lease_waiter_->WakeAll();
+  lease_thread_.join();
   std::map<std::string, std::shared_ptr<Entry>> sessions;
   {
     std::lock_guard lock(mutex_);
     sessions.swap(sessions_);
     busy_cameras_.clear();
   }
-  for (auto& [id, entry] : sessions) {
-    entry->session->Close();
-    if (entry->feed) entry->feed->Stop();
+  for (auto& [id, entry] : sessions) Close(*entry);
+}
+
+void CalibrationServiceImpl::Close(const Entry& entry) {
+  entry.session->Close();
+  if (entry.feed) entry.feed->Stop();
+}
+
+std::shared_ptr<CalibrationServiceImpl::Entry> CalibrationServiceImpl::RemoveLocked(
+    std::map<std::string, std::shared_ptr<Entry>>::iterator it, std::string ended_by) {
+  std::shared_ptr<Entry> entry = std::move(it->second);
+  sessions_.erase(it);
+  if (entry->camera != nullptr) busy_cameras_.erase(entry->camera);
+  entry->ended_by = std::move(ended_by);
+  return entry;
+}
+
+std::string CalibrationServiceImpl::LeaseStateLocked(const Entry& entry) const {
+  if (entry.calls > 0) {
+    return fmt::format("in use by {} call(s); it expires {:.0f} s after the last one ends",
+                       entry.calls, absl::ToDoubleSeconds(options_.session_lease));
   }
+  const int64_t left_ns =
+      LeaseEndNs(entry.idle_since_ns, options_.session_lease) - options_.clock->NowNs();
+  return fmt::format("idle; it expires in {:.1f} s unless used",
+                     std::max<int64_t>(left_ns, 0) / 1e9);
 }
 
 absl::StatusOr<std::shared_ptr<CalibrationServiceImpl::Entry>> CalibrationServiceImpl::Find(
-    const std::string& session_id) const {
+    const std::string& session_id) {
   if (absl::Status s = CheckIdLength("session id", session_id); !s.ok()) return s;
   std::lock_guard lock(mutex_);
   const auto it = sessions_.find(session_id);
   if (it == sessions_.end()) {
-    return absl::NotFoundError(
-        fmt::format("no calibration session '{}' (closed, or never created); {} session(s) open",
-                    Echo(session_id), sessions_.size()));
+    return absl::NotFoundError(fmt::format(
+        "no calibration session '{}' (closed, expired after {:.0f} s unused, or never created); {} "
+        "session(s) open",
+        Echo(session_id), absl::ToDoubleSeconds(options_.session_lease), sessions_.size()));
   }
-  return it->second;
+  std::shared_ptr<Entry> entry = it->second;
+  ++entry->calls;
+  // The handler's reference holds the lease; the lease runs again from when
+  // the last call lets go.
+  return std::shared_ptr<Entry>(entry.get(), [this, entry](Entry*) {
+    {
+      std::lock_guard release_lock(mutex_);
+      if (--entry->calls == 0) entry->idle_since_ns = options_.clock->NowNs();
+    }
+    lease_waiter_->WakeAll();
+  });
+}
+
+int64_t CalibrationServiceImpl::LeasesCheckedAtNs() const {
+  std::lock_guard lock(mutex_);
+  return leases_checked_at_ns_;
+}
+
+void CalibrationServiceImpl::ExpireIdleSessions() {
+  std::unique_lock lock(mutex_);
+  while (!stopping_) {
+    const int64_t now_ns = options_.clock->NowNs();
+    leases_checked_at_ns_ = now_ns;
+    int64_t next_end_ns = std::numeric_limits<int64_t>::max();
+    std::vector<std::shared_ptr<Entry>> expired;
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      const Entry& entry = *it->second;
+      const int64_t end_ns = LeaseEndNs(entry.idle_since_ns, options_.session_lease);
+      if (entry.calls > 0) {
+        ++it;
+      } else if (now_ns >= end_ns) {
+        expired.push_back(
+            RemoveLocked(it++, fmt::format("closed: unused for {:.0f} s (its lease ran out)",
+                                           absl::ToDoubleSeconds(options_.session_lease))));
+      } else {
+        next_end_ns = std::min(next_end_ns, end_ns);
+        ++it;
+      }
+    }
+    if (expired.empty()) {
+      lease_waiter_->WaitUntil(lock, next_end_ns);
+      continue;
+    }
+    lock.unlock();
+    for (const std::shared_ptr<Entry>& entry : expired) {
+      Close(*entry);
+      std::cerr << fmt::format("irisd: calibration session {} expired ({:.0f} s unused)\n",
+                               entry->id, absl::ToDoubleSeconds(options_.session_lease));
+    }
+    lock.lock();
+  }
 }
 
 // A session slot (counted against max_sessions) and, for a camera session,
@@ -58,17 +153,29 @@ absl::StatusOr<std::shared_ptr<CalibrationServiceImpl::Entry>> CalibrationServic
 // camera stays busy until the session is closed.
 class CalibrationServiceImpl::Reservation {
  public:
-  // FailedPrecondition when `camera` already has a session, ResourceExhausted
-  // when max_sessions are open or being made.
+  // FailedPrecondition when `camera` already has a session (unless
+  // `take_over`: that session is removed into *taken_over, for the caller to
+  // close), ResourceExhausted when max_sessions are open or being made.
   static absl::StatusOr<std::unique_ptr<Reservation>> Take(CalibrationServiceImpl* service,
                                                            const ManagedCamera* camera,
-                                                           const std::string& id) {
+                                                           const std::string& id, bool take_over,
+                                                           std::shared_ptr<Entry>* taken_over) {
     std::lock_guard lock(service->mutex_);
     if (camera != nullptr) {
       if (const auto it = service->busy_cameras_.find(camera); it != service->busy_cameras_.end()) {
-        return absl::FailedPreconditionError(
-            fmt::format("camera {} already has calibration session {}: close it first", camera->id,
-                        it->second));
+        const auto old = service->sessions_.find(it->second);
+        if (old == service->sessions_.end()) {  // still being created
+          return absl::FailedPreconditionError(
+              fmt::format("camera {} already has calibration session {}, being created", camera->id,
+                          it->second));
+        }
+        if (!take_over) {
+          return absl::FailedPreconditionError(fmt::format(
+              "camera {} already has calibration session {} ({}): close it, or take it over "
+              "(CreateSession with take_over; iris calibrate --take-over)",
+              camera->id, it->second, service->LeaseStateLocked(*old->second)));
+        }
+        *taken_over = service->RemoveLocked(old, fmt::format("taken over by session {}", id));
       }
     }
     if (int(service->sessions_.size()) + service->pending_ >= service->options_.max_sessions) {
@@ -92,10 +199,14 @@ class CalibrationServiceImpl::Reservation {
   Reservation& operator=(const Reservation&) = delete;
 
   void Commit(std::shared_ptr<Entry> entry) {
-    std::lock_guard lock(service_->mutex_);
-    service_->sessions_[entry->id] = std::move(entry);
-    --service_->pending_;
-    committed_ = true;
+    {
+      std::lock_guard lock(service_->mutex_);
+      entry->idle_since_ns = service_->options_.clock->NowNs();
+      service_->sessions_[entry->id] = std::move(entry);
+      --service_->pending_;
+      committed_ = true;
+    }
+    service_->lease_waiter_->WakeAll();
   }
 
  private:
@@ -184,9 +295,20 @@ grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
   absl::StatusOr<const ManagedCamera*> camera = CameraOf(*request);
   if (!camera.ok()) return ToGrpcStatus(camera.status());
 
+  if (request->take_over() && *camera == nullptr) {
+    return GrpcError(grpc::StatusCode::INVALID_ARGUMENT,
+                     "take_over needs a camera_id: image sessions hold no camera");
+  }
   const std::string id = NewSessionId();
-  absl::StatusOr<std::unique_ptr<Reservation>> reservation = Reservation::Take(this, *camera, id);
+  std::shared_ptr<Entry> taken_over;
+  absl::StatusOr<std::unique_ptr<Reservation>> reservation =
+      Reservation::Take(this, *camera, id, request->take_over(), &taken_over);
   if (!reservation.ok()) return ToGrpcStatus(reservation.status());
+  if (taken_over) {
+    Close(*taken_over);
+    std::cerr << fmt::format("irisd: calibration session {} on {} taken over by {}\n",
+                             taken_over->id, (*camera)->id, id);
+  }
   if (grpc::Status s = SizeSession(*camera, *request, options_.first_frame_timeout, &*options);
       !s.ok()) {
     return s;
@@ -220,8 +342,8 @@ grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
   if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
+  // Held to the end: an open watch keeps the session's lease.
   const std::shared_ptr<session::CalibrationSession> session = (*entry)->session;
-  entry->reset();  // hold the session only: closing may free the rest
   uint64_t sent = 0;
   // Waits in short slices so that a cancelled call (or a server shutting
   // down) ends within ~0.1 s.
@@ -232,7 +354,12 @@ grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
     if (progress.revision == sent) continue;
     if (!writer->Write(ToProto(progress))) break;
     sent = progress.revision;
-    if (progress.state == session::SessionState::kClosed) return grpc::Status::OK;
+    if (progress.state == session::SessionState::kClosed) {
+      std::lock_guard lock(mutex_);
+      if ((*entry)->ended_by.empty()) return grpc::Status::OK;
+      return GrpcError(grpc::StatusCode::ABORTED, fmt::format("calibration session {} was {}",
+                                                              (*entry)->id, (*entry)->ended_by));
+    }
   }
   return GrpcError(grpc::StatusCode::CANCELLED, "the watch was cancelled");
 }
@@ -322,12 +449,9 @@ grpc::Status CalibrationServiceImpl::CloseSession(grpc::ServerContext* context,
                        fmt::format("no calibration session '{}' (closed, or never created)",
                                    Echo(request->session_id())));
     }
-    entry = it->second;
-    sessions_.erase(it);
-    if (entry->camera != nullptr) busy_cameras_.erase(entry->camera);
+    entry = RemoveLocked(it, "");
   }
-  entry->session->Close();
-  if (entry->feed) entry->feed->Stop();
+  Close(*entry);
   std::cerr << fmt::format("irisd: calibration session {} closed\n", entry->id);
   return grpc::Status::OK;
 }

@@ -42,6 +42,7 @@ absl::Status ReadConfigFile(const std::string& path, DaemonConfig* config) {
            ReadSetting(root, "token_file", path, &config->token_file),
            ReadSetting(root, "max_streams_per_camera", path, &config->max_streams_per_camera),
            ReadSetting(root, "stream_queue_frames", path, &config->stream_queue_frames),
+           ReadSetting(root, "session_lease_s", path, &config->session_lease_s),
        }) {
     if (!status.ok()) return status;
   }
@@ -71,6 +72,12 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
   Override(flags.token_file, &config.token_file);
   Override(flags.max_streams_per_camera, &config.max_streams_per_camera);
   Override(flags.stream_queue_frames, &config.stream_queue_frames);
+  Override(flags.session_lease_s, &config.session_lease_s);
+  if (!(config.session_lease_s > 0 && config.session_lease_s <= 86400)) {
+    return absl::InvalidArgumentError(
+        fmt::format("session_lease_s = {}: expected seconds, more than 0 and at most 86400",
+                    config.session_lease_s));
+  }
   if (config.stream_queue_frames < 1 || config.stream_queue_frames > kMaxStreamQueueFrames) {
     return absl::InvalidArgumentError(fmt::format("stream_queue_frames = {}: expected 1 to {}",
                                                   config.stream_queue_frames,

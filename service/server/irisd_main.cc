@@ -2,7 +2,7 @@
 //
 //   irisd --listen 127.0.0.1:50051 --camera 'sim:checkerboard' --store /var/lib/iris
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
-//         [--max-streams-per-camera N]
+//         [--max-streams-per-camera N] [--session-lease-s S]
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -47,6 +47,9 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
       ->check(CLI::PositiveNumber);
   app.add_option("--stream-queue-frames", flags->stream_queue_frames,
                  "Frames a stream holds while its client is busy (1: newest only)");
+  app.add_option("--session-lease-s", flags->session_lease_s,
+                 "Seconds a calibration session outlives its last call (watch, solve, ...) "
+                 "before it closes itself and frees its camera");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -88,7 +91,8 @@ std::vector<std::unique_ptr<grpc::Service>> MakeServices(const ServiceContext& c
   services.push_back(std::make_unique<CameraServiceImpl>(
       context, CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera,
                                     .stream_queue_frames = config.stream_queue_frames}));
-  services.push_back(std::make_unique<CalibrationServiceImpl>(context));
+  services.push_back(std::make_unique<CalibrationServiceImpl>(
+      context, CalibrationServiceOptions{.session_lease = absl::Seconds(config.session_lease_s)}));
   services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
   return services;
 }

@@ -50,3 +50,12 @@ if(IRIS_PYTHON_STUBS_DIR AND EXISTS ${IRIS_TEST_PYTHON})
   set_tests_properties(irisd_python_calibrate_test PROPERTIES
     ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 90)
 endif()
+
+# Session leases and take-over: in process on a manual clock, then a killed
+# CLI through the binaries.
+iris_add_test(NAME session_lease_test SRCS session_lease_test.cc
+  DEPS iris::server iris::camera_backends iris::test_support iris::proto gRPC::grpc++ fmt::fmt
+  TIMEOUT 120)
+target_compile_definitions(session_lease_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
+                                                      IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(session_lease_test irisd iris)

@@ -30,6 +30,8 @@ struct DaemonConfig {
   std::string token_file;  // first line: the bearer token; empty: none
   int max_streams_per_camera = CameraServiceOptions{}.max_streams_per_camera;  // >= 1
   int stream_queue_frames = CameraServiceOptions{}.stream_queue_frames;  // 1..kMaxStreamQueueFrames
+  // Seconds a calibration session outlives its last call (calibration_service.h); > 0.
+  double session_lease_s = 30;
 };
 
 // What the command line gave; nullopt keeps the config file's value, or the
@@ -45,19 +47,22 @@ struct DaemonFlags {
   std::optional<std::string> token_file;
   std::optional<int> max_streams_per_camera;
   std::optional<int> stream_queue_frames;
+  std::optional<double> session_lease_s;
 };
 
 // The defaults, then the config file at `flags.config_path` (when given),
 // then the flags. The file is a YAML map with the flags' names: listen,
 // cameras (a list), discover, store, tls_cert, tls_key, token_file,
-// max_streams_per_camera, stream_queue_frames. Other keys are ignored.
+// max_streams_per_camera, stream_queue_frames, session_lease_s. Other keys
+// are ignored.
 //
 // Errors (InvalidArgument):
 // - "config <path>: ..." for a file that cannot be read, is not YAML or not
 //   a map, or has a value of the wrong type (naming its key);
 // - "<setting> = <value>: expected ..." for max_streams_per_camera below 1
 //   or stream_queue_frames outside 1..kMaxStreamQueueFrames, from the file
-//   or the flags.
+//   or the flags, and for a session_lease_s that is not a positive number
+//   of seconds (at most a day).
 absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags);
 
 // The bearer token on the first line of the file at `path`, without
