@@ -289,7 +289,7 @@ absl::StatusOr<const ManagedCamera*> CalibrationServiceImpl::CameraOf(
 grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
                                                    const v1::CreateSessionRequest* request,
                                                    v1::Session* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<session::SessionOptions> options = SessionOptionsOf(*request);
   if (!options.ok()) return ToGrpcStatus(options.status());
   absl::StatusOr<const ManagedCamera*> camera = CameraOf(*request);
@@ -339,7 +339,7 @@ grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
                                                   const v1::WatchSessionRequest* request,
                                                   grpc::ServerWriter<v1::SessionProgress>* writer) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   // Held to the end: an open watch keeps the session's lease.
@@ -367,7 +367,7 @@ grpc::Status CalibrationServiceImpl::WatchSession(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::Capture(grpc::ServerContext* context,
                                              const v1::CaptureRequest* request,
                                              v1::ViewEvent* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   if (!(*entry)->feed) {
@@ -384,7 +384,11 @@ grpc::Status CalibrationServiceImpl::Capture(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
                                               const v1::AddImageRequest* request,
                                               v1::ViewEvent* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request,
+                         options_.max_image_bytes + kMaxSmallRequestBytes);
+      !s.ok()) {
+    return s;
+  }
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   const std::string& bytes = request->image();
@@ -409,7 +413,7 @@ grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::Solve(grpc::ServerContext* context,
                                            const v1::SolveRequest* request,
                                            v1::CalibrationResult* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   absl::StatusOr<session::SolveOutput> solved = (*entry)->session->Solve();
@@ -422,7 +426,7 @@ grpc::Status CalibrationServiceImpl::Solve(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::Commit(grpc::ServerContext* context,
                                             const v1::CommitRequest* request,
                                             v1::Calibration* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
   absl::StatusOr<store::StoredCalibration> stored = (*entry)->session->Commit(context_.store);
@@ -436,7 +440,7 @@ grpc::Status CalibrationServiceImpl::Commit(grpc::ServerContext* context,
 grpc::Status CalibrationServiceImpl::CloseSession(grpc::ServerContext* context,
                                                   const v1::CloseSessionRequest* request,
                                                   v1::CloseSessionResponse* /*response*/) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   if (auto s = CheckIdLength("session id", request->session_id()); !s.ok()) {
     return ToGrpcStatus(s);
   }

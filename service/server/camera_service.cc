@@ -85,9 +85,9 @@ void CameraServiceImpl::Describe(const ManagedCamera& camera, v1::Camera* out) c
 }
 
 grpc::Status CameraServiceImpl::ListCameras(grpc::ServerContext* context,
-                                            const v1::ListCamerasRequest* /*request*/,
+                                            const v1::ListCamerasRequest* request,
                                             v1::ListCamerasResponse* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   for (const auto& camera : context_.cameras->cameras()) Describe(*camera, response->add_cameras());
   return grpc::Status::OK;
 }
@@ -95,7 +95,7 @@ grpc::Status CameraServiceImpl::ListCameras(grpc::ServerContext* context,
 grpc::Status CameraServiceImpl::GetCamera(grpc::ServerContext* context,
                                           const v1::GetCameraRequest* request,
                                           v1::CameraDescription* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   Describe(**camera, response->mutable_camera());
@@ -118,7 +118,7 @@ grpc::Status CameraServiceImpl::GetCamera(grpc::ServerContext* context,
 grpc::Status CameraServiceImpl::SetControl(grpc::ServerContext* context,
                                            const v1::SetControlRequest* request,
                                            v1::Control* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   drivers::Grabber& grabber = *(*camera)->grabber;
@@ -167,7 +167,7 @@ absl::Status CameraServiceImpl::ToMessage(const drivers::Frame& frame, const Fra
 grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
                                           const v1::GrabFrameRequest* request,
                                           v1::Frame* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   auto spec = ParseFrameOptions(request->options());
@@ -213,7 +213,7 @@ grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
 grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
                                              const v1::StreamFramesRequest* request,
                                              grpc::ServerWriter<v1::Frame>* writer) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   auto camera = context_.cameras->Find(request->camera_id());
   if (!camera.ok()) return ToGrpcStatus(camera.status());
   auto spec = ParseFrameOptions(request->options());

@@ -57,7 +57,7 @@ absl::StatusOr<store::StoredCalibration> IntrinsicsServiceImpl::Lookup(
 grpc::Status IntrinsicsServiceImpl::GetCalibration(grpc::ServerContext* context,
                                                    const v1::GetCalibrationRequest* request,
                                                    v1::Calibration* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<store::StoredCalibration> stored = Lookup(*request);
   if (!stored.ok()) return ToGrpcStatus(stored.status());
   *response = ToProto(*stored);
@@ -67,7 +67,7 @@ grpc::Status IntrinsicsServiceImpl::GetCalibration(grpc::ServerContext* context,
 grpc::Status IntrinsicsServiceImpl::ListHistory(grpc::ServerContext* context,
                                                 const v1::ListHistoryRequest* request,
                                                 v1::ListHistoryResponse* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<store::CalibrationKey> key =
       KeyOf(request->camera_id(), request->serial(), request->width(), request->height());
   if (!key.ok()) return ToGrpcStatus(key.status());
@@ -85,7 +85,7 @@ grpc::Status IntrinsicsServiceImpl::ListHistory(grpc::ServerContext* context,
 grpc::Status IntrinsicsServiceImpl::ExportCalibration(grpc::ServerContext* context,
                                                       const v1::ExportCalibrationRequest* request,
                                                       v1::ExportCalibrationResponse* response) {
-  if (auto s = CheckToken(*context_.auth, *context); !s.ok()) return s;
+  if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<store::StoredCalibration> stored = Lookup(request->which());
   if (!stored.ok()) return ToGrpcStatus(stored.status());
   switch (request->format()) {

@@ -11,6 +11,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "auth.h"
+
 namespace iris::service {
 namespace {
 
@@ -26,20 +28,17 @@ absl::StatusOr<std::string> ReadFile(const std::string& path) {
 
 absl::StatusOr<std::unique_ptr<IrisServer>> IrisServer::Start(
     const ServerOptions& options, std::vector<std::unique_ptr<grpc::Service>> services) {
-  std::shared_ptr<grpc::ServerCredentials> credentials;
+  std::string cert, key;
   if (!options.tls_cert_file.empty() || !options.tls_key_file.empty()) {
     if (options.tls_cert_file.empty() || options.tls_key_file.empty()) {
       return absl::InvalidArgumentError("TLS needs both a certificate and a key file");
     }
-    auto cert = ReadFile(options.tls_cert_file);
-    if (!cert.ok()) return cert.status();
-    auto key = ReadFile(options.tls_key_file);
-    if (!key.ok()) return key.status();
-    grpc::SslServerCredentialsOptions ssl;
-    ssl.pem_key_cert_pairs.push_back({*key, *cert});
-    credentials = grpc::SslServerCredentials(ssl);
-  } else {
-    credentials = grpc::InsecureServerCredentials();
+    absl::StatusOr<std::string> cert_text = ReadFile(options.tls_cert_file);
+    if (!cert_text.ok()) return cert_text.status();
+    absl::StatusOr<std::string> key_text = ReadFile(options.tls_key_file);
+    if (!key_text.ok()) return key_text.status();
+    cert = *std::move(cert_text);
+    key = *std::move(key_text);
   }
 
   grpc::EnableDefaultHealthCheckService(true);
@@ -47,10 +46,24 @@ absl::StatusOr<std::unique_ptr<IrisServer>> IrisServer::Start(
   auto server = std::unique_ptr<IrisServer>(new IrisServer);
   server->services_ = std::move(services);
   server->shutdown_ = options.shutdown;
+  // The token is checked by gRPC core on each call's headers, before the
+  // request is read (auth.h): without it a client could make irisd take in
+  // a whole message of the receive limit per call before being refused.
+  server->auth_ = std::make_shared<const TokenAuth>(options.token);
+  server->credentials_ = TokenCheckingCredentials(server->auth_, key, cert);
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(options.listen, credentials, &server->port_);
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.AddListeningPort(options.listen, server->credentials_, &server->port_);
+  // gRPC 1.51 has one receive limit for every method of a server (its
+  // per-method limits are a client's service config), so the limit is
+  // AddImage's and each handler refuses larger requests than its method
+  // takes (auth.h, CheckCall).
+  builder.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
+  // A client that vanished without closing its connection (a laptop asleep,
+  // a network gone) is found by keepalive pings, and its calls end: then its
+  // session's lease runs and its streams are freed.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 20'000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10'000);
   for (auto& service : server->services_) builder.RegisterService(service.get());
   server->server_ = builder.BuildAndStart();
   if (!server->server_ || server->port_ == 0) {

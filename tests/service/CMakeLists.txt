@@ -59,3 +59,11 @@ iris_add_test(NAME session_lease_test SRCS session_lease_test.cc
 target_compile_definitions(session_lease_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
                                                       IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(session_lease_test irisd iris)
+
+# irisd under hostile load: the token checked before a request is read,
+# per-method request sizes, memory under 64 hostile clients.
+iris_add_test(NAME irisd_limits_test SRCS irisd_limits_test.cc
+  DEPS iris::test_support iris::proto gRPC::grpc++ fmt::fmt TIMEOUT 120)
+target_compile_definitions(irisd_limits_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
+                                                     IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(irisd_limits_test irisd iris)

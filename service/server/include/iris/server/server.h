@@ -20,6 +20,7 @@
 // their generated headers bring the definitions.
 namespace grpc {
 class Server;
+class ServerCredentials;
 class Service;
 }  // namespace grpc
 
@@ -63,6 +64,10 @@ struct ServerOptions {
   // Frames are sent whole, so the message limit is raised from gRPC's 4 MiB
   // default (a 4K BGR frame is 25 MB). Clients must raise theirs likewise.
   int max_message_bytes = 64 << 20;
+  // What any request may weigh: an AddImage's 32 MiB image and the rest of
+  // its message. Smaller per method (64 KiB but for AddImage), checked by
+  // the handlers; larger ones are RESOURCE_EXHAUSTED before a handler runs.
+  int max_receive_message_bytes = (32 << 20) + (64 << 10);
   // Raised first by IrisServer::Shutdown; borrowed, outlives the server.
   ShutdownFlag* shutdown = nullptr;
 };
@@ -106,6 +111,9 @@ class IrisServer {
  private:
   IrisServer() = default;
   std::vector<std::unique_ptr<grpc::Service>> services_;
+  // Outlive server_: gRPC core's token check borrows them.
+  std::shared_ptr<const TokenAuth> auth_;
+  std::shared_ptr<grpc::ServerCredentials> credentials_;
   std::unique_ptr<grpc::Server> server_;
   ShutdownFlag* shutdown_ = nullptr;
   int port_ = 0;
