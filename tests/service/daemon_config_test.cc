@@ -27,6 +27,7 @@ tls_key: server.key
 token_file: token
 max_streams_per_camera: 4
 stream_queue_frames: 8
+session_lease_s: 12.5
 )";
 
 TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
@@ -41,6 +42,7 @@ TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
   EXPECT_EQ(config->token_file, "");
   EXPECT_EQ(config->max_streams_per_camera, CameraServiceOptions{}.max_streams_per_camera);
   EXPECT_EQ(config->stream_queue_frames, CameraServiceOptions{}.stream_queue_frames);
+  EXPECT_EQ(config->session_lease_s, 30);
 }
 
 TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
@@ -57,6 +59,7 @@ TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
   EXPECT_EQ(config->token_file, "token");
   EXPECT_EQ(config->max_streams_per_camera, 4);
   EXPECT_EQ(config->stream_queue_frames, 8);
+  EXPECT_EQ(config->session_lease_s, 12.5);
 }
 
 TEST(LoadDaemonConfig, FlagsOverrideTheFileAndLeaveTheRest) {
@@ -153,6 +156,20 @@ TEST(LoadDaemonConfig, NoStreamsPerCameraIsRefused) {
   EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
   EXPECT_THAT(config.status().message(),
               HasSubstr("max_streams_per_camera = 0: expected at least 1"));
+}
+
+TEST(LoadDaemonConfig, ASessionLeaseThatIsNotPositiveIsRefusedFromFileOrFlag) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = dir.File("irisd.yaml", "session_lease_s: 0\n")});
+  EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(config.status().message(), HasSubstr("session_lease_s = 0"));
+  DaemonFlags flags;
+  flags.session_lease_s = -1;
+  EXPECT_EQ(LoadDaemonConfig(flags).status().code(), absl::StatusCode::kInvalidArgument);
+  flags.session_lease_s = 2;
+  ASSERT_TRUE(LoadDaemonConfig(flags).ok());
+  EXPECT_EQ(LoadDaemonConfig(flags)->session_lease_s, 2);
 }
 
 TEST(ReadTokenFile, TakesTheFirstLineWithoutTrailingSpace) {

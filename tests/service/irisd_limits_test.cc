@@ -203,12 +203,22 @@ TEST(IrisdLimits, SixtyFourHostileClientsStayWithinTheMemoryBudget) {
                   .error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED)
             ++exhausted;
           break;
-        case 2:  // a large upload, cancelled mid-call
-          if (SendRaw(address, "/iris.v1.CalibrationService/AddImage", big.Buffer(), kToken,
-                      std::chrono::milliseconds(20))
-                  .error_code() != grpc::StatusCode::OK)
-            ++cancelled;
+        case 2: {  // a frame stream, cancelled mid-call
+          grpc::ClientContext context;
+          context.AddMetadata("authorization", std::string("Bearer ") + kToken);
+          v1::StreamFramesRequest request;
+          request.set_camera_id("cam0");
+          auto stream = v1::CameraService::NewStub(
+                            grpc::CreateChannel(address, grpc::InsecureChannelCredentials()))
+                            ->StreamFrames(&context, request);
+          v1::Frame frame;
+          stream->Read(&frame);
+          context.TryCancel();
+          while (stream->Read(&frame)) {
+          }
+          if (stream->Finish().error_code() == grpc::StatusCode::CANCELLED) ++cancelled;
           break;
+        }
         case 3: {
           if (i % 8 == 3) {  // a session, abandoned
             grpc::ClientContext context;
@@ -241,18 +251,17 @@ TEST(IrisdLimits, SixtyFourHostileClientsStayWithinTheMemoryBudget) {
   const int64_t after = ProcStatusBytes(irisd.pid(), "VmRSS");
   std::cout << fmt::format(
       "64 hostile clients: idle RSS {}, peak {}, after {} ({} unauthenticated, {} too large, {} "
-      "cancelled, {} sessions, {} killed)\n",
+      "streams cancelled, {} sessions, {} killed)\n",
       Mib(irisd.idle_rss), Mib(peak), Mib(after), unauthenticated.load(), exhausted.load(),
       cancelled.load(), sessions.load(), killed.load());
   EXPECT_EQ(unauthenticated, 16);
   EXPECT_EQ(exhausted, 16);
   EXPECT_EQ(cancelled, 16);
   EXPECT_EQ(sessions, 8);  // the session limit
-  // The budget (README, "Limits"): twice the idle memory, plus the 16
-  // authenticated uploads in flight at AddImage's limit (32 MiB each, while
-  // gRPC holds them), plus 8 sessions and 8 streams of small frames (~1 MiB
-  // each).
-  const int64_t budget = 2 * irisd.idle_rss + 16 * (32 << 20) + 16 * (1 << 20);
+  // The budget (README, "Limits"): twice the idle memory, plus 1 MiB per
+  // frame stream (two 320x240 frames and gRPC's buffers) for the 16
+  // streams, and 4 MiB per session for the 8 sessions.
+  const int64_t budget = 2 * irisd.idle_rss + 16 * (1 << 20) + 8 * (4 << 20);
   EXPECT_LT(peak, budget) << "peak " << Mib(peak) << ", budget " << Mib(budget);
 
   // The abandoned sessions expire with their lease: the session limit is free again.
