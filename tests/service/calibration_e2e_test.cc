@@ -350,11 +350,12 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
     EXPECT_NE(status.error_message().find("cam0"), std::string::npos) << status.error_message();
   }
   // Malformed, absurd and oversized targets. The long one is a valid board
-  // with megabytes of extra keys: it is refused unparsed.
+  // with 48 KiB of extra keys (a CreateSession request may weigh 64 KiB):
+  // it is refused unparsed.
   std::string huge_yaml =
       "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.03\n"
       "colSpacingMeters: 0.03\n";
-  for (int key = 0; huge_yaml.size() < (4 << 20); ++key) {
+  for (int key = 0; huge_yaml.size() < (48 << 10); ++key) {
     huge_yaml += "extra" + std::to_string(key) + ": 1\n";
   }
   for (const std::string_view bad : {"cols", "yaml", "none", "inf", "yaml_cols", "huge_yaml"}) {
@@ -388,9 +389,10 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
     Context context;
     EXPECT_EQ(CodeOf(calibration->Solve(&context, solve, &result)), grpc::StatusCode::NOT_FOUND);
   }
-  {  // Megabyte ids: refused with a short message, not echoed whole (a status
+  {  // 60 KiB ids (just under the 64 KiB a request of these methods may
+     // weigh): refused with a short message, not echoed whole (a status
      // longer than gRPC's header limit would reach the client as another error).
-    const std::string huge_id(1 << 20, 'x');
+    const std::string huge_id(60 << 10, 'x');
     v1::CreateSessionRequest create;
     create.set_camera_id(huge_id);
     *create.mutable_target() = Checkerboard();

@@ -267,9 +267,10 @@ TEST_F(CameraServiceTest, UnknownCameraIsNotFoundNamingTheCamerasThereAre) {
 }
 
 TEST_F(CameraServiceTest, AHugeCameraIdIsRefusedWithAShortMessage) {
-  // Echoed whole, a megabyte id would overflow gRPC's header limit and reach
-  // the client as RESOURCE_EXHAUSTED instead.
-  const std::string huge_id(1 << 20, 'c');
+  // Echoed whole, a 60 KiB id (just under the 64 KiB a GetCamera request may
+  // weigh) would overflow gRPC's header limit and reach the client as
+  // RESOURCE_EXHAUSTED instead.
+  const std::string huge_id(60 << 10, 'c');
   v1::GetCameraRequest request;
   request.set_camera_id(huge_id);
   v1::CameraDescription description;
