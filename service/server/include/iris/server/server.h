@@ -61,8 +61,9 @@ struct ServerOptions {
   std::string tls_cert_file;               // PEM; TLS when both are set
   std::string tls_key_file;
   std::string token;  // bearer token; empty: no authentication
-  // Frames are sent whole, so the message limit is raised from gRPC's 4 MiB
-  // default (a 4K BGR frame is 25 MB). Clients must raise theirs likewise.
+  // Frames are sent whole, so the send limit is raised from gRPC's 4 MiB
+  // default (a 4K BGR frame is 25 MB). Clients must raise their receive
+  // limit likewise.
   int max_message_bytes = 64 << 20;
   // What any request may weigh: an AddImage's 32 MiB image and the rest of
   // its message. Smaller per method (64 KiB but for AddImage), checked by
