@@ -2,7 +2,7 @@
 //
 //   irisd --listen 127.0.0.1:50051 --camera 'sim:checkerboard' --store /var/lib/iris
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
-//         [--max-streams-per-camera N]
+//         [--max-streams-per-camera N] [--session-lease-s S]
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -53,6 +53,9 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
       ->check(CLI::PositiveNumber);
   app.add_option("--stream-idle-timeout", flags->stream_idle_timeout_s,
                  "Seconds a stream's client may take no frame before the stream ends (0: never)");
+  app.add_option("--session-lease-s", flags->session_lease_s,
+                 "Seconds a calibration session outlives its last call (watch, solve, ...) "
+                 "before it closes itself and frees its camera");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -97,7 +100,8 @@ std::vector<std::unique_ptr<grpc::Service>> MakeServices(const ServiceContext& c
                            .max_streams_per_client = config.max_streams_per_client,
                            .stream_idle_timeout = absl::Seconds(config.stream_idle_timeout_s),
                            .stream_queue_frames = config.stream_queue_frames}));
-  services.push_back(std::make_unique<CalibrationServiceImpl>(context));
+  services.push_back(std::make_unique<CalibrationServiceImpl>(
+      context, CalibrationServiceOptions{.session_lease = absl::Seconds(config.session_lease_s)}));
   services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
   return services;
 }

@@ -70,3 +70,19 @@ add_dependencies(hostile_ids_test irisd)
 # Commit over gRPC on a store whose disk is full or failing.
 iris_add_test(NAME commit_faults_test SRCS commit_faults_test.cc
   DEPS iris::server iris::camera_backends iris::test_support fmt::fmt TIMEOUT 60)
+# Session leases and take-over: in process on a manual clock, then a killed
+# CLI through the binaries.
+iris_add_test(NAME session_lease_test SRCS session_lease_test.cc
+  DEPS iris::server iris::camera_backends iris::test_support iris::proto gRPC::grpc++ fmt::fmt
+  TIMEOUT 120)
+target_compile_definitions(session_lease_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
+                                                      IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(session_lease_test irisd iris)
+
+# irisd under hostile load: the token checked before a request is read,
+# per-method request sizes, memory under 64 hostile clients.
+iris_add_test(NAME irisd_limits_test SRCS irisd_limits_test.cc
+  DEPS iris::test_support iris::proto gRPC::grpc++ fmt::fmt TIMEOUT 120)
+target_compile_definitions(irisd_limits_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
+                                                     IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+add_dependencies(irisd_limits_test irisd iris)

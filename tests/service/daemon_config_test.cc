@@ -29,6 +29,7 @@ max_streams_per_camera: 4
 stream_queue_frames: 8
 max_streams_per_client: 2
 stream_idle_timeout_s: 12.5
+session_lease_s: 45
 )";
 
 TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
@@ -45,6 +46,7 @@ TEST(LoadDaemonConfig, WithoutFileOrFlagsGivesTheDefaults) {
   EXPECT_EQ(config->stream_queue_frames, CameraServiceOptions{}.stream_queue_frames);
   EXPECT_EQ(config->max_streams_per_client, CameraServiceOptions{}.max_streams_per_client);
   EXPECT_EQ(config->stream_idle_timeout_s, 30);
+  EXPECT_EQ(config->session_lease_s, 30);
 }
 
 TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
@@ -63,6 +65,7 @@ TEST(LoadDaemonConfig, ReadsEverySettingFromTheFile) {
   EXPECT_EQ(config->stream_queue_frames, 8);
   EXPECT_EQ(config->max_streams_per_client, 2);
   EXPECT_EQ(config->stream_idle_timeout_s, 12.5);
+  EXPECT_EQ(config->session_lease_s, 45);
 }
 
 TEST(LoadDaemonConfig, FlagsOverrideTheFileAndLeaveTheRest) {
@@ -175,6 +178,20 @@ TEST(LoadDaemonConfig, NoStreamsPerCameraIsRefused) {
   EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
   EXPECT_THAT(config.status().message(),
               HasSubstr("max_streams_per_camera = 0: expected at least 1"));
+}
+
+TEST(LoadDaemonConfig, ASessionLeaseThatIsNotPositiveIsRefusedFromFileOrFlag) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config =
+      LoadDaemonConfig({.config_path = dir.File("irisd.yaml", "session_lease_s: 0\n")});
+  EXPECT_EQ(config.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(config.status().message(), HasSubstr("session_lease_s = 0"));
+  DaemonFlags flags;
+  flags.session_lease_s = -1;
+  EXPECT_EQ(LoadDaemonConfig(flags).status().code(), absl::StatusCode::kInvalidArgument);
+  flags.session_lease_s = 2;
+  ASSERT_TRUE(LoadDaemonConfig(flags).ok());
+  EXPECT_EQ(LoadDaemonConfig(flags)->session_lease_s, 2);
 }
 
 TEST(ReadTokenFile, TakesTheFirstLineWithoutTrailingSpace) {

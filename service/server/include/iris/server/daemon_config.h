@@ -34,6 +34,8 @@ struct DaemonConfig {
   int max_streams_per_client = CameraServiceOptions{}.max_streams_per_client;
   // Seconds, >= 0; 0: never
   double stream_idle_timeout_s = absl::ToDoubleSeconds(CameraServiceOptions{}.stream_idle_timeout);
+  // Seconds a calibration session outlives its last call (calibration_service.h); > 0.
+  double session_lease_s = 30;
 };
 
 // What the command line gave; nullopt keeps the config file's value, or the
@@ -51,13 +53,14 @@ struct DaemonFlags {
   std::optional<int> stream_queue_frames;
   std::optional<int> max_streams_per_client;
   std::optional<double> stream_idle_timeout_s;
+  std::optional<double> session_lease_s;
 };
 
 // The defaults, then the config file at `flags.config_path` (when given),
 // then the flags. The file is a YAML map with the flags' names: listen,
 // cameras (a list), discover, store, tls_cert, tls_key, token_file,
 // max_streams_per_camera, stream_queue_frames, max_streams_per_client,
-// stream_idle_timeout_s. Other keys are ignored.
+// stream_idle_timeout_s, session_lease_s. Other keys are ignored.
 //
 // Errors (InvalidArgument):
 // - "config <path>: ..." for a file that cannot be read, is not YAML or not
@@ -65,7 +68,8 @@ struct DaemonFlags {
 // - "<setting> = <value>: expected ..." for max_streams_per_camera below 1,
 //   stream_queue_frames outside 1..kMaxStreamQueueFrames,
 //   max_streams_per_client outside 1..max_streams_per_camera or
-//   stream_idle_timeout_s negative or not finite, from the file or the flags.
+//   stream_idle_timeout_s negative or not finite, or session_lease_s not a
+//   positive number of seconds (at most a day), from the file or the flags.
 absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags);
 
 // The bearer token on the first line of the file at `path`, without
