@@ -30,6 +30,9 @@ find_package(CLI11 CONFIG QUIET)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+# Image decoding with the header read first (service/image/).
+find_package(JPEG REQUIRED)
+find_package(PNG REQUIRED)
 
 # OpenCV's CMake config exports plain library names; wrap them once.
 add_library(iris_opencv INTERFACE)

@@ -8,6 +8,8 @@ packages=(
   build-essential cmake ninja-build pkg-config clang-format git
   # vision and numerics
   libopencv-dev libopencv-contrib-dev libceres-dev libeigen3-dev libapriltag-dev
+  # image decoding (header read before the pixels)
+  libjpeg62-turbo-dev libpng-dev
   # camera stacks
   libaravis-dev aravis-tools libusb-1.0-0-dev libcamera-dev libv4l-dev
   # RPC

@@ -1,6 +1,14 @@
 find_package(CLI11 REQUIRED)
 find_package(OpenSSL REQUIRED)
 
+# PNG and JPEG to grey, size checked from the library's own header read
+# before decoding: uploads (sessions) and image folders (the CLI) alike.
+iris_add_library(NAME iris_image ALIAS iris::image
+  SRCS image/decode.cc
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/image/include
+  PUBLIC_DEPS absl::status absl::statusor
+  PRIVATE_DEPS fmt::fmt JPEG::JPEG PNG::PNG)
+
 # The calibration store (service/store/) and live calibration sessions
 # (service/session/): no gRPC in either, so they are tested without a server.
 iris_add_library(NAME iris_store ALIAS iris::store
@@ -11,8 +19,8 @@ iris_add_library(NAME iris_store ALIAS iris::store
 iris_add_library(NAME iris_session ALIAS iris::session
   SRCS session/calibration_session.cc session/camera_feed.cc
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/session/include
-  PUBLIC_DEPS iris::store iris::calib iris::drivers absl::time
-  PRIVATE_DEPS fmt::fmt iris::opencv)
+  PUBLIC_DEPS iris::store iris::calib iris::drivers iris::image absl::time
+  PRIVATE_DEPS fmt::fmt)
 
 # The gRPC server, as a library so that tests and tools can start it in
 # process; irisd is its main. Its public headers are the server, the cameras
@@ -54,7 +62,7 @@ iris_add_library(NAME iris_client ALIAS iris::client
 
 iris_add_executable(NAME iris
   SRCS cli/iris_main.cc cli/grab_command.cc cli/list_command.cc cli/calibrate_command.cc
-  DEPS iris::camera_backends iris::sim iris::calib iris::drivers iris::opencv CLI11::CLI11
+  DEPS iris::camera_backends iris::sim iris::calib iris::drivers iris::image iris::opencv CLI11::CLI11
        nlohmann_json::nlohmann_json fmt::fmt)
 
 # Subcommands that talk to irisd over gRPC, through iris::client.

@@ -272,8 +272,14 @@ grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
     const session::SessionProgress progress = (*entry)->session->Progress();
     name = fmt::format("image {}", progress.views_accepted + progress.views_rejected + 1);
   }
+  // A client that gives up (deadline, cancel) or a server shutting down
+  // stops the decode within a few rows.
+  const session::UploadLimits limits{
+      .max_pixels = options_.max_image_pixels, .budget = &image_memory_, .cancelled = [&] {
+        return context->IsCancelled() || context_.ShuttingDown();
+      }};
   absl::StatusOr<session::ViewEvent> event = (*entry)->session->AddEncodedImage(
-      {reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()}, std::move(name));
+      {reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()}, std::move(name), limits);
   if (!event.ok()) return ToGrpcStatus(event.status());
   *response = ToProto(*event);
   return grpc::Status::OK;

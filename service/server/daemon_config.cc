@@ -42,6 +42,8 @@ absl::Status ReadConfigFile(const std::string& path, DaemonConfig* config) {
            ReadSetting(root, "token_file", path, &config->token_file),
            ReadSetting(root, "max_streams_per_camera", path, &config->max_streams_per_camera),
            ReadSetting(root, "stream_queue_frames", path, &config->stream_queue_frames),
+           ReadSetting(root, "max_image_megapixels", path, &config->max_image_megapixels),
+           ReadSetting(root, "image_memory_mib", path, &config->image_memory_mib),
        }) {
     if (!status.ok()) return status;
   }
@@ -71,6 +73,8 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
   Override(flags.token_file, &config.token_file);
   Override(flags.max_streams_per_camera, &config.max_streams_per_camera);
   Override(flags.stream_queue_frames, &config.stream_queue_frames);
+  Override(flags.max_image_megapixels, &config.max_image_megapixels);
+  Override(flags.image_memory_mib, &config.image_memory_mib);
   if (config.stream_queue_frames < 1 || config.stream_queue_frames > kMaxStreamQueueFrames) {
     return absl::InvalidArgumentError(fmt::format("stream_queue_frames = {}: expected 1 to {}",
                                                   config.stream_queue_frames,
@@ -79,6 +83,12 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
   if (config.max_streams_per_camera < 1) {
     return absl::InvalidArgumentError(fmt::format(
         "max_streams_per_camera = {}: expected at least 1", config.max_streams_per_camera));
+  }
+  for (const auto& [name, value] : {std::pair("max_image_megapixels", config.max_image_megapixels),
+                                    std::pair("image_memory_mib", config.image_memory_mib)}) {
+    if (value < 1) {
+      return absl::InvalidArgumentError(fmt::format("{} = {}: expected at least 1", name, value));
+    }
   }
   return config;
 }

@@ -2,7 +2,7 @@
 //
 //   irisd --listen 127.0.0.1:50051 --camera 'sim:checkerboard' --store /var/lib/iris
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
-//         [--max-streams-per-camera N]
+//         [--max-streams-per-camera N] [--max-image-megapixels N] [--image-memory-mib N]
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -47,6 +47,13 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
       ->check(CLI::PositiveNumber);
   app.add_option("--stream-queue-frames", flags->stream_queue_frames,
                  "Frames a stream holds while its client is busy (1: newest only)");
+  app.add_option("--max-image-megapixels", flags->max_image_megapixels,
+                 "AddImage: larger images are RESOURCE_EXHAUSTED before decoding (default 50)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--image-memory-mib", flags->image_memory_mib,
+                 "AddImage: memory all uploads at once may use to decode and detect; beyond, "
+                 "RESOURCE_EXHAUSTED at once")
+      ->check(CLI::PositiveNumber);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -88,7 +95,10 @@ std::vector<std::unique_ptr<grpc::Service>> MakeServices(const ServiceContext& c
   services.push_back(std::make_unique<CameraServiceImpl>(
       context, CameraServiceOptions{.max_streams_per_camera = config.max_streams_per_camera,
                                     .stream_queue_frames = config.stream_queue_frames}));
-  services.push_back(std::make_unique<CalibrationServiceImpl>(context));
+  services.push_back(std::make_unique<CalibrationServiceImpl>(
+      context, CalibrationServiceOptions{
+                   .max_image_pixels = int64_t(config.max_image_megapixels) * 1'000'000,
+                   .image_memory_bytes = int64_t(config.image_memory_mib) << 20}));
   services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
   return services;
 }

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cassert>
-#include <opencv2/imgcodecs.hpp>
 
 #include "iris/drivers/convert.h"
 
@@ -13,50 +12,6 @@ namespace {
 
 calib::GreyImage GreyOf(const drivers::Frame& mono) {
   return {mono.width, mono.height, mono.stride, mono.data.get()};
-}
-
-// Width and height declared by a PNG or JPEG header, before anything is
-// decoded (a small file can declare a huge image). nullopt when the bytes
-// are neither format or the header is cut short.
-struct DeclaredSize {
-  int64_t width = 0;
-  int64_t height = 0;
-};
-
-std::optional<DeclaredSize> PngSize(std::span<const uint8_t> b) {
-  static constexpr uint8_t kSignature[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-  if (b.size() < 24 || !std::equal(std::begin(kSignature), std::end(kSignature), b.begin()) ||
-      !std::equal(b.begin() + 12, b.begin() + 16, "IHDR")) {
-    return std::nullopt;
-  }
-  auto be32 = [&](size_t at) {
-    return int64_t(b[at]) << 24 | int64_t(b[at + 1]) << 16 | int64_t(b[at + 2]) << 8 |
-           int64_t(b[at + 3]);
-  };
-  return DeclaredSize{be32(16), be32(20)};
-}
-
-std::optional<DeclaredSize> JpegSize(std::span<const uint8_t> b) {
-  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return std::nullopt;
-  size_t at = 2;
-  while (at + 4 <= b.size()) {
-    if (b[at] != 0xFF) return std::nullopt;
-    const uint8_t marker = b[at + 1];
-    if (marker == 0xFF) {  // fill byte
-      ++at;
-      continue;
-    }
-    const size_t length = size_t(b[at + 2]) << 8 | b[at + 3];
-    const bool start_of_frame =
-        marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
-    if (start_of_frame) {
-      if (at + 9 > b.size()) return std::nullopt;
-      return DeclaredSize{int64_t(b[at + 7]) << 8 | b[at + 8], int64_t(b[at + 5]) << 8 | b[at + 6]};
-    }
-    if (length < 2) return std::nullopt;
-    at += 2 + length;
-  }
-  return std::nullopt;
 }
 
 ViewEvent Rejected(std::string name, std::string code, std::string message, int corners = 0) {
@@ -296,39 +251,50 @@ absl::StatusOr<ViewEvent> CalibrationSession::CaptureFrame(const drivers::Frame&
 }
 
 absl::StatusOr<ViewEvent> CalibrationSession::AddEncodedImage(std::span<const uint8_t> bytes,
-                                                              std::string name) {
-  std::optional<DeclaredSize> size = PngSize(bytes);
-  const char* format = "PNG";
-  if (!size) {
-    size = JpegSize(bytes);
-    format = "JPEG";
+                                                              std::string name,
+                                                              const UploadLimits& limits) {
+  auto named = [&](const absl::Status& status) {
+    return absl::Status(status.code(),
+                        fmt::format("image '{}': {}", name, std::string(status.message())));
+  };
+  absl::StatusOr<image::ImageHeader> header = image::ReadImageHeader(bytes);
+  if (!header.ok()) return named(header.status());
+  {
+    std::lock_guard lock(mutex_);
+    if (state_ == SessionState::kClosed) {
+      return absl::FailedPreconditionError("the session is closed");
+    }
+    // The session's size is the only one it can use: anything else is
+    // refused before a pixel is decoded.
+    if (width_ > 0 && (header->width != width_ || header->height != height_)) {
+      ViewEvent event = Rejected(name, "wrong_size",
+                                 fmt::format("the image is {}x{}; this session calibrates {}x{} "
+                                             "images",
+                                             header->width, header->height, width_, height_));
+      Record(event);
+      return event;
+    }
   }
-  if (!size) {
-    return absl::InvalidArgumentError(
-        fmt::format("image '{}' ({} bytes) is not a PNG or JPEG, or its header is corrupt", name,
-                    bytes.size()));
+  if (header->Pixels() > limits.max_pixels) {
+    return named(absl::ResourceExhaustedError(
+        fmt::format("{} declares {}x{} pixels ({:.1f} MP); this irisd accepts at most {:.1f} MP",
+                    image::FormatName(header->format), header->width, header->height,
+                    double(header->Pixels()) * 1e-6, double(limits.max_pixels) * 1e-6)));
   }
-  if (size->width <= 0 || size->height <= 0) {
-    return absl::InvalidArgumentError(fmt::format("{} '{}' declares {}x{} pixels: corrupt", format,
-                                                  name, size->width, size->height));
+  image::MemoryBudget::Lease lease;
+  if (limits.budget != nullptr) {
+    absl::StatusOr<image::MemoryBudget::Lease> reserved =
+        limits.budget->Reserve(header->Pixels() * kWorkingBytesPerPixel);
+    if (!reserved.ok()) return named(reserved.status());
+    lease = *std::move(reserved);
   }
-  if (size->width * size->height > kMaxImagePixels) {
-    return absl::ResourceExhaustedError(
-        fmt::format("{} '{}' declares {}x{} pixels; at most {} pixels are accepted", format, name,
-                    size->width, size->height, kMaxImagePixels));
+  absl::StatusOr<image::GreyImageBuffer> grey =
+      image::DecodeGrey(bytes, {.max_pixels = limits.max_pixels, .cancelled = limits.cancelled});
+  if (!grey.ok()) return named(grey.status());
+  if (limits.cancelled && limits.cancelled()) {
+    return named(absl::CancelledError("cancelled before detection"));
   }
-  const cv::Mat encoded(1, int(bytes.size()), CV_8UC1, const_cast<uint8_t*>(bytes.data()));
-  cv::Mat grey;
-  try {
-    grey = cv::imdecode(encoded, cv::IMREAD_GRAYSCALE);
-  } catch (const cv::Exception&) {
-    grey.release();
-  }
-  if (grey.empty()) {
-    return absl::InvalidArgumentError(fmt::format(
-        "{} '{}' ({} bytes) is corrupt: it could not be decoded", format, name, bytes.size()));
-  }
-  return AddImage(calib::GreyImage{grey.cols, grey.rows, int(grey.step[0]), grey.data},
+  return AddImage(calib::GreyImage{grey->width, grey->height, grey->width, grey->pixels.data()},
                   std::move(name));
 }
 

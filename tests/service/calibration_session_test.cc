@@ -16,6 +16,7 @@
 #include <opencv2/imgproc.hpp>
 #include <thread>
 
+#include "hostile_images.h"
 #include "iris/drivers/camera_uri.h"
 #include "iris/sim/renderer.h"
 #include "iris/sim/scene.h"
@@ -364,13 +365,13 @@ TEST(CalibrationSession, UploadedImagesAreDecodedAndChecked) {
   const std::vector<uint8_t> text = {'h', 'e', 'l', 'l', 'o'};
   EXPECT_EQ((*session)->AddEncodedImage(text, "hello.txt").status().code(),
             absl::StatusCode::kInvalidArgument);
-  // A small file that declares 60000 x 60000 pixels is refused before decoding.
-  std::vector<uint8_t> bomb(png.begin(), png.begin() + 33);
-  for (int at : {16, 20}) {
-    bomb[at] = 0, bomb[at + 1] = 0, bomb[at + 2] = 0xEA, bomb[at + 3] = 0x60;
-  }
-  EXPECT_EQ((*session)->AddEncodedImage(bomb, "bomb.png").status().code(),
-            absl::StatusCode::kResourceExhausted);
+  // A small file that declares 60000 x 60000 pixels is refused before
+  // decoding: not the size this session took from its first image (without
+  // one, ResourceExhausted: see below).
+  const std::vector<uint8_t> bomb = iris::testing::PngDeclaring(png, 60000, 60000);
+  auto refused = (*session)->AddEncodedImage(bomb, "bomb.png");
+  ASSERT_TRUE(refused.ok()) << refused.status();
+  EXPECT_EQ(refused->code, "wrong_size");
 
   cv::Mat small;
   cv::resize(mat, small, cv::Size(320, 240));
@@ -379,6 +380,137 @@ TEST(CalibrationSession, UploadedImagesAreDecodedAndChecked) {
   auto wrong = (*session)->AddEncodedImage(small_png, "small.png");
   ASSERT_TRUE(wrong.ok());
   EXPECT_EQ(wrong->code, "wrong_size");
+}
+
+// The hostile uploads: each is refused within a second and without the
+// memory its declared size would take.
+constexpr double kFastSeconds = 2;
+constexpr double kBoundedMiB = 64;
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+TEST(CalibrationSession, RefusesAJpegWhoseFakeSofHidesBehindATemMarkerBeforeDecoding) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  std::vector<uint8_t> hostile;
+  {
+    // 102.4 MP, over any limit, in 1.3 MB; a marker walker sees 100 x 100.
+    std::vector<uint8_t> real;
+    ASSERT_TRUE(cv::imencode(".jpg", cv::Mat::zeros(10000, 10240, CV_8UC1), real));
+    hostile = iris::testing::JpegWithHiddenSof(real);
+  }
+  ASSERT_LT(hostile.size(), 2'000'000u);
+  absl::StatusOr<ViewEvent> added;
+  const auto start = std::chrono::steady_clock::now();
+  const double grown_mib = iris::testing::PeakRssGrowthMiB(
+      [&] { added = (*session)->AddEncodedImage(hostile, "tem.jpg"); });
+  EXPECT_EQ(added.status().code(), absl::StatusCode::kResourceExhausted) << added.status();
+  EXPECT_NE(added.status().message().find("10240x10000"), std::string_view::npos) << added.status();
+  EXPECT_LT(SecondsSince(start), kFastSeconds);
+  EXPECT_LT(grown_mib, kBoundedMiB);
+}
+
+TEST(CalibrationSession, RefusesAPngOfZerosDeclaringAHugeSizeFastWithBoundedMemory) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  // 100 MP of zeros in ~100 KB: within the old 100 MP limit.
+  const std::vector<uint8_t> zeros = iris::testing::PngOfZeros(10000, 10000);
+  absl::StatusOr<ViewEvent> added;
+  const auto start = std::chrono::steady_clock::now();
+  const double grown_mib = iris::testing::PeakRssGrowthMiB(
+      [&] { added = (*session)->AddEncodedImage(zeros, "zeros.png"); });
+  EXPECT_EQ(added.status().code(), absl::StatusCode::kResourceExhausted) << added.status();
+  EXPECT_LT(SecondsSince(start), kFastSeconds);
+  EXPECT_LT(grown_mib, kBoundedMiB);
+
+  // 0xFFFFFFFF x 0xFFFFFFFF is beyond PNG's range: libpng says so.
+  std::vector<uint8_t> small;
+  ASSERT_TRUE(cv::imencode(".png", cv::Mat::zeros(16, 16, CV_8UC1), small));
+  added = (*session)->AddEncodedImage(iris::testing::PngDeclaring(small, 0xFFFFFFFF, 0xFFFFFFFF),
+                                      "max.png");
+  EXPECT_EQ(added.status().code(), absl::StatusCode::kInvalidArgument) << added.status();
+  EXPECT_NE(added.status().message().find("out of range"), std::string_view::npos)
+      << added.status();
+  EXPECT_EQ((*session)->Progress().views_rejected, 0);  // none of them was a view
+}
+
+TEST(CalibrationSession, RefusesATruncatedJpegAsInvalidArgument) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  const drivers::Frame frame = sim.Render(0);
+  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
+                    size_t(frame.stride));
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", mat, jpeg));
+  ASSERT_TRUE((*session)->AddEncodedImage(jpeg, "whole.jpg").ok());
+  const std::vector<uint8_t> cut(jpeg.begin(), jpeg.begin() + jpeg.size() * 3 / 10);
+  absl::StatusOr<ViewEvent> added = (*session)->AddEncodedImage(cut, "cut.jpg");
+  EXPECT_EQ(added.status().code(), absl::StatusCode::kInvalidArgument) << added.status();
+  EXPECT_NE(added.status().message().find("cut.jpg"), std::string_view::npos) << added.status();
+  EXPECT_NE(added.status().message().find("Premature end of JPEG file"), std::string_view::npos)
+      << added.status();
+}
+
+TEST(CalibrationSession, RejectsAnUploadOfAnotherSizeWithoutDecodingIt) {
+  const Sim sim = MakeSim(kHeld);
+  SessionOptions options = OptionsFor(sim);
+  options.width = 640;
+  options.height = 480;
+  auto session = CalibrationSession::Create(options);
+  ASSERT_TRUE(session.ok());
+  // 49 MP: under the pixel cap, but not this session's size.
+  const std::vector<uint8_t> zeros = iris::testing::PngOfZeros(7000, 7000);
+  absl::StatusOr<ViewEvent> added;
+  const auto start = std::chrono::steady_clock::now();
+  const double grown_mib = iris::testing::PeakRssGrowthMiB(
+      [&] { added = (*session)->AddEncodedImage(zeros, "big.png"); });
+  ASSERT_TRUE(added.ok()) << added.status();
+  EXPECT_EQ(added->code, "wrong_size");
+  EXPECT_NE(added->message.find("7000x7000"), std::string::npos) << added->message;
+  EXPECT_LT(SecondsSince(start), kFastSeconds);
+  EXPECT_LT(grown_mib, kBoundedMiB);
+  EXPECT_EQ((*session)->Progress().rejections.at("wrong_size"), 1);
+}
+
+TEST(CalibrationSession, UploadsStopWhenCancelledAndRespectTheSharedMemoryBudget) {
+  const Sim sim = MakeSim(kHeld);
+  auto session = CalibrationSession::Create(OptionsFor(sim));
+  ASSERT_TRUE(session.ok());
+  const drivers::Frame frame = sim.Render(0);
+  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
+                    size_t(frame.stride));
+  std::vector<uint8_t> png;
+  ASSERT_TRUE(cv::imencode(".png", mat, png));
+
+  int polls = 0;
+  UploadLimits cancelled{.cancelled = [&] { return ++polls > 2; }};
+  absl::StatusOr<ViewEvent> added = (*session)->AddEncodedImage(png, "gone.png", cancelled);
+  EXPECT_EQ(added.status().code(), absl::StatusCode::kCancelled) << added.status();
+  EXPECT_EQ(polls, 3);  // stopped at the first poll that said so
+  EXPECT_EQ((*session)->Progress().views_accepted + (*session)->Progress().views_rejected, 0);
+
+  const int64_t needs =
+      int64_t(frame.width) * frame.height * CalibrationSession::kWorkingBytesPerPixel;
+  image::MemoryBudget budget(needs + needs / 2);
+  // Another upload holds a third of the budget: this one does not fit.
+  absl::StatusOr<image::MemoryBudget::Lease> other = budget.Reserve(needs / 2 + 1);
+  ASSERT_TRUE(other.ok());
+  const UploadLimits shared{.budget = &budget};
+  added = (*session)->AddEncodedImage(png, "busy.png", shared);
+  EXPECT_EQ(added.status().code(), absl::StatusCode::kResourceExhausted) << added.status();
+  *other = image::MemoryBudget::Lease();  // the other upload ends
+  added = (*session)->AddEncodedImage(png, "board.png", shared);
+  ASSERT_TRUE(added.ok()) << added.status();
+  EXPECT_TRUE(added->accepted) << added->message;
+  EXPECT_EQ(budget.in_use(), 0);  // given back when the call ends
+  // A cap on pixels applies while the session has no size (here it has).
+  EXPECT_EQ((*session)->AddEncodedImage(png, "again.png", {.max_pixels = 1000}).status().code(),
+            absl::StatusCode::kResourceExhausted);
 }
 
 TEST(CalibrationSession, RefusesMalformedTargets) {

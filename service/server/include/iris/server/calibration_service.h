@@ -19,12 +19,21 @@ struct CalibrationServiceOptions {
   int max_sessions = 8;                                   // RESOURCE_EXHAUSTED beyond
   int64_t max_image_bytes = 32 << 20;                     // AddImage: RESOURCE_EXHAUSTED beyond
   absl::Duration first_frame_timeout = absl::Seconds(5);  // CreateSession on a camera
+  // AddImage, in sessions without an image size: a larger declared size is
+  // RESOURCE_EXHAUSTED before decoding (session::UploadLimits).
+  int64_t max_image_pixels = image::kDefaultMaxPixels;
+  // What all AddImage calls at once may use to decode and detect
+  // (session::CalibrationSession::kWorkingBytesPerPixel per pixel); a call
+  // that would go beyond is RESOURCE_EXHAUSTED at once. The default holds
+  // one image of the default maximum size, or several smaller ones.
+  int64_t image_memory_bytes =
+      int64_t(image::kDefaultMaxPixels) * session::CalibrationSession::kWorkingBytesPerPixel;
 };
 
 class CalibrationServiceImpl final : public v1::CalibrationService::Service {
  public:
   explicit CalibrationServiceImpl(ServiceContext context, CalibrationServiceOptions options = {})
-      : context_(context), options_(options) {}
+      : context_(context), options_(options), image_memory_(options.image_memory_bytes) {}
   // Closes every session and stops their threads.
   ~CalibrationServiceImpl() override;
 
@@ -67,7 +76,8 @@ class CalibrationServiceImpl final : public v1::CalibrationService::Service {
   // session from under a running call.
   std::map<std::string, std::shared_ptr<Entry>> sessions_;
   std::map<const ManagedCamera*, std::string> busy_cameras_;  // camera -> session id
-  int pending_ = 0;  // sessions being created (counted against max_sessions)
+  int pending_ = 0;                   // sessions being created (counted against max_sessions)
+  image::MemoryBudget image_memory_;  // shared by every session's AddImage
 };
 
 }  // namespace iris::service

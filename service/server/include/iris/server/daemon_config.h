@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "iris/server/calibration_service.h"
 #include "iris/server/camera_service.h"
 
 namespace iris::service {
@@ -30,6 +31,10 @@ struct DaemonConfig {
   std::string token_file;  // first line: the bearer token; empty: none
   int max_streams_per_camera = CameraServiceOptions{}.max_streams_per_camera;  // >= 1
   int stream_queue_frames = CameraServiceOptions{}.stream_queue_frames;  // 1..kMaxStreamQueueFrames
+  // AddImage: the largest image a session without a size takes, and the
+  // memory every AddImage at once may use (CalibrationServiceOptions).
+  int max_image_megapixels = int(CalibrationServiceOptions{}.max_image_pixels / 1'000'000);  // >= 1
+  int image_memory_mib = int(CalibrationServiceOptions{}.image_memory_bytes >> 20);          // >= 1
 };
 
 // What the command line gave; nullopt keeps the config file's value, or the
@@ -45,19 +50,23 @@ struct DaemonFlags {
   std::optional<std::string> token_file;
   std::optional<int> max_streams_per_camera;
   std::optional<int> stream_queue_frames;
+  std::optional<int> max_image_megapixels;
+  std::optional<int> image_memory_mib;
 };
 
 // The defaults, then the config file at `flags.config_path` (when given),
 // then the flags. The file is a YAML map with the flags' names: listen,
 // cameras (a list), discover, store, tls_cert, tls_key, token_file,
-// max_streams_per_camera, stream_queue_frames. Other keys are ignored.
+// max_streams_per_camera, stream_queue_frames, max_image_megapixels,
+// image_memory_mib. Other keys are ignored.
 //
 // Errors (InvalidArgument):
 // - "config <path>: ..." for a file that cannot be read, is not YAML or not
 //   a map, or has a value of the wrong type (naming its key);
-// - "<setting> = <value>: expected ..." for max_streams_per_camera below 1
-//   or stream_queue_frames outside 1..kMaxStreamQueueFrames, from the file
-//   or the flags.
+// - "<setting> = <value>: expected ..." for max_streams_per_camera,
+//   max_image_megapixels or image_memory_mib below 1, or
+//   stream_queue_frames outside 1..kMaxStreamQueueFrames, from the file or
+//   the flags.
 absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags);
 
 // The bearer token on the first line of the file at `path`, without

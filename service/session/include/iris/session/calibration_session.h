@@ -31,6 +31,7 @@
 
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -48,6 +49,7 @@
 #include "iris/calib/view_selector.h"
 #include "iris/drivers/frame.h"
 #include "iris/geometry/target.h"
+#include "iris/image/decode.h"
 #include "iris/store/calibration_store.h"
 
 namespace iris::session {
@@ -67,6 +69,21 @@ struct SessionOptions {
   // and irisd's id for it (informational).
   std::string serial;
   std::string camera_id;
+};
+
+// What one AddEncodedImage call may spend.
+struct UploadLimits {
+  // Without a session size (an image session given none, before its first
+  // image), a larger declared size is ResourceExhausted. A session with a
+  // size refuses images of any other size as "wrong_size", undecoded.
+  int64_t max_pixels = image::kDefaultMaxPixels;
+  // Shared by every session (borrowed, may be null: unbounded): an image
+  // takes kWorkingBytesPerPixel per pixel of it from decoding to the end of
+  // detection, or is ResourceExhausted at once.
+  image::MemoryBudget* budget = nullptr;
+  // Polled while decoding and before detection; true ends the call with
+  // Cancelled (e.g. the RPC's client went away).
+  std::function<bool()> cancelled;
 };
 
 enum class SessionState { kCollecting, kSolving, kSolved, kCommitted, kClosed };
@@ -137,11 +154,15 @@ class CalibrationSession {
   // checks).
   // InvalidArgument for an undecodable frame; FailedPrecondition when closed.
   absl::StatusOr<ViewEvent> CaptureFrame(const drivers::Frame& frame);
-  // An uploaded PNG or JPEG. InvalidArgument when it is not one or is
-  // corrupt, ResourceExhausted when its declared size exceeds
-  // kMaxImagePixels; FailedPrecondition when closed. A found target is
-  // accepted; a wrong-sized image or no target is a rejected event.
-  absl::StatusOr<ViewEvent> AddEncodedImage(std::span<const uint8_t> bytes, std::string name);
+  // An uploaded PNG or JPEG (image::DecodeGrey), its header read before
+  // anything else. InvalidArgument when it is not one or is corrupt or
+  // truncated; ResourceExhausted when its declared size exceeds
+  // limits.max_pixels or its memory does not fit limits.budget now;
+  // Cancelled when limits.cancelled says so; FailedPrecondition when closed.
+  // A found target is accepted; an image of another size than the session's
+  // (refused before decoding) or without the target is a rejected event.
+  absl::StatusOr<ViewEvent> AddEncodedImage(std::span<const uint8_t> bytes, std::string name,
+                                            const UploadLimits& limits = {});
   absl::StatusOr<ViewEvent> AddImage(const calib::GreyImage& image, std::string name);
 
   SessionProgress Progress() const;
@@ -166,7 +187,9 @@ class CalibrationSession {
 
   const SessionOptions& options() const { return options_; }
 
-  static constexpr int64_t kMaxImagePixels = 100'000'000;
+  // Peak memory of an upload per pixel, decoding and detection together
+  // (measured: the sector-based checkerboard detector's pyramids dominate).
+  static constexpr int64_t kWorkingBytesPerPixel = 48;
 
  private:
   explicit CalibrationSession(SessionOptions options);
