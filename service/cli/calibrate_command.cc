@@ -9,8 +9,9 @@
 #include <chrono>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
-#include <opencv2/imgcodecs.hpp>
+#include <iterator>
 #include <optional>
 #include <string>
 #include <vector>
@@ -24,6 +25,7 @@
 #include "iris/calib/view_selector.h"
 #include "iris/geometry/camera_models.h"
 #include "iris/geometry/target.h"
+#include "iris/image/decode.h"
 #include "live_calibrate.h"
 
 namespace iris::cli {
@@ -43,6 +45,7 @@ struct CalibrateOptions {
   bool fix_aspect_ratio = false;
   std::vector<std::string> fixed_terms;  // "k1", "p1", ...
   bool sector_based = true;
+  int max_megapixels = int(image::kDefaultMaxPixels / 1'000'000);
 };
 
 // What went wrong, and the exit code it earns (2 bad input, 1 failure while running).
@@ -220,37 +223,97 @@ struct Detected {
   int height = 0;
 };
 
+// An image file's bytes. Files larger than any PNG or JPEG of
+// `max_pixels` grey pixels could be are not read into memory.
+absl::StatusOr<std::vector<uint8_t>> ReadImageFile(const fs::path& path, int64_t max_pixels) {
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(path, ec);
+  if (ec) return absl::NotFoundError(fmt::format("cannot be read: {}", ec.message()));
+  // A PNG of 16-bit RGBA, uncompressed, with room for chunks.
+  if (size > uintmax_t(8 * max_pixels + (16 << 20))) {
+    return absl::ResourceExhaustedError(
+        fmt::format("the file is {} MiB, more than an image of at most {:.0f} MP needs", size >> 20,
+                    double(max_pixels) * 1e-6));
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                             std::istreambuf_iterator<char>());
+  if (!in.good() && !in.eof()) return absl::NotFoundError("cannot be read");
+  return bytes;
+}
+
+// Why an image is skipped, for the list of views, from its reading's error.
+std::string SkipReason(const fs::path& path, const absl::Status& status) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
+  if (ext == ".bmp" || ext == ".tif" || ext == ".tiff") {
+    return "cannot be read as an image: only PNG and JPEG are read (their size is checked "
+           "before decoding); convert it";
+  }
+  if (status.code() == absl::StatusCode::kResourceExhausted) {
+    return fmt::format("too large: {} (--max-megapixels)", std::string(status.message()));
+  }
+  return fmt::format("cannot be read as an image (corrupt, truncated or not an image): {}",
+                     std::string(status.message()));
+}
+
 // Detection, with progress: slow per image when the fallback detector has
-// to run (iris_detect_bench times both).
+// to run (iris_detect_bench times both). Each image's header is read before
+// it is decoded: one too large or corrupt is skipped with the reason, one of
+// another size than the first readable image stops the run.
 std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs& inputs,
                                    Detected* detected) {
   calib::DetectOptions detect;
   detect.sector_based_fallback = options.sector_based;
+  const int64_t max_pixels = int64_t(options.max_megapixels) * 1'000'000;
   const bool interactive = isatty(STDERR_FILENO);
   const std::vector<fs::path>& paths = inputs.paths;
   std::string first_image;
   int found = 0;
   for (size_t i = 0; i < paths.size(); ++i) {
     const std::string name = paths[i].filename().string();
-    const cv::Mat grey = cv::imread(paths[i].string(), cv::IMREAD_GRAYSCALE);
-    if (grey.empty()) {
-      detected->views.push_back(calib::CalibrationView::Rejected(
-          name, "cannot be read as an image (corrupt, truncated or not an image)"));
-    } else if (detected->width == 0) {
-      detected->width = grey.cols;
-      detected->height = grey.rows;
-      first_image = paths[i].string();
-    } else if (grey.cols != detected->width || grey.rows != detected->height) {
+    absl::StatusOr<image::GreyImageBuffer> grey = [&]() -> absl::StatusOr<image::GreyImageBuffer> {
+      absl::StatusOr<std::vector<uint8_t>> bytes = ReadImageFile(paths[i], max_pixels);
+      if (!bytes.ok()) return bytes.status();
+      absl::StatusOr<image::ImageHeader> header = image::ReadImageHeader(*bytes);
+      if (!header.ok()) return header.status();
+      if (header->Pixels() > max_pixels) {
+        return absl::ResourceExhaustedError(
+            fmt::format("{} declares {}x{} pixels ({:.1f} MP), over the limit of {} MP",
+                        image::FormatName(header->format), header->width, header->height,
+                        double(header->Pixels()) * 1e-6, options.max_megapixels));
+      }
+      if (detected->width != 0 &&
+          (header->width != detected->width || header->height != detected->height)) {
+        return absl::FailedPreconditionError(
+            fmt::format("{} is {}x{} but {} is {}x{}: all images must come from one camera at "
+                        "one resolution",
+                        paths[i].string(), header->width, header->height, first_image,
+                        detected->width, detected->height));
+      }
+      return image::DecodeGrey(*bytes, {.max_pixels = max_pixels});
+    }();
+    if (grey.status().code() == absl::StatusCode::kFailedPrecondition) {
       if (interactive) std::cerr << "\n";
-      return Failure{2, fmt::format("{} is {}x{} but {} is {}x{}: all images must come from one "
-                                    "camera at one resolution",
-                                    paths[i].string(), grey.cols, grey.rows, first_image,
-                                    detected->width, detected->height)};
+      return Failure{2, std::string(grey.status().message())};
     }
-    if (!grey.empty()) {
-      const calib::GreyImage image{grey.cols, grey.rows, int(grey.step), grey.data};
-      absl::StatusOr<calib::TargetDetection> detection =
-          calib::DetectTarget(inputs.target, image, detect);
+    if (!grey.ok()) {
+      detected->views.push_back(
+          calib::CalibrationView::Rejected(name, SkipReason(paths[i], grey.status())));
+    } else {
+      if (detected->width == 0) {
+        detected->width = grey->width;
+        detected->height = grey->height;
+        first_image = paths[i].string();
+      }
+      const calib::GreyImage pixels{grey->width, grey->height, grey->width, grey->pixels.data()};
+      absl::StatusOr<calib::TargetDetection> detection = absl::InternalError("not run");
+      try {
+        detection = calib::DetectTarget(inputs.target, pixels, detect);
+      } catch (const std::exception& e) {  // OpenCV's, e.g. out of memory
+        detection = absl::InternalError(fmt::format("detection failed: {}", e.what()));
+      }
       if (detection.ok()) {
         detected->views.push_back(
             calib::CalibrationView::Found({name, std::move(detection->corners)}));
@@ -469,6 +532,11 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
         options->fixed_terms.insert(options->fixed_terms.end(), {"p1", "p2"});
       },
       "Hold the tangential terms p1, p2 at 0");
+  calibrate
+      ->add_option("--max-megapixels", options->max_megapixels,
+                   "Skip images declaring more pixels (read from the header, before decoding)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   calibrate->add_flag_callback(
       "--no-sector-based", [options] { options->sector_based = false; },
       "Checkerboards: skip OpenCV's slower sector-based detector when the classic one fails");

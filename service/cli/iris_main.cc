@@ -1,4 +1,6 @@
 #include <CLI/CLI.hpp>
+#include <exception>
+#include <iostream>
 
 #include "commands.h"
 
@@ -16,6 +18,9 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
+  } catch (const std::exception& e) {  // a library's (OpenCV, the allocator): never a crash
+    std::cerr << "iris: " << e.what() << "\n";
+    return 1;
   }
   return exit_code;
 }

@@ -3,7 +3,8 @@ iris_add_test(NAME iris_cli_test SRCS iris_cli_test.cc
 target_compile_definitions(iris_cli_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_cli_test iris)
 iris_add_test(NAME iris_calibrate_test SRCS iris_calibrate_test.cc
-  DEPS iris::test_support iris::calib iris::sim iris::opencv_aruco nlohmann_json::nlohmann_json)
+  DEPS iris::test_support iris::calib iris::sim iris::opencv_aruco nlohmann_json::nlohmann_json
+       ZLIB::ZLIB)
 target_compile_definitions(iris_calibrate_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_calibrate_test iris)
 

@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "hostile_images.h"
 #include "iris/calib/calibrate.h"
 #include "iris/calib/detect.h"
 #include "iris/calib/quality.h"
@@ -274,6 +275,32 @@ TEST_F(IrisCalibrateSim, SkipsACorruptImageWithTheReason) {
   EXPECT_TRUE(Contains(result.output, "frame_000099.png")) << result.output;
   EXPECT_TRUE(Contains(result.output, "rejected: cannot be read as an image")) << result.output;
   EXPECT_TRUE(Contains(result.output, "views    6 used, 1 rejected")) << result.output;
+}
+
+TEST_F(IrisCalibrateSim, SkipsAHugeImageSortedFirstWithTheReasonAndCalibratesTheRest) {
+  TempDir dir;
+  CopyFrames(6, dir);
+  // 400 MP of zeros in ~400 KB, read before any frame (name order), and a
+  // JPEG cut to 30%.
+  const std::vector<uint8_t> huge = iris::testing::PngOfZeros(20000, 20000);
+  std::ofstream(dir.File("a_huge.png"), std::ios::binary)
+      .write(reinterpret_cast<const char*>(huge.data()), std::streamsize(huge.size()));
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", cv::imread(dir.File(FrameName(0))), jpeg));
+  std::ofstream(dir.File("b_cut.jpg"), std::ios::binary)
+      .write(reinterpret_cast<const char*>(jpeg.data()), std::streamsize(jpeg.size() * 3 / 10));
+  const CommandResult result = RunIris("calibrate --images " + dir.path());
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_TRUE(Contains(result.output, "a_huge.png")) << result.output;
+  EXPECT_TRUE(Contains(result.output, "rejected: too large: PNG declares 20000x20000 pixels"))
+      << result.output;
+  EXPECT_TRUE(Contains(result.output, "b_cut.jpg")) << result.output;
+  EXPECT_TRUE(Contains(result.output, "Premature end of JPEG file")) << result.output;
+  EXPECT_TRUE(Contains(result.output, "views    6 used, 2 rejected")) << result.output;
+  // The limit is the user's to raise or lower.
+  const CommandResult strict = RunIris("calibrate --images " + dir.path() + " --max-megapixels 1");
+  EXPECT_EQ(strict.exit_code, 2) << strict.output;  // every frame (1.2 MP) skipped
+  EXPECT_TRUE(Contains(strict.output, "over the limit of 1 MP")) << strict.output;
 }
 
 TEST_F(IrisCalibrateSim, WarnsAboutAnImageThatRepeatsAnother) {
