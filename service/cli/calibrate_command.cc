@@ -78,8 +78,7 @@ std::optional<Failure> ListImages(const std::string& dir, std::vector<fs::path>*
   }
   if (ec) return Failure{2, fmt::format("--images {}: cannot list: {}", dir, ec.message())};
   if (images->empty()) {
-    return Failure{
-        2, fmt::format("--images {}: no images (png, jpg, jpeg, bmp, tif) in the folder", dir)};
+    return Failure{2, fmt::format("--images {}: no images (png, jpg, jpeg) in the folder", dir)};
   }
   std::sort(images->begin(), images->end());
   return std::nullopt;
@@ -499,8 +498,9 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
       "Calibrate a camera from a folder of images of a calibration target (--images), or live "
       "on an irisd (--camera)");
   auto options = std::make_shared<CalibrateOptions>();
-  calibrate->add_option("--images", options->images_dir,
-                        "Folder of images (png, jpg, jpeg, bmp, tif), read in name order");
+  calibrate->add_option(
+      "--images", options->images_dir,
+      "Folder of PNG and JPEG images, read in name order (bmp, tif: skipped, with the reason)");
   calibrate->add_option("--target", options->target_path,
                         "Kalibr target.yaml (default: target.yaml in the images folder, as "
                         "`iris grab` writes for sim cameras)");

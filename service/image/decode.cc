@@ -293,7 +293,8 @@ absl::StatusOr<GreyImageBuffer> DecodePng(std::span<const uint8_t> bytes,
           png_set_expand_gray_1_2_4_to_8(png);
         }
         if (bit_depth == 16) png_set_strip_16(png);
-        if ((color_type & PNG_COLOR_MASK_ALPHA) != 0) png_set_strip_alpha(png);
+        // Also the alpha that expanding a palette or grey with tRNS adds.
+        png_set_strip_alpha(png);
         if ((color_type & PNG_COLOR_MASK_COLOR) != 0) {
           png_set_rgb_to_gray_fixed(png, 1, 29900, 58700);  // OpenCV's weights
         }

@@ -146,6 +146,31 @@ TEST(LoadDaemonConfig, StreamQueueOutsideOneToSixtyFourIsRefusedFromFileOrFlag) 
   EXPECT_EQ(config->stream_queue_frames, 64);
 }
 
+TEST(LoadDaemonConfig, ImageLimitsComeFromTheFileOrFlagsAndMustBePositive) {
+  TempDir dir;
+  const std::string path =
+      dir.File("irisd.yaml", "max_image_megapixels: 12\nimage_memory_mib: 700\n");
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({.config_path = path});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->max_image_megapixels, 12);
+  EXPECT_EQ(config->image_memory_mib, 700);
+  config = LoadDaemonConfig({.config_path = path, .max_image_megapixels = 20});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->max_image_megapixels, 20);
+  EXPECT_EQ(config->image_memory_mib, 700);
+  // The defaults: 50 MP, and one such image's working memory.
+  config = LoadDaemonConfig({});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->max_image_megapixels, 50);
+  EXPECT_EQ(config->image_memory_mib, 2670);
+
+  config = LoadDaemonConfig({.image_memory_mib = 0});
+  EXPECT_THAT(config.status().message(), HasSubstr("image_memory_mib = 0: expected at least 1"));
+  config = LoadDaemonConfig({.config_path = dir.File("bad.yaml", "max_image_megapixels: -3\n")});
+  EXPECT_THAT(config.status().message(),
+              HasSubstr("max_image_megapixels = -3: expected at least 1"));
+}
+
 TEST(LoadDaemonConfig, NoStreamsPerCameraIsRefused) {
   TempDir dir("daemon_config");
   absl::StatusOr<DaemonConfig> config =

@@ -36,7 +36,7 @@ cv::Mat Card(int width, int height, int type = CV_8UC1) {
 }
 
 TEST(ImageDecode, DecodesPngAndJpegToTheGreyOpenCvReads) {
-  for (int type : {CV_8UC1, CV_8UC3, CV_16UC1}) {
+  for (int type : {CV_8UC1, CV_8UC3, CV_8UC4, CV_16UC1, CV_16UC3}) {
     const cv::Mat card = Card(321, 240, type);
     const std::vector<uint8_t> png = Encode(card, ".png");
     absl::StatusOr<GreyImageBuffer> grey = DecodeGrey(png);
@@ -46,6 +46,15 @@ TEST(ImageDecode, DecodesPngAndJpegToTheGreyOpenCvReads) {
     ASSERT_EQ(grey->height, 240);
     const cv::Mat got(grey->height, grey->width, CV_8UC1, grey->pixels.data());
     EXPECT_LE(cv::norm(got, expected, cv::NORM_INF), 1) << "type " << type;
+  }
+  {  // 1 bit per pixel
+    cv::Mat bilevel;
+    cv::threshold(Card(100, 60), bilevel, 128, 255, cv::THRESH_BINARY);
+    const std::vector<uint8_t> png = Encode(bilevel, ".png", {cv::IMWRITE_PNG_BILEVEL, 1});
+    absl::StatusOr<GreyImageBuffer> grey = DecodeGrey(png);
+    ASSERT_TRUE(grey.ok()) << grey.status();
+    const cv::Mat got(grey->height, grey->width, CV_8UC1, grey->pixels.data());
+    EXPECT_EQ(cv::norm(got, cv::imdecode(png, cv::IMREAD_GRAYSCALE), cv::NORM_INF), 0);
   }
   for (const std::vector<int>& params :
        {std::vector<int>{}, std::vector<int>{cv::IMWRITE_JPEG_PROGRESSIVE, 1}}) {

@@ -187,9 +187,10 @@ class CalibrationSession {
 
   const SessionOptions& options() const { return options_; }
 
-  // Peak memory of an upload per pixel, decoding and detection together
-  // (measured: the sector-based checkerboard detector's pyramids dominate).
-  static constexpr int64_t kWorkingBytesPerPixel = 48;
+  // Peak memory of an upload per pixel, decoding and detection together:
+  // 2.72 GB for a blank 49 MP image, where the checkerboard detectors
+  // search longest (the grey image itself is 1 byte per pixel).
+  static constexpr int64_t kWorkingBytesPerPixel = 56;
 
  private:
   explicit CalibrationSession(SessionOptions options);
