@@ -391,6 +391,11 @@ double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+void Say(const char* what, double seconds, double grown_mib) {
+  std::cout << fmt::format("{}: {:.3f} s, peak resident memory +{:.1f} MiB\n", what, seconds,
+                           grown_mib);
+}
+
 TEST(CalibrationSession, RefusesAJpegWhoseFakeSofHidesBehindATemMarkerBeforeDecoding) {
   const Sim sim = MakeSim(kHeld);
   auto session = CalibrationSession::Create(OptionsFor(sim));
@@ -409,7 +414,9 @@ TEST(CalibrationSession, RefusesAJpegWhoseFakeSofHidesBehindATemMarkerBeforeDeco
       [&] { added = (*session)->AddEncodedImage(hostile, "tem.jpg"); });
   EXPECT_EQ(added.status().code(), absl::StatusCode::kResourceExhausted) << added.status();
   EXPECT_NE(added.status().message().find("10240x10000"), std::string_view::npos) << added.status();
-  EXPECT_LT(SecondsSince(start), kFastSeconds);
+  const double seconds = SecondsSince(start);
+  Say("TEM-hidden JPEG (102.4 MP)", seconds, grown_mib);
+  EXPECT_LT(seconds, kFastSeconds);
   EXPECT_LT(grown_mib, kBoundedMiB);
 }
 
@@ -424,7 +431,9 @@ TEST(CalibrationSession, RefusesAPngOfZerosDeclaringAHugeSizeFastWithBoundedMemo
   const double grown_mib = iris::testing::PeakRssGrowthMiB(
       [&] { added = (*session)->AddEncodedImage(zeros, "zeros.png"); });
   EXPECT_EQ(added.status().code(), absl::StatusCode::kResourceExhausted) << added.status();
-  EXPECT_LT(SecondsSince(start), kFastSeconds);
+  const double seconds = SecondsSince(start);
+  Say("PNG of zeros (100 MP)", seconds, grown_mib);
+  EXPECT_LT(seconds, kFastSeconds);
   EXPECT_LT(grown_mib, kBoundedMiB);
 
   // 0xFFFFFFFF x 0xFFFFFFFF is beyond PNG's range: libpng says so.
@@ -472,7 +481,9 @@ TEST(CalibrationSession, RejectsAnUploadOfAnotherSizeWithoutDecodingIt) {
   ASSERT_TRUE(added.ok()) << added.status();
   EXPECT_EQ(added->code, "wrong_size");
   EXPECT_NE(added->message.find("7000x7000"), std::string::npos) << added->message;
-  EXPECT_LT(SecondsSince(start), kFastSeconds);
+  const double seconds = SecondsSince(start);
+  Say("another size (49 MP)", seconds, grown_mib);
+  EXPECT_LT(seconds, kFastSeconds);
   EXPECT_LT(grown_mib, kBoundedMiB);
   EXPECT_EQ((*session)->Progress().rejections.at("wrong_size"), 1);
 }
