@@ -38,7 +38,10 @@ int64_t LeaseEndNs(int64_t idle_since_ns, absl::Duration lease) {
 
 CalibrationServiceImpl::CalibrationServiceImpl(ServiceContext context,
                                                CalibrationServiceOptions options)
-    : context_(context), options_(std::move(options)), lease_waiter_(options_.clock->NewWaiter()) {
+    : context_(context),
+      options_(std::move(options)),
+      image_memory_(options_.image_memory_bytes),
+      lease_waiter_(options_.clock->NewWaiter()) {
   lease_thread_ = std::thread([this] { ExpireIdleSessions(); });
 }
 
@@ -410,8 +413,14 @@ grpc::Status CalibrationServiceImpl::AddImage(grpc::ServerContext* context,
     const session::SessionProgress progress = (*entry)->session->Progress();
     name = fmt::format("image {}", progress.views_accepted + progress.views_rejected + 1);
   }
+  // A client that gives up (deadline, cancel) or a server shutting down
+  // stops the decode within a few rows.
+  const session::UploadLimits limits{
+      .max_pixels = options_.max_image_pixels, .budget = &image_memory_, .cancelled = [&] {
+        return context->IsCancelled() || context_.ShuttingDown();
+      }};
   absl::StatusOr<session::ViewEvent> event = (*entry)->session->AddEncodedImage(
-      {reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()}, std::move(name));
+      {reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()}, std::move(name), limits);
   if (!event.ok()) return ToGrpcStatus(event.status());
   *response = ToProto(*event);
   return grpc::Status::OK;

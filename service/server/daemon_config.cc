@@ -46,6 +46,8 @@ absl::Status ReadConfigFile(const std::string& path, DaemonConfig* config) {
            ReadSetting(root, "max_streams_per_client", path, &config->max_streams_per_client),
            ReadSetting(root, "stream_idle_timeout_s", path, &config->stream_idle_timeout_s),
            ReadSetting(root, "session_lease_s", path, &config->session_lease_s),
+           ReadSetting(root, "max_image_megapixels", path, &config->max_image_megapixels),
+           ReadSetting(root, "image_memory_mib", path, &config->image_memory_mib),
        }) {
     if (!status.ok()) return status;
   }
@@ -83,6 +85,8 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
         fmt::format("session_lease_s = {}: expected seconds, more than 0 and at most 86400",
                     config.session_lease_s));
   }
+  Override(flags.max_image_megapixels, &config.max_image_megapixels);
+  Override(flags.image_memory_mib, &config.image_memory_mib);
   if (config.stream_queue_frames < 1 || config.stream_queue_frames > kMaxStreamQueueFrames) {
     return absl::InvalidArgumentError(fmt::format("stream_queue_frames = {}: expected 1 to {}",
                                                   config.stream_queue_frames,
@@ -102,6 +106,12 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
     return absl::InvalidArgumentError(
         fmt::format("stream_idle_timeout_s = {}: expected seconds >= 0 (0: never)",
                     config.stream_idle_timeout_s));
+  }
+  for (const auto& [name, value] : {std::pair("max_image_megapixels", config.max_image_megapixels),
+                                    std::pair("image_memory_mib", config.image_memory_mib)}) {
+    if (value < 1) {
+      return absl::InvalidArgumentError(fmt::format("{} = {}: expected at least 1", name, value));
+    }
   }
   return config;
 }

@@ -2,7 +2,8 @@
 //
 //   irisd --listen 127.0.0.1:50051 --camera 'sim:checkerboard' --store /var/lib/iris
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
-//         [--max-streams-per-camera N] [--session-lease-s S]
+//         [--max-streams-per-camera N] [--session-lease-s S] [--max-image-megapixels N]
+//         [--image-memory-mib N]
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -56,6 +57,13 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
   app.add_option("--session-lease-s", flags->session_lease_s,
                  "Seconds a calibration session outlives its last call (watch, solve, ...) "
                  "before it closes itself and frees its camera");
+  app.add_option("--max-image-megapixels", flags->max_image_megapixels,
+                 "AddImage: larger images are RESOURCE_EXHAUSTED before decoding (default 50)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--image-memory-mib", flags->image_memory_mib,
+                 "AddImage: memory all uploads at once may use to decode and detect; beyond, "
+                 "RESOURCE_EXHAUSTED at once")
+      ->check(CLI::PositiveNumber);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -101,7 +109,10 @@ std::vector<std::unique_ptr<grpc::Service>> MakeServices(const ServiceContext& c
                            .stream_idle_timeout = absl::Seconds(config.stream_idle_timeout_s),
                            .stream_queue_frames = config.stream_queue_frames}));
   services.push_back(std::make_unique<CalibrationServiceImpl>(
-      context, CalibrationServiceOptions{.session_lease = absl::Seconds(config.session_lease_s)}));
+      context, CalibrationServiceOptions{
+                   .session_lease = absl::Seconds(config.session_lease_s),
+                   .max_image_pixels = int64_t(config.max_image_megapixels) * 1'000'000,
+                   .image_memory_bytes = int64_t(config.image_memory_mib) << 20}));
   services.push_back(std::make_unique<IntrinsicsServiceImpl>(context));
   return services;
 }

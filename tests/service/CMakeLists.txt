@@ -3,7 +3,8 @@ iris_add_test(NAME iris_cli_test SRCS iris_cli_test.cc
 target_compile_definitions(iris_cli_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_cli_test iris)
 iris_add_test(NAME iris_calibrate_test SRCS iris_calibrate_test.cc
-  DEPS iris::test_support iris::calib iris::sim iris::opencv_aruco nlohmann_json::nlohmann_json)
+  DEPS iris::test_support iris::calib iris::sim iris::opencv_aruco nlohmann_json::nlohmann_json
+       ZLIB::ZLIB)
 target_compile_definitions(iris_calibrate_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_calibrate_test iris)
 
@@ -36,8 +37,10 @@ endif()
 # IntrinsicsService end to end through the irisd binary, in C++ and Python.
 iris_add_test(NAME calibration_store_test SRCS calibration_store_test.cc
   DEPS iris::test_support iris::store fmt::fmt TIMEOUT 120)
+iris_add_test(NAME image_decode_test SRCS image_decode_test.cc
+  DEPS iris::image iris::opencv ZLIB::ZLIB)
 iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
-  DEPS iris::session iris::sim iris::opencv fmt::fmt TIMEOUT 120)
+  DEPS iris::session iris::sim iris::opencv ZLIB::ZLIB fmt::fmt TIMEOUT 120)
 iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc
   DEPS iris::test_support iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
 target_compile_definitions(calibration_e2e_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"

@@ -30,6 +30,15 @@ struct CalibrationServiceOptions {
   absl::Duration session_lease = absl::Seconds(30);       // see the top of this file
   // What leases are timed by; tests give a drivers::ManualClock.
   std::shared_ptr<drivers::Clock> clock = drivers::MonotonicClock();
+  // AddImage, in sessions without an image size: a larger declared size is
+  // RESOURCE_EXHAUSTED before decoding (session::UploadLimits).
+  int64_t max_image_pixels = image::kDefaultMaxPixels;
+  // What all AddImage calls at once may use to decode and detect
+  // (session::CalibrationSession::kWorkingBytesPerPixel per pixel); a call
+  // that would go beyond is RESOURCE_EXHAUSTED at once. The default holds
+  // one image of the default maximum size, or several smaller ones.
+  int64_t image_memory_bytes =
+      int64_t(image::kDefaultMaxPixels) * session::CalibrationSession::kWorkingBytesPerPixel;
 };
 
 class CalibrationServiceImpl final : public v1::CalibrationService::Service {
@@ -98,7 +107,8 @@ class CalibrationServiceImpl final : public v1::CalibrationService::Service {
   // session from under a running call.
   std::map<std::string, std::shared_ptr<Entry>> sessions_;
   std::map<const ManagedCamera*, std::string> busy_cameras_;  // camera -> session id
-  int pending_ = 0;  // sessions being created (counted against max_sessions)
+  int pending_ = 0;                   // sessions being created (counted against max_sessions)
+  image::MemoryBudget image_memory_;  // shared by every session's AddImage
   bool stopping_ = false;
   int64_t leases_checked_at_ns_ = -1;
   // Wakes the lease thread (on options_.clock) when a lease may end sooner.

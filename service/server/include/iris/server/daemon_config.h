@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "iris/server/calibration_service.h"
 #include "iris/server/camera_service.h"
 
 namespace iris::service {
@@ -36,6 +37,10 @@ struct DaemonConfig {
   double stream_idle_timeout_s = absl::ToDoubleSeconds(CameraServiceOptions{}.stream_idle_timeout);
   // Seconds a calibration session outlives its last call (calibration_service.h); > 0.
   double session_lease_s = 30;
+  // AddImage: the largest image a session without a size takes, and the
+  // memory every AddImage at once may use (CalibrationServiceOptions).
+  int max_image_megapixels = int(CalibrationServiceOptions{}.max_image_pixels / 1'000'000);  // >= 1
+  int image_memory_mib = int(CalibrationServiceOptions{}.image_memory_bytes >> 20);          // >= 1
 };
 
 // What the command line gave; nullopt keeps the config file's value, or the
@@ -54,22 +59,26 @@ struct DaemonFlags {
   std::optional<int> max_streams_per_client;
   std::optional<double> stream_idle_timeout_s;
   std::optional<double> session_lease_s;
+  std::optional<int> max_image_megapixels;
+  std::optional<int> image_memory_mib;
 };
 
 // The defaults, then the config file at `flags.config_path` (when given),
 // then the flags. The file is a YAML map with the flags' names: listen,
 // cameras (a list), discover, store, tls_cert, tls_key, token_file,
 // max_streams_per_camera, stream_queue_frames, max_streams_per_client,
-// stream_idle_timeout_s, session_lease_s. Other keys are ignored.
+// stream_idle_timeout_s, session_lease_s, max_image_megapixels,
+// image_memory_mib. Other keys are ignored.
 //
 // Errors (InvalidArgument):
 // - "config <path>: ..." for a file that cannot be read, is not YAML or not
 //   a map, or has a value of the wrong type (naming its key);
-// - "<setting> = <value>: expected ..." for max_streams_per_camera below 1,
-//   stream_queue_frames outside 1..kMaxStreamQueueFrames,
-//   max_streams_per_client outside 1..max_streams_per_camera or
-//   stream_idle_timeout_s negative or not finite, or session_lease_s not a
-//   positive number of seconds (at most a day), from the file or the flags.
+// - "<setting> = <value>: expected ..." for max_streams_per_camera,
+//   max_image_megapixels or image_memory_mib below 1, stream_queue_frames
+//   outside 1..kMaxStreamQueueFrames, max_streams_per_client outside
+//   1..max_streams_per_camera, stream_idle_timeout_s negative or not finite,
+//   or session_lease_s not a positive number of seconds (at most a day),
+//   from the file or the flags.
 absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags);
 
 // The bearer token on the first line of the file at `path`, without
