@@ -1,8 +1,9 @@
-// Hostile ids and serials against the irisd binary: empty, 1 MB, with NUL
+// Hostile ids and serials against the irisd binary: empty, 60 KB, 1 MB, with NUL
 // bytes, path traversals (../../etc, /abs, .., a/../../b, percent-encoded)
 // in every id and serial field of every RPC. Each call answers the code the
 // API documents (NOT_FOUND for an id nobody has, INVALID_ARGUMENT for one
-// too long or a request naming nothing; never INTERNAL or UNKNOWN), irisd
+// too long or a request naming nothing, RESOURCE_EXHAUSTED for a request
+// over its method's size; never INTERNAL or UNKNOWN), irisd
 // keeps serving, and nothing is written outside --store: the store sits in
 // a temporary folder beside a sentinel folder, and everything in that
 // folder but the store is the same afterwards. Serials that traverse are
@@ -32,6 +33,8 @@ namespace fs = std::filesystem;
 using grpc::StatusCode;
 
 constexpr size_t kMaxIdBytes = 256;  // README: ids over 256 bytes are INVALID_ARGUMENT
+// README: requests over 64 KiB (but AddImage's) are RESOURCE_EXHAUSTED.
+constexpr size_t kMaxRequestBytes = 64 << 10;
 
 struct Hostile {
   std::string name;
@@ -42,6 +45,7 @@ const std::vector<Hostile>& HostileStrings() {
   static const std::vector<Hostile> strings = {
       {"empty", ""},
       {"1 MB", std::string(1 << 20, 'x')},
+      {"60 KB", std::string(60 << 10, 'x')},
       {"257 bytes", std::string(257, 'a')},
       {"256 bytes", std::string(256, 'a')},
       {"1025 bytes", std::string(1025, 's')},
@@ -62,9 +66,15 @@ const std::vector<Hostile>& HostileStrings() {
   return strings;
 }
 
+// `otherwise`, unless `value` alone makes the request too large to take.
+StatusCode UnlessTooLarge(const std::string& value, StatusCode otherwise) {
+  return value.size() > kMaxRequestBytes ? StatusCode::RESOURCE_EXHAUSTED : otherwise;
+}
+
 // What the documented API answers for an id nobody has.
 StatusCode UnknownIdCode(const std::string& id) {
-  return id.size() > kMaxIdBytes ? StatusCode::INVALID_ARGUMENT : StatusCode::NOT_FOUND;
+  return UnlessTooLarge(
+      id, id.size() > kMaxIdBytes ? StatusCode::INVALID_ARGUMENT : StatusCode::NOT_FOUND);
 }
 
 struct Context : grpc::ClientContext {
@@ -217,8 +227,8 @@ TEST_F(HostileIds, EveryRpcAnswersItsDocumentedCodeForHostileCameraAndSessionIds
       request.set_value(1);
       v1::Control response;
       Context context;
-      ExpectCode(cameras_->SetControl(&context, request, &response), StatusCode::NOT_FOUND,
-                 "SetControl name " + hostile.name);
+      ExpectCode(cameras_->SetControl(&context, request, &response),
+                 UnlessTooLarge(id, StatusCode::NOT_FOUND), "SetControl name " + hostile.name);
     }
     {
       v1::GrabFrameRequest request;
@@ -270,7 +280,9 @@ TEST_F(HostileIds, EveryRpcAnswersItsDocumentedCodeForHostileCameraAndSessionIds
       request.set_image("not an image");
       v1::ViewEvent response;
       Context context;
-      ExpectCode(calibration_->AddImage(&context, request, &response), unknown,
+      // AddImage takes requests of up to 32 MiB: the id itself is refused.
+      ExpectCode(calibration_->AddImage(&context, request, &response),
+                 id.size() > kMaxIdBytes ? StatusCode::INVALID_ARGUMENT : StatusCode::NOT_FOUND,
                  "AddImage " + hostile.name);
     }
     {
@@ -334,8 +346,8 @@ TEST_F(HostileIds, HostileSerialsAreRefusedOrStoredInsideTheStore) {
     const std::string& serial = hostile.value;
     const bool too_long = serial.size() > store::kMaxSerialBytes;
     // Looked up before anything is stored.
-    const StatusCode lookup =
-        serial.empty() || too_long ? StatusCode::INVALID_ARGUMENT : StatusCode::NOT_FOUND;
+    const StatusCode lookup = UnlessTooLarge(
+        serial, serial.empty() || too_long ? StatusCode::INVALID_ARGUMENT : StatusCode::NOT_FOUND);
     {
       v1::GetCalibrationRequest request;
       request.set_serial(serial);
@@ -370,7 +382,8 @@ TEST_F(HostileIds, HostileSerialsAreRefusedOrStoredInsideTheStore) {
     v1::Session session;
     const grpc::Status solved = SolvedSession(serial, &session);
     if (too_long) {
-      ExpectCode(solved, StatusCode::INVALID_ARGUMENT, "CreateSession serial " + hostile.name);
+      ExpectCode(solved, UnlessTooLarge(serial, StatusCode::INVALID_ARGUMENT),
+                 "CreateSession serial " + hostile.name);
       continue;
     }
     ASSERT_TRUE(solved.ok()) << hostile.name << ": " << solved.error_message();
