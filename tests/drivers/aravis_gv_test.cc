@@ -126,12 +126,17 @@ TEST_F(AravisGv, StreamsIntactFramesAtTheFakesFullRate) {
   }
 }
 
-TEST_F(AravisGv, WithPacketLossEveryDeliveredFrameIsCorrectAndTheRestAreCounted) {
-  // ~190 packets per 512x512 frame: 0.2% loss spoils about a third of them.
-  // Aravis asks for resends the fake never sends, holds the incomplete frames
+TEST_F(AravisGv, WithPacketLossAndNoResendsEveryDeliveredFrameIsCorrectAndTheRestAreCounted) {
+  // A camera that does not resend: ~190 packets per 512x512 frame, so 0.2%
+  // loss spoils about a third of them. Aravis holds the incomplete frames
   // until they time out, and meanwhile runs short of buffers (underruns): all
   // of it shows as sequence gaps, none as a bad frame.
-  fake_->SetLostPacketRatio(0.002);
+  fake_.reset();  // one fake per address
+  absl::StatusOr<std::unique_ptr<FakeGvCamera>> fake =
+      FakeGvCamera::Create({.lost_packet_ratio = 0.002, .resend_packets = false});
+  ASSERT_TRUE(fake.ok()) << fake.status();
+  fake_ = *std::move(fake);
+  fake_->SetImageSource(FillPattern);
   std::unique_ptr<FrameSource> source = Open();
   ASSERT_NE(source, nullptr);
   absl::StatusOr<std::unique_ptr<Grabber>> grabber =
@@ -149,8 +154,8 @@ TEST_F(AravisGv, WithPacketLossEveryDeliveredFrameIsCorrectAndTheRestAreCounted)
   const GrabberStats stats = (*grabber)->Stats();
   const std::map<std::string, uint64_t>& source_stats = stats.source;
   std::printf(
-      "0.2%% GVSP loss: %llu frames grabbed, %llu missed (sequence gaps); %llu buffers rejected, "
-      "%llu underruns, %llu missing packets, %llu resend requests (the fake never resends)\n",
+      "0.2%% GVSP loss, no resends: %llu frames grabbed, %llu missed (sequence gaps); %llu "
+      "buffers rejected, %llu underruns, %llu missing packets, %llu resend requests\n",
       static_cast<unsigned long long>(stats.frames_grabbed),
       static_cast<unsigned long long>(stats.frames_missed),
       static_cast<unsigned long long>(source_stats.at("buffers_rejected")),
@@ -160,7 +165,8 @@ TEST_F(AravisGv, WithPacketLossEveryDeliveredFrameIsCorrectAndTheRestAreCounted)
   EXPECT_GT(source_stats.at("buffers_rejected"), 0u);
   EXPECT_GT(source_stats.at("failures"), 0u);
   EXPECT_GT(source_stats.at("missing_packets"), 0u);
-  EXPECT_GT(source_stats.at("n_resend_requests"), 0u);  // resend is on
+  EXPECT_EQ(source_stats.at("resent_packets"), 0u);
+  EXPECT_EQ(fake_->Resends().packets_resent, 0u);
   EXPECT_GT(stats.frames_missed, 0u);
 }
 
@@ -171,8 +177,9 @@ double PacketLossSeconds() {
   return seconds != nullptr ? std::atof(seconds) : 10;
 }
 
-TEST_F(AravisGv, WithOnePercentPacketLossEveryDeliveredFrameIsBitExactAndEveryLostOneCounted) {
-  // Every frame id the fake filled and sent (or began to), in order.
+TEST_F(AravisGv, WithOnePercentPacketLossResendsSaveAlmostEveryFrameAndEveryLostOneIsCounted) {
+  // Every frame id the fake filled and sent (or began to), in order. The fake
+  // resends what the receiver asks for, each resent packet lost at 1% too.
   std::mutex mutex;
   std::vector<uint64_t> sent;
   fake_->SetImageSource([&](const FakeFrameRequest& request) {
@@ -214,16 +221,30 @@ TEST_F(AravisGv, WithOnePercentPacketLossEveryDeliveredFrameIsBitExactAndEveryLo
     sent_between = uint64_t(last - first) + 1;
   }
   const uint64_t lost = sent_between - delivered.size();
+  const FakeGvCamera::ResendStats resends = fake_->Resends();
+  const double delivered_share = double(delivered.size()) / double(sent_between);
   std::printf(
-      "1%% GVSP loss for %.0f s: %llu frames sent, %zu delivered bit-exact, %llu lost, %llu "
-      "counted as sequence gaps; %llu buffers rejected, %llu failures, %llu underruns\n",
+      "1%% GVSP loss for %.0f s: %llu frames sent, %zu delivered bit-exact (%.1f%%), %llu lost, "
+      "%llu counted as sequence gaps; receiver: %llu missing packets, %llu resend requests, %llu "
+      "resent packets received; fake: %llu requests, %llu packets resent, %llu no longer held; "
+      "%llu buffers rejected, %llu underruns\n",
       seconds, static_cast<unsigned long long>(sent_between), delivered.size(),
-      static_cast<unsigned long long>(lost), static_cast<unsigned long long>(gaps),
+      100 * delivered_share, static_cast<unsigned long long>(lost),
+      static_cast<unsigned long long>(gaps),
+      static_cast<unsigned long long>(stats.at("missing_packets")),
+      static_cast<unsigned long long>(stats.at("n_resend_requests")),
+      static_cast<unsigned long long>(stats.at("resent_packets")),
+      static_cast<unsigned long long>(resends.requests),
+      static_cast<unsigned long long>(resends.packets_resent),
+      static_cast<unsigned long long>(resends.packets_unavailable),
       static_cast<unsigned long long>(stats.at("buffers_rejected")),
-      static_cast<unsigned long long>(stats.at("failures")),
       static_cast<unsigned long long>(stats.at("underruns")));
-  EXPECT_GT(lost, 0u);
   EXPECT_EQ(gaps, lost) << "every frame sent and not delivered shows as a sequence gap";
+  // ~190 packets a frame: some 1.9 lost per frame, nearly all recovered.
+  EXPECT_GT(stats.at("resent_packets"), sent_between);
+  EXPECT_GT(resends.packets_resent, sent_between);
+  EXPECT_GE(resends.packets_resent, stats.at("resent_packets"));
+  EXPECT_GE(delivered_share, 0.95);
 }
 
 TEST_F(AravisGv, SoftwareTriggerReleasesOneFrameAtATime) {

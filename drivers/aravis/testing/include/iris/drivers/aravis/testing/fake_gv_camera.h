@@ -1,5 +1,8 @@
-// Aravis's GigE Vision fake camera, run inside this process on a local
-// address: a real GVCP/GVSP peer for tests and demos, no hardware needed.
+// A GigE Vision camera run inside this process on a local address: a real
+// GVCP/GVSP peer for tests and demos, no hardware needed. Its registers and
+// images are Aravis's fake camera (ArvFakeCamera); the protocol is Iris's own
+// (Aravis's ArvGvFakeCamera ignores PACKETRESEND), so that it resends lost
+// packets as a real camera does.
 //
 // Its features are those of Aravis's fake camera (arv-fake-camera.xml):
 // Mono8, Mono16, RGB8 and the four 8-bit Bayer formats; 512x512 by default,
@@ -16,10 +19,12 @@
 //
 // WARNING: one fake per address (it binds the GVCP port, 3956, there), so
 // tests that use the same address must not run at the same time (CTest
-// RESOURCE_LOCK). The fake never resends packets: with a lost-packet ratio
-// above 0 some frames arrive incomplete, and a client sees them fail. When it
-// is destroyed it stops answering at once; a client notices some 5-6 s later
-// (Aravis's heartbeat).
+// RESOURCE_LOCK). With a lost-packet ratio above 0 every GVSP packet, resent
+// ones included, is dropped at that ratio. The fake answers PACKETRESEND for
+// the last 8 blocks it sent (older ones are counted as unavailable and not
+// answered); with resend_packets = false it answers none, and a frame that
+// lost a packet arrives incomplete. When it is destroyed it stops answering at
+// once; a client notices some 5-6 s later (Aravis's heartbeat).
 #pragma once
 
 #include <cstdint>
@@ -37,6 +42,7 @@ struct FakeGvCameraOptions {
   std::string address = "127.0.0.1";  // IPv4 address of a local interface, or its name ("lo")
   std::string serial = "GV01";
   double lost_packet_ratio = 0;  // GVSP packets dropped at random, 0..1
+  bool resend_packets = true;    // answer the receiver's PACKETRESEND requests
 };
 
 // One image the fake is about to send.
@@ -75,14 +81,20 @@ class FakeGvCamera {
   // Frames filled by the image source so far.
   uint64_t FramesFilled() const;
 
+  struct ResendStats {
+    uint64_t requests = 0;             // PACKETRESEND commands received
+    uint64_t packets_resent = 0;       // packets sent again (before the loss ratio)
+    uint64_t packets_unavailable = 0;  // asked for, of blocks no longer held
+  };
+  ResendStats Resends() const;
+
   struct State;  // shared with the fill callback (private)
 
  private:
-  FakeGvCamera(FakeGvCameraOptions options, void* camera, std::unique_ptr<State> state);
+  FakeGvCamera(FakeGvCameraOptions options, std::unique_ptr<State> state);
 
   const FakeGvCameraOptions options_;
-  std::unique_ptr<State> state_;
-  void* camera_;  // ArvGvFakeCamera*, kept out of this header
+  std::unique_ptr<State> state_;  // the sockets, the ArvFakeCamera and the thread
 };
 
 }  // namespace iris::drivers::aravis
