@@ -1,9 +1,11 @@
-// GigE Vision over loopback: frames per second of 512x512 Mono8 from
-// Aravis's GigE Vision fake (aravis::FakeGvCamera, in process on
-// 127.0.0.1) through the aravis: backend, at the fake's full rate. The
-// fake sends from one thread, which is the limit on loopback.
+// GigE Vision over loopback: frames per second of 512x512 Mono8 from the
+// GigE Vision fake (aravis::FakeGvCamera, in process on 127.0.0.1) through
+// the aravis: backend, at the fake's full rate, without packet loss and at 1%
+// loss with the fake resending what the receiver asks for. The fake sends
+// from one thread, which is the limit on loopback.
 //
-// Reports `frames_per_s`, `MB_per_s` and `missed` (sequence gaps).
+// Reports `frames_per_s`, `MB_per_s`, `missed` (sequence gaps) and
+// `resent_packets` (the receiver's count).
 //
 //   aravis_loopback_bench [--benchmark_min_time=2]
 #include <benchmark/benchmark.h>
@@ -32,8 +34,10 @@ absl::StatusOr<std::unique_ptr<drivers::FrameSource>> OpenWithRetry(const std::s
   }
 }
 
+// state.range(0): GVSP packets lost per 1000.
 void BM_GvLoopbackFullRate(benchmark::State& state) {
-  auto fake = drivers::aravis::FakeGvCamera::Create();
+  auto fake =
+      drivers::aravis::FakeGvCamera::Create({.lost_packet_ratio = double(state.range(0)) / 1000});
   if (!fake.ok()) {
     state.SkipWithError(std::string(fake.status().message()).c_str());
     return;
@@ -60,8 +64,14 @@ void BM_GvLoopbackFullRate(benchmark::State& state) {
   state.counters["frames_per_s"] = benchmark::Counter(double(frames), benchmark::Counter::kIsRate);
   state.counters["MB_per_s"] = benchmark::Counter(double(bytes) / 1e6, benchmark::Counter::kIsRate);
   state.counters["missed"] = double(frames > 0 ? last - first + 1 - frames : 0);
+  state.counters["resent_packets"] = double((*source)->Statistics()["resent_packets"]);
 }
-BENCHMARK(BM_GvLoopbackFullRate)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_GvLoopbackFullRate)
+    ->ArgName("lost_per_1000")
+    ->Arg(0)
+    ->Arg(10)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace iris::bench

@@ -247,6 +247,32 @@ TEST_F(AravisGv, WithOnePercentPacketLossResendsSaveAlmostEveryFrameAndEveryLost
   EXPECT_GE(delivered_share, 0.95);
 }
 
+// Resends are the backend's default (packet_resend=1, above); the query key
+// turns them off for a camera whose resends misbehave.
+TEST_F(AravisGv, WithPacketResendOffTheBackendAsksForNoResendAndCountsTheLosses) {
+  fake_->SetLostPacketRatio(0.01);
+  std::unique_ptr<FrameSource> source = Open("?packet_resend=0");
+  ASSERT_NE(source, nullptr);
+  ASSERT_TRUE(source->Start({.format = PixelFormat::kMono8, .fps = 100}).ok());
+  std::vector<uint64_t> delivered;
+  for (int attempt = 0; attempt < 200 && delivered.size() < 5; ++attempt) {
+    absl::StatusOr<Frame> frame = source->Grab(absl::Seconds(1));
+    if (absl::IsDeadlineExceeded(frame.status())) continue;
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_TRUE(HasPattern(*frame)) << "corrupt frame " << frame->sequence << " handed on";
+    delivered.push_back(frame->sequence);
+  }
+  const std::map<std::string, uint64_t> stats = source->Statistics();
+  source->Stop();
+  ASSERT_GE(delivered.size(), 2u);
+  EXPECT_EQ(stats.at("n_resend_requests"), 0u);
+  EXPECT_EQ(stats.at("resent_packets"), 0u);
+  EXPECT_EQ(fake_->Resends().requests, 0u);
+  EXPECT_GT(stats.at("missing_packets"), 0u);
+  // At 1% loss most frames of ~190 packets lose one: gaps between deliveries.
+  EXPECT_GT(delivered.back() - delivered.front() + 1, delivered.size());
+}
+
 TEST_F(AravisGv, SoftwareTriggerReleasesOneFrameAtATime) {
   std::unique_ptr<FrameSource> source = Open();
   ASSERT_NE(source, nullptr);

@@ -172,7 +172,7 @@ struct FakeGvCamera::State {
   }
 
   void Run();
-  void HandleControl(int fd);
+  bool HandleControl(int fd);  // false when nothing was waiting
   void HandleResend(uint8_t flags, const uint8_t* data, size_t size);
   void SendFrame();
   void StopStream();
@@ -208,13 +208,14 @@ void Fill(ArvBuffer* buffer, void* data, guint32 exposure_time_us, guint32 gain,
 
 }  // namespace
 
-void FakeGvCamera::State::HandleControl(int fd) {
+bool FakeGvCamera::State::HandleControl(int fd) {
   std::array<uint8_t, 2048> in;
   sockaddr_in remote{};
   socklen_t remote_size = sizeof(remote);
   const ssize_t n =
       recvfrom(fd, in.data(), in.size(), 0, reinterpret_cast<sockaddr*>(&remote), &remote_size);
-  if (n < ssize_t(kGvcpHeaderSize) || in[0] != kGvcpCommandType) return;
+  if (n < 0) return false;
+  if (n < ssize_t(kGvcpHeaderSize) || in[0] != kGvcpCommandType) return true;
   const uint8_t flags = in[1];
   const uint16_t command = Get16(&in[2]);
   const size_t data_size = std::min<size_t>(Get16(&in[4]), size_t(n) - kGvcpHeaderSize);
@@ -225,7 +226,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
   // controller's: they are no register access.
   if (command == kPacketResendCmd) {
     HandleResend(flags, data, data_size);
-    return;
+    return true;
   }
 
   // The first client to take the control channel privilege owns writes until
@@ -258,7 +259,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
       break;
     }
     case kReadMemoryCmd: {
-      if (data_size < 8) return;
+      if (data_size < 8) return true;
       const uint32_t address = Get32(data);
       const uint32_t size = std::min<uint32_t>(Get32(data + 4) & 0xffff, kMaxGvcpData);
       begin_ack(kReadMemoryCmd + 1, 4 + size);
@@ -268,7 +269,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
       break;
     }
     case kWriteMemoryCmd: {
-      if (data_size < 4 || !write_access) return;
+      if (data_size < 4 || !write_access) return true;
       const uint32_t address = Get32(data);
       arv_fake_camera_write_memory(camera, address, guint32(data_size - 4), data + 4);
       begin_ack(kWriteMemoryCmd + 1, 4);
@@ -277,7 +278,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
     }
     case kReadRegisterCmd: {
       const size_t count = data_size / 4;
-      if (count == 0) return;
+      if (count == 0) return true;
       begin_ack(kReadRegisterCmd + 1, 4 * count);
       for (size_t i = 0; i < count; ++i) {
         const uint32_t address = Get32(data + 4 * i);
@@ -291,7 +292,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
     }
     case kWriteRegisterCmd: {
       const size_t count = data_size / 8;
-      if (count == 0 || !write_access) return;
+      if (count == 0 || !write_access) return true;
       for (size_t i = 0; i < count; ++i) {
         arv_fake_camera_write_register(camera, Get32(data + 8 * i), Get32(data + 8 * i + 4));
       }
@@ -300,7 +301,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
       break;
     }
     default:
-      return;  // unknown: no answer, as a camera that does not implement it
+      return true;  // unknown: no answer, as a camera that does not implement it
   }
   sendto(fd, ack.data(), ack.size(), 0, reinterpret_cast<const sockaddr*>(&remote), remote_size);
 
@@ -311,6 +312,7 @@ void FakeGvCamera::State::HandleControl(int fd) {
   } else if (controller && !privileged) {
     controller.reset();
   }
+  return true;
 }
 
 void FakeGvCamera::State::HandleResend(uint8_t flags, const uint8_t* data, size_t size) {
@@ -409,6 +411,12 @@ void FakeGvCamera::State::SendFrame() {
   block.starts.push_back(block.bytes.size());
 
   for (size_t i = 0; i + 1 < block.starts.size(); ++i) {
+    // Answer resend requests while sending, as a camera does, rather than
+    // one frame late.
+    if (i % 32 == 31) {
+      while (HandleControl(gvcp_socket.get())) {
+      }
+    }
     if (Lose()) continue;
     SendPacket(block.bytes.data() + block.starts[i], block.starts[i + 1] - block.starts[i]);
   }
@@ -432,7 +440,12 @@ void FakeGvCamera::State::Run() {
       const int64_t wait_ms = std::clamp<int64_t>((int64_t(next_us) - RealTimeUs()) / 1000, 0, 100);
       if (poll(fds.data(), n_fds, int(wait_ms)) > 0) {
         for (nfds_t i = 0; i < n_fds; ++i) {
-          if ((fds[i].revents & POLLIN) != 0) HandleControl(fds[i].fd);
+          // All that waits: at full rate this is the only look between
+          // frames, and resend requests come several a frame.
+          if ((fds[i].revents & POLLIN) != 0) {
+            while (HandleControl(fds[i].fd)) {
+            }
+          }
         }
         if (arv_fake_camera_get_control_channel_privilege(camera) == 0 ||
             arv_fake_camera_get_acquisition_status(camera) == 0) {

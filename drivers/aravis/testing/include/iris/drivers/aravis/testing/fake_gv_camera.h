@@ -82,7 +82,7 @@ class FakeGvCamera {
   uint64_t FramesFilled() const;
 
   struct ResendStats {
-    uint64_t requests = 0;             // PACKETRESEND commands received
+    uint64_t requests = 0;             // PACKETRESEND commands received (each asks for a range)
     uint64_t packets_resent = 0;       // packets sent again (before the loss ratio)
     uint64_t packets_unavailable = 0;  // asked for, of blocks no longer held
   };
