@@ -15,8 +15,8 @@ iris_add_library(NAME iris_aravis ALIAS iris::aravis
   PUBLIC_DEPS iris::drivers absl::status absl::statusor absl::time
   PRIVATE_DEPS PkgConfig::ARAVIS fmt::fmt)
 
-# Aravis's GigE Vision fake on a local address, for tests and demos; the
-# backend never links it.
+# The GigE Vision fake on a local address (Aravis's fake camera behind Iris's
+# own GVCP/GVSP, which resends), for tests and demos; the backend never links it.
 iris_add_library(NAME iris_aravis_fake ALIAS iris::aravis_fake
   SRCS testing/fake_gv_camera.cc
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/testing/include

@@ -22,8 +22,9 @@
 // RESOURCE_LOCK). With a lost-packet ratio above 0 every GVSP packet, resent
 // ones included, is dropped at that ratio. The fake answers PACKETRESEND for
 // the last 8 blocks it sent (older ones are counted as unavailable and not
-// answered); with resend_packets = false it answers none, and a frame that
-// lost a packet arrives incomplete. When it is destroyed it stops answering at
+// answered) and says so in its GVCP capability register; with
+// resend_packets = false it does neither, and a frame that lost a packet
+// arrives incomplete. When it is destroyed it stops answering at
 // once; a client notices some 5-6 s later (Aravis's heartbeat).
 #pragma once
 
