@@ -11,6 +11,7 @@ endif()
 
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 include(IrisHelpers)
+include(IrisSanitizers)
 
 option(IRIS_WITH_V4L2 "Build the V4L2 backend" ON)
 option(IRIS_WITH_ARAVIS "Build the Aravis (GigE/USB3 Vision) backend" ON)
@@ -55,6 +56,10 @@ if(IRIS_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+
+if(IRIS_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 if(IRIS_BUILD_BENCH)

@@ -6,6 +6,8 @@ set -euo pipefail
 packages=(
   # toolchain
   build-essential cmake ninja-build pkg-config clang-format git
+  # sanitizer and fuzzing builds: clang, and its ASan/UBSan/TSan and libFuzzer runtimes
+  clang-14 libclang-rt-14-dev
   # vision and numerics
   libopencv-dev libopencv-contrib-dev libceres-dev libeigen3-dev libapriltag-dev
   # camera stacks

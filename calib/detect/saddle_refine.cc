@@ -94,8 +94,14 @@ void SmoothPatch(const cv::Mat& grey, const cv::Rect& rect, Workspace* work) {
     const uint8_t* in = grey.ptr<uint8_t>(rect.y + y) + rect.x;
     float* out = work->source.data() + y * source_stride;
     int x = 0;
-    for (; x + kLanes <= rect.width; x += kLanes) {
-      cv::v_store(out + x, cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(in + x))));
+    // Eight pixels a step: v_load_expand_q would read four bytes as an int
+    // at any address, a misaligned load (UBSan); v_load_expand's 8-byte
+    // load has no alignment requirement.
+    for (; x + 2 * kLanes <= rect.width; x += 2 * kLanes) {
+      cv::v_uint32x4 low, high;
+      cv::v_expand(cv::v_load_expand(in + x), low, high);
+      cv::v_store(out + x, cv::v_cvt_f32(cv::v_reinterpret_as_s32(low)));
+      cv::v_store(out + x + kLanes, cv::v_cvt_f32(cv::v_reinterpret_as_s32(high)));
     }
     for (; x < rect.width; ++x) out[x] = in[x];
     for (; x < source_stride; ++x) out[x] = 0;
