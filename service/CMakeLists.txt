@@ -36,6 +36,9 @@ target_sources(iris_server PRIVATE
   server/current_calibration.cc)
 target_link_libraries(iris_server PUBLIC iris::store iris::session)
 
+# Protobuf's log lines, rate-limited (one per bad request otherwise).
+target_sources(iris_server PRIVATE server/protobuf_log.cc)
+
 # irisd's settings: config file and command line merged (LoadDaemonConfig).
 target_sources(iris_server PRIVATE server/daemon_config.cc)
 target_link_libraries(iris_server PRIVATE yaml-cpp)

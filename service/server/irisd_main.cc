@@ -22,6 +22,7 @@
 #include "iris/server/daemon_config.h"
 #include "iris/server/intrinsics_service.h"
 #include "iris/server/server.h"
+#include "protobuf_log.h"
 
 namespace iris::service {
 namespace {
@@ -119,6 +120,8 @@ void ServeUntilSignal(IrisServer* server, const sigset_t& signals) {
 }
 
 int Run(int argc, char** argv) {
+  // Before any request is parsed: a bad one must not write a line each.
+  LimitProtobufLog();
   DaemonFlags flags;
   if (std::optional<int> exit_code = ParseCommandLine(argc, argv, &flags)) return *exit_code;
   absl::StatusOr<DaemonConfig> config = LoadDaemonConfig(flags);

@@ -50,3 +50,10 @@ if(IRIS_PYTHON_STUBS_DIR AND EXISTS ${IRIS_TEST_PYTHON})
   set_tests_properties(irisd_python_calibrate_test PROPERTIES
     ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 90)
 endif()
+
+# Protobuf's log lines: the limiter, and irisd under requests protobuf refuses.
+iris_add_test(NAME protobuf_log_test SRCS protobuf_log_test.cc
+  DEPS iris::server iris::test_support gRPC::grpc++ fmt::fmt TIMEOUT 120)
+target_include_directories(protobuf_log_test PRIVATE ${PROJECT_SOURCE_DIR}/service/server)
+target_compile_definitions(protobuf_log_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
+add_dependencies(protobuf_log_test irisd)
