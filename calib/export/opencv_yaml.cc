@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <exception>
 #include <opencv2/core.hpp>
+#include <string>
 
 #include "iris/calib/export.h"
 
@@ -22,6 +24,29 @@ std::optional<std::vector<double>> VectorOf(const cv::Mat& mat) {
   mat.convertTo(doubles, CV_64F);
   doubles = doubles.reshape(1, 1);
   return std::vector<double>(doubles.begin<double>(), doubles.end<double>());
+}
+
+// The matrix at `node` (empty when the key is absent). OpenCV allocates what
+// the header's rows and cols say before it reads the data, so a few bytes
+// could ask for gigabytes: the header is checked first, single-channel and
+// at most 64x64, as every calibration matrix is.
+absl::Status ReadMatrix(const cv::FileNode& node, std::string_view key, cv::Mat* out) {
+  *out = cv::Mat();
+  if (node.empty()) return absl::OkStatus();
+  constexpr int kMaxSide = 64;
+  const cv::FileNode rows = node["rows"], cols = node["cols"], dt = node["dt"];
+  const bool sized = node.isMap() && rows.isInt() && cols.isInt() && int(rows) >= 0 &&
+                     int(rows) <= kMaxSide && int(cols) >= 0 && int(cols) <= kMaxSide;
+  const bool single_channel = dt.isString() && std::string(dt).size() == 1 &&
+                              std::string("ucwsifd").find(std::string(dt)) != std::string::npos;
+  if (!sized || !single_channel) {
+    return Bad(
+        fmt::format("{} must be an opencv-matrix of at most {}x{} with integer rows and cols and a "
+                    "one-letter dt (u c w s i f d)",
+                    key, kMaxSide, kMaxSide));
+  }
+  node >> *out;
+  return absl::OkStatus();
 }
 
 absl::StatusOr<geometry::ModelId> ModelOf(const cv::FileNode& name_node, size_t num_terms) {
@@ -45,7 +70,9 @@ absl::StatusOr<CalibrationRecord> ParseFileStorage(const cv::FileStorage& fs) {
     return Bad("image_width and image_height must be present as integers");
   }
   cv::Mat k;
-  fs["camera_matrix"] >> k;
+  if (absl::Status read = ReadMatrix(fs["camera_matrix"], "camera_matrix", &k); !read.ok()) {
+    return read;
+  }
   if (k.rows != 3 || k.cols != 3) {
     return Bad(fmt::format("camera_matrix must be a 3x3 matrix, got {}x{}", k.rows, k.cols));
   }
@@ -61,7 +88,10 @@ absl::StatusOr<CalibrationRecord> ParseFileStorage(const cv::FileStorage& fs) {
         k.at<double>(2, 1), k.at<double>(2, 2)));
   }
   cv::Mat d;
-  fs["distortion_coefficients"] >> d;
+  if (absl::Status read = ReadMatrix(fs["distortion_coefficients"], "distortion_coefficients", &d);
+      !read.ok()) {
+    return read;
+  }
   std::optional<std::vector<double>> terms = VectorOf(d);
   if (!terms) {
     return Bad(
@@ -95,7 +125,10 @@ absl::StatusOr<CalibrationRecord> ParseFileStorage(const cv::FileStorage& fs) {
   }
   if (!fs["parameter_std"].empty()) {
     cv::Mat std_mat;
-    fs["parameter_std"] >> std_mat;
+    if (absl::Status read = ReadMatrix(fs["parameter_std"], "parameter_std", &std_mat);
+        !read.ok()) {
+      return read;
+    }
     std::optional<std::vector<double>> std_terms = VectorOf(std_mat);
     if (!std_terms || std_terms->size() != size_t(geometry::NumParams(*model))) {
       return Bad(fmt::format("parameter_std must hold {} values (fx fy cx cy and distortion)",
@@ -144,6 +177,10 @@ absl::StatusOr<CalibrationRecord> ParseOpenCvYaml(std::string_view text) {
     return ParseFileStorage(fs);
   } catch (const cv::Exception& e) {
     return Bad(fmt::format("not an OpenCV YAML file: {}", e.err));
+  } catch (const std::exception& e) {
+    // OpenCV 4.6's YAML reader also lets std::length_error out of crafted
+    // text (fuzz/corpus/opencv_yaml_fuzzer/regression_length_error).
+    return Bad(fmt::format("not an OpenCV YAML file: {}", e.what()));
   }
 }
 
