@@ -165,6 +165,14 @@ Frame Convert(const Frame& frame, PixelFormat format, int code) {
 }
 
 absl::StatusOr<Frame> DecodeJpeg(const Frame& frame, PixelFormat format) {
+  // cv::imdecode picks its decoder by the first bytes, so without this an
+  // "MJPEG" frame could reach OpenCV's JPEG 2000, TIFF, ... decoders
+  // (convert_fuzzer did): a JPEG starts with SOI and a marker.
+  if (frame.size_bytes < 3 || frame.data.get()[0] != 0xFF || frame.data.get()[1] != 0xD8 ||
+      frame.data.get()[2] != 0xFF) {
+    return absl::InvalidArgumentError(fmt::format(
+        "{}: {} bytes are not a JPEG image (no SOI marker)", Describe(frame), frame.size_bytes));
+  }
   const cv::Mat encoded(1, int(frame.size_bytes), CV_8UC1, const_cast<uint8_t*>(frame.data.get()));
   const int flags = (format == PixelFormat::kMono8 ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR) |
                     cv::IMREAD_IGNORE_ORIENTATION;

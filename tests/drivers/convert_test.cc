@@ -385,6 +385,17 @@ TEST(Mjpeg, RejectsEmptyFrame) {
   EXPECT_EQ(ToBgr8(empty).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST(Mjpeg, RejectsAnImageOfAnotherFormatThatOpenCvCouldDecode) {
+  // OpenCV would decode these PNG bytes; an MJPEG frame must be a JPEG.
+  auto png = EncodePng(ColourRamp());
+  ASSERT_TRUE(png.ok()) << png.status();
+  const Frame frame = MakeFrame(kWidth, kHeight, PixelFormat::kMjpeg, *png);
+  for (const auto& result : {ToMono8(frame), ToBgr8(frame)}) {
+    EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument) << result.status();
+    EXPECT_NE(result.status().message().find("not a JPEG"), absl::string_view::npos);
+  }
+}
+
 TEST(Mjpeg, RejectsImageOfAnotherSize) {
   auto jpeg = EncodeAs(ColourRamp(), PixelFormat::kMjpeg);
   ASSERT_TRUE(jpeg.ok()) << jpeg.status();
