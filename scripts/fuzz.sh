@@ -4,19 +4,21 @@
 # (fuzz/corpus/<target>/, whose every file is run first: found crashes are
 # kept there as regressions). Fails on the first crash, leak, timeout or
 # sanitizer report; the input is left in build-asan/fuzz/artifacts/.
-#   scripts/fuzz.sh                  every target, IRIS_FUZZ_SECONDS (35) each
+#   scripts/fuzz.sh                  every target but opencv_yaml_fuzzer, IRIS_FUZZ_SECONDS (40) each
 #   scripts/fuzz.sh 600 rpc_fuzzer   one target for 10 minutes
 # New inputs that add coverage go to build-asan/fuzz/corpus/<target>/, not
 # to the checked-in seeds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seconds=${1:-${IRIS_FUZZ_SECONDS:-35}}
+seconds=${1:-${IRIS_FUZZ_SECONDS:-40}}
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-  targets=(target_yaml_fuzzer camera_uri_fuzzer calibration_json_fuzzer opencv_yaml_fuzzer
-           add_image_fuzzer convert_fuzzer v4l2_ioctl_fuzzer rpc_fuzzer)
+  # opencv_yaml_fuzzer is left out until OpenCV 4.6's YAML reader no longer
+  # hangs on an input it found (README, "Reliability"); run it by name.
+  targets=(target_yaml_fuzzer camera_uri_fuzzer calibration_json_fuzzer add_image_fuzzer
+           convert_fuzzer v4l2_ioctl_fuzzer rpc_fuzzer)
 fi
 
 export IRIS_SANITIZE=address
