@@ -89,3 +89,9 @@ iris_add_test(NAME irisd_limits_test SRCS irisd_limits_test.cc
 target_compile_definitions(irisd_limits_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
                                                      IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(irisd_limits_test irisd iris)
+# Protobuf's log lines: the limiter, and irisd under requests protobuf refuses.
+iris_add_test(NAME protobuf_log_test SRCS protobuf_log_test.cc
+  DEPS iris::server iris::test_support gRPC::grpc++ fmt::fmt TIMEOUT 120)
+target_include_directories(protobuf_log_test PRIVATE ${PROJECT_SOURCE_DIR}/service/server)
+target_compile_definitions(protobuf_log_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
+add_dependencies(protobuf_log_test irisd)
