@@ -12,6 +12,14 @@
 // capture: the camera keeps >= 95% of its 30 fps, and the clients share what
 // is left (min and max rate per client).
 //
+// BM_ServeUnderLoad: what serving costs, apart from capture. 32 streams (raw,
+// PNG or JPEG) of one 30 fps 1280x960 simulated camera whose capture is
+// cheap (noise-free and held still, so it delivers the same frame again
+// without rendering), grabber at irisd's default priority. Per run: the
+// camera's rate as a fraction of its native 30 fps (target >= 0.95), the
+// clients' rates (min / mean / max) and the fairness min/max (target >= 0.7
+// when the CPU cannot serve every client at the camera's rate).
+//
 // BM_StalledClientMemory: a client in another process opens a stream and
 // never reads, while one here reads at full rate; irisd's RSS must not grow.
 //
@@ -56,6 +64,11 @@ constexpr const char* kCameraUri =
 // Renders every frame (noise): the capture has work of its own to do.
 constexpr const char* kRenderingCameraUri = "sim:checkerboard?width=1280&height=960&fps=30";
 constexpr double kRenderingCameraFps = 30;
+
+// Cheap capture at 30 fps: the frame is rendered once and delivered again.
+constexpr const char* kCheapCameraUri =
+    "sim:checkerboard?width=1280&height=960&fps=30&noise=0&shot_noise=0&hold=1000000000";
+constexpr double kCheapCameraFps = 30;
 
 double g_duration_s = 3;  // per streaming run
 double g_stall_s = 60;    // BM_StalledClientMemory
@@ -117,12 +130,13 @@ struct ClientResult {
 };
 
 // Reads a stream for `duration_s` after its first frame.
-ClientResult RunClient(const std::string& address, bool undistort, double duration_s) {
+ClientResult RunClient(const std::string& address, const v1::FrameOptions& options,
+                       double duration_s) {
   auto stub = v1::CameraService::NewStub(NewChannel(address));
   grpc::ClientContext context;
   v1::StreamFramesRequest request;
   request.set_camera_id("cam0");
-  request.mutable_options()->set_undistort(undistort);
+  *request.mutable_options() = options;
   auto reader = stub->StreamFrames(&context, request);
   ClientResult result;
   v1::Frame frame;
@@ -143,6 +157,12 @@ ClientResult RunClient(const std::string& address, bool undistort, double durati
   context.TryCancel();
   reader->Finish();
   return result;
+}
+
+ClientResult RunClient(const std::string& address, bool undistort, double duration_s) {
+  v1::FrameOptions options;
+  options.set_undistort(undistort);
+  return RunClient(address, options, duration_s);
 }
 
 double Percentile(std::vector<double> values, double p) {
@@ -243,6 +263,60 @@ BENCHMARK(BM_CaptureUnderLoad)
     ->Args({0, 10})
     ->Args({32, 0})
     ->Args({32, 10})
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+
+// Args: {encoding (iris.v1.Encoding: 1 raw, 2 PNG, 3 JPEG), clients}.
+void BM_ServeUnderLoad(benchmark::State& state) {
+  v1::FrameOptions options;
+  options.set_encoding(v1::Encoding(state.range(0)));
+  const int clients = int(state.range(1));
+  std::unique_ptr<Server> server = Server::Start(kCheapCameraUri, CameraManagerOptions{});
+  const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the grabber has started
+  for (auto _ : state) {
+    std::vector<ClientResult> results(static_cast<size_t>(clients));
+    std::vector<std::thread> threads;
+    const uint64_t grabbed_before = grabber.Stats().frames_grabbed;
+    const auto start = std::chrono::steady_clock::now();
+    for (int i = 0; i < clients; ++i) {
+      threads.emplace_back(
+          [&, i] { results[size_t(i)] = RunClient(server->address, options, g_duration_s); });
+    }
+    for (auto& thread : threads) thread.join();
+    if (clients == 0) std::this_thread::sleep_for(std::chrono::duration<double>(g_duration_s));
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double camera_fps = double(grabber.Stats().frames_grabbed - grabbed_before) / seconds;
+    double min_fps = clients > 0 ? 1e9 : 0, max_fps = 0, total = 0;
+    for (const ClientResult& r : results) {
+      const double fps = r.seconds > 0 ? double(r.frames) / r.seconds : 0;
+      min_fps = std::min(min_fps, fps);
+      max_fps = std::max(max_fps, fps);
+      total += fps;
+    }
+    state.SetIterationTime(seconds);
+    state.counters["camera_fps"] = camera_fps;
+    state.counters["camera_frac"] = camera_fps / kCheapCameraFps;
+    state.counters["client_fps_min"] = min_fps;
+    state.counters["client_fps_mean"] = clients > 0 ? total / clients : 0;
+    state.counters["client_fps_max"] = max_fps;
+    state.counters["fairness"] = max_fps > 0 ? min_fps / max_fps : 0;
+  }
+  const char* encoding = options.encoding() == v1::ENCODING_PNG    ? "PNG"
+                         : options.encoding() == v1::ENCODING_JPEG ? "JPEG"
+                                                                   : "raw";
+  state.SetLabel(
+      fmt::format("{} clients, {}, grabber {}", clients, encoding, grabber.Stats().priority));
+  server->server->Shutdown(absl::Seconds(1));
+}
+BENCHMARK(BM_ServeUnderLoad)
+    ->ArgNames({"encoding", "clients"})
+    ->Args({v1::ENCODING_RAW, 0})  // the camera alone
+    ->Args({v1::ENCODING_RAW, 32})
+    ->Args({v1::ENCODING_PNG, 32})
+    ->Args({v1::ENCODING_JPEG, 32})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
