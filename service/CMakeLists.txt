@@ -24,10 +24,10 @@ iris_add_library(NAME iris_server ALIAS iris::server
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/server/include
   PUBLIC_DEPS iris::proto iris::drivers gRPC::grpc++ gRPC::grpc++_reflection
   PRIVATE_DEPS fmt::fmt OpenSSL::Crypto)
-# Frames (GrabFrame, StreamFrames): per-stream encoding, shared undistortion
-# feeds on the grabber side.
+# Frames (GrabFrame, StreamFrames): encoding shared by the streams that ask
+# for the same, shared undistortion feeds on the grabber side.
 target_sources(iris_server PRIVATE
-  server/frame_encoding.cc server/frame_streams.cc server/stream_watchdog.cc
+  server/encoded_frames.cc server/frame_encoding.cc server/frame_streams.cc server/stream_watchdog.cc
   server/undistorted_feed.cc)
 target_link_libraries(iris_server PUBLIC iris::calib iris::geometry)
 # Calibration sessions and the intrinsics store (CalibrationService,

@@ -146,7 +146,7 @@ absl::StatusOr<FrameSubscription> CameraServiceImpl::Subscribe(const ManagedCame
                                                                std::string_view client,
                                                                bool stream) {
   const Subscriber subscriber{.client = client, .stream = stream};
-  if (!spec.undistort) return streams_->SubscribeRaw(camera, subscriber);
+  if (!spec.undistort) return streams_->SubscribeRaw(camera, subscriber, spec);
   const std::optional<geometry::Camera> lens = CalibrationOf(camera);
   if (!lens) {
     return absl::FailedPreconditionError(
@@ -154,24 +154,17 @@ absl::StatusOr<FrameSubscription> CameraServiceImpl::Subscribe(const ManagedCame
   }
   const std::array<int, 2> size = OutputSize(spec, lens->width, lens->height);
   return streams_->SubscribeUndistorted(camera, subscriber,
-                                        {*lens, size[0], size[1], spec.balance, spec.format});
+                                        {*lens, size[0], size[1], spec.balance, spec.format}, spec);
 }
 
-absl::Status CameraServiceImpl::ToMessage(const drivers::Frame& frame, const FrameSpec& spec,
+absl::Status CameraServiceImpl::ToMessage(const drivers::Frame& frame,
                                           const FrameSubscription& subscription,
                                           v1::Frame* out) const {
-  const calib::UndistortMap* map = subscription.map();
-  // Undistorted frames come converted and at their output size.
-  absl::StatusOr<drivers::Frame> prepared = map ? frame : PrepareFrame(frame, spec);
-  if (!prepared.ok()) return prepared.status();
-  if (absl::Status s = EncodeFrame(*prepared, spec, out); !s.ok()) return s;
-  if (map != nullptr) {
-    const auto params = map->output().Params();  // pinhole: fx fy cx cy
-    out->set_undistorted(true);
-    for (double value : {params[0], 0.0, params[2], 0.0, params[1], params[3], 0.0, 0.0, 1.0}) {
-      out->add_new_camera_matrix(value);
-    }
-  }
+  // Made once per frame for every stream that asks for the same thing.
+  absl::StatusOr<std::shared_ptr<const v1::Frame>> message =
+      subscription.encoded().MessageOf(frame);
+  if (!message.ok()) return message.status();
+  *out = **message;
   return absl::OkStatus();
 }
 
@@ -202,7 +195,7 @@ grpc::Status CameraServiceImpl::GrabFrame(grpc::ServerContext* context,
         subscription->queue().Next(std::min(left, kPollInterval));
     if (absl::IsDeadlineExceeded(frame.status())) continue;
     if (!frame.ok()) return StreamEnded(**camera, frame.status());
-    if (auto s = ToMessage(*frame, *spec, *subscription, response); !s.ok()) {
+    if (auto s = ToMessage(*frame, *subscription, response); !s.ok()) {
       return ToGrpcStatus(s);
     }
     response->set_sent_timestamp_ns(drivers::MonotonicNowNs());
@@ -262,7 +255,7 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
       continue;
     }
     message.Clear();
-    if (!ToMessage(*frame, *spec, *subscription, &message).ok()) {
+    if (!ToMessage(*frame, *subscription, &message).ok()) {
       ++skipped;  // a corrupt camera frame (MJPEG): skip it, as if the camera had
       continue;
     }

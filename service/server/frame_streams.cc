@@ -66,12 +66,31 @@ void FrameStreams::ReleaseSlot(const FrameSubscription::Slot& slot) {
   if (client != state.per_client.end() && --client->second <= 0) state.per_client.erase(client);
 }
 
+void FrameStreams::ShareEncoder(const ManagedCamera& camera, const FrameSpec& spec,
+                                FrameSubscription& subscription) {
+  const EncodeKey key{subscription.feed_.get(), int(spec.encoding),
+                      spec.encoding == v1::ENCODING_JPEG ? spec.jpeg_quality : 0, spec.scale,
+                      spec.format ? int(*spec.format) : -1};
+  std::lock_guard lock(mutex_);
+  auto& encoders = cameras_[&camera].encoders;
+  std::erase_if(encoders, [](const auto& entry) { return entry.second.expired(); });
+  std::weak_ptr<EncodedFrames>& entry = encoders[key];
+  subscription.encoded_ = entry.lock();
+  if (subscription.encoded_ == nullptr) {
+    subscription.encoded_ = std::make_shared<EncodedFrames>(
+        spec, subscription.feed_ ? subscription.feed_->shared_map() : nullptr, &encoder_slots_);
+    entry = subscription.encoded_;
+  }
+}
+
 absl::StatusOr<FrameSubscription> FrameStreams::SubscribeRaw(const ManagedCamera& camera,
-                                                             const Subscriber& subscriber) {
+                                                             const Subscriber& subscriber,
+                                                             const FrameSpec& spec) {
   auto slot = TakeSlot(camera, subscriber);
   if (!slot.ok()) return slot.status();
   FrameSubscription subscription;
   subscription.slot_ = *std::move(slot);
+  ShareEncoder(camera, spec, subscription);
   subscription.queue_ = camera.grabber->Subscribe(queue_);
   return subscription;
 }
@@ -106,7 +125,8 @@ absl::StatusOr<std::shared_ptr<const calib::UndistortMap>> FrameStreams::MapFor(
 }
 
 absl::StatusOr<FrameSubscription> FrameStreams::SubscribeUndistorted(
-    const ManagedCamera& camera, const Subscriber& subscriber, const UndistortRequest& request) {
+    const ManagedCamera& camera, const Subscriber& subscriber, const UndistortRequest& request,
+    const FrameSpec& spec) {
   auto slot = TakeSlot(camera, subscriber);
   if (!slot.ok()) return slot.status();
   const FeedKey key = KeyOf(request);
@@ -136,6 +156,7 @@ absl::StatusOr<FrameSubscription> FrameStreams::SubscribeUndistorted(
       subscription.feed_ = std::move(feed);
     }
   }
+  ShareEncoder(camera, spec, subscription);
   subscription.upstream_dropped_at_start_ = subscription.feed_->dropped();
   subscription.queue_ = subscription.feed_->Subscribe(queue_);
   return subscription;

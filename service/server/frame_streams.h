@@ -4,7 +4,10 @@
 // streams of each camera against a limit, and those of each client (its
 // connection, grpc::ServerContext::peer()) on a camera against another, keeps one feed per
 // (calibration, output size, balance, format) while anyone reads it, and keeps the undistortion
-// maps of recent calibrations so that a new feed does not recompute them.
+// maps of recent calibrations so that a new feed does not recompute them. Streams of a camera
+// (or of one feed) that ask for the same encoding, quality, scale and format share one
+// EncodedFrames: each frame is encoded once for all of them, under the FrameStreams' encoder
+// slots (at most EncoderSlots::DefaultSlots() encodes at once).
 //
 // Thread-safe. Subscriptions borrow the FrameStreams: they must end first.
 #pragma once
@@ -19,6 +22,8 @@
 #include <string_view>
 
 #include "absl/status/statusor.h"
+#include "encoded_frames.h"
+#include "frame_encoding.h"
 #include "iris/calib/undistort.h"
 #include "iris/drivers/grabber.h"
 #include "iris/geometry/camera_models.h"
@@ -43,6 +48,9 @@ class FrameSubscription {
   uint64_t upstream_dropped() const;
   // The undistortion map, or null for raw frames.
   const calib::UndistortMap* map() const { return feed_ ? &feed_->map() : nullptr; }
+  // The messages of this subscription's frames, shared with every
+  // subscription of the same source and FrameSpec.
+  EncodedFrames& encoded() const { return *encoded_; }
 
  private:
   friend class FrameStreams;
@@ -63,6 +71,7 @@ class FrameSubscription {
 
   std::unique_ptr<Slot> slot_;
   std::shared_ptr<UndistortedFeed> feed_;
+  std::shared_ptr<EncodedFrames> encoded_;
   std::shared_ptr<drivers::FrameQueue> queue_;
   uint64_t upstream_dropped_at_start_ = 0;
 };
@@ -94,18 +103,22 @@ class FrameStreams {
   FrameStreams(int max_streams_per_camera, int queue_frames, int max_streams_per_client)
       : max_streams_(max_streams_per_camera),
         max_per_client_(max_streams_per_client),
-        queue_(QueueOptions(queue_frames)) {}
+        queue_(QueueOptions(queue_frames)),
+        encoder_slots_(EncoderSlots::DefaultSlots()) {}
   ~FrameStreams();
 
   // ResourceExhausted when the camera, or the subscriber's client on it, has
   // its maximum of subscriptions.
+  // `spec` says what the frames are made into (FrameSubscription::encoded).
   absl::StatusOr<FrameSubscription> SubscribeRaw(const ManagedCamera& camera,
-                                                 const Subscriber& subscriber);
+                                                 const Subscriber& subscriber,
+                                                 const FrameSpec& spec);
   // Also InvalidArgument when no map can be made for the lens (e.g. a lens
   // whose border cannot be inverted).
   absl::StatusOr<FrameSubscription> SubscribeUndistorted(const ManagedCamera& camera,
                                                          const Subscriber& subscriber,
-                                                         const UndistortRequest& request);
+                                                         const UndistortRequest& request,
+                                                         const FrameSpec& spec);
 
   // Streams (not single frames) and running undistortion feeds of `camera` now.
   int Streams(const ManagedCamera& camera) const;
@@ -123,13 +136,27 @@ class FrameStreams {
     int format;  // -1: as the camera
     auto operator<=>(const FeedKey&) const = default;
   };
+  // What makes two subscriptions' messages the same: their source (the
+  // grabber, or a feed) and what is asked of the encoding.
+  struct EncodeKey {
+    const UndistortedFeed* feed;  // null: the camera's own frames
+    int encoding;
+    int jpeg_quality;  // 0 unless JPEG
+    double scale;
+    int format;  // -1: as the camera
+    auto operator<=>(const EncodeKey&) const = default;
+  };
   struct CameraState {
     int streams = 0;
     std::map<std::string, int, std::less<>> per_client;  // every subscription
     std::map<FeedKey, std::weak_ptr<UndistortedFeed>> feeds;
+    std::map<EncodeKey, std::weak_ptr<EncodedFrames>> encoders;
   };
   friend struct FrameSubscription::Slot;
   static FeedKey KeyOf(const UndistortRequest& request);
+  // The subscription's shared EncodedFrames, found or made.
+  void ShareEncoder(const ManagedCamera& camera, const FrameSpec& spec,
+                    FrameSubscription& subscription);
 
   absl::StatusOr<std::unique_ptr<FrameSubscription::Slot>> TakeSlot(const ManagedCamera& camera,
                                                                     const Subscriber& subscriber);
@@ -141,6 +168,7 @@ class FrameStreams {
   const int max_streams_;
   const int max_per_client_;
   const drivers::SubscriptionOptions queue_;
+  EncoderSlots encoder_slots_;
   mutable std::mutex mutex_;
   std::map<const ManagedCamera*, CameraState> cameras_;
   // Most recently used first; a handful of maps (4 bytes per output pixel each).

@@ -41,6 +41,7 @@ class UndistortedFeed {
   std::shared_ptr<drivers::FrameQueue> Subscribe(drivers::SubscriptionOptions options);
 
   const calib::UndistortMap& map() const { return *map_; }
+  const std::shared_ptr<const calib::UndistortMap>& shared_map() const { return map_; }
   // Camera frames the feed itself skipped because undistorting was slower
   // than the camera (cumulative; every consumer lost them).
   uint64_t dropped() const { return input_->dropped(); }

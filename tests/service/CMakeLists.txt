@@ -12,6 +12,9 @@ add_dependencies(iris_calibrate_test iris)
 iris_add_test(NAME camera_service_test SRCS camera_service_test.cc
   DEPS iris::server iris::camera_backends iris::sim iris::test_support iris::opencv fmt::fmt
   TIMEOUT 120)
+# The encoding the streams of a camera share (a private class of irisd).
+iris_add_test(NAME encoded_frames_test SRCS encoded_frames_test.cc DEPS iris::server)
+target_include_directories(encoded_frames_test PRIVATE ${PROJECT_SOURCE_DIR}/service/server)
 iris_add_test(NAME daemon_config_test SRCS daemon_config_test.cc
   DEPS iris::server iris::test_support)
 iris_add_test(NAME irisd_test SRCS irisd_test.cc

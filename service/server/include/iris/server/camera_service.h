@@ -66,8 +66,8 @@ class CameraServiceImpl final : public v1::CameraService::Service {
   absl::StatusOr<FrameSubscription> Subscribe(const ManagedCamera& camera, const FrameSpec& spec,
                                               std::string_view client, bool stream);
   // The message for one frame of `subscription`.
-  absl::Status ToMessage(const drivers::Frame& frame, const FrameSpec& spec,
-                         const FrameSubscription& subscription, v1::Frame* out) const;
+  absl::Status ToMessage(const drivers::Frame& frame, const FrameSubscription& subscription,
+                         v1::Frame* out) const;
 
   ServiceContext context_;
   const std::shared_ptr<drivers::Clock> clock_;
