@@ -18,7 +18,10 @@
 // without rendering), grabber at irisd's default priority. Per run: the
 // camera's rate as a fraction of its native 30 fps (target >= 0.95), the
 // clients' rates (min / mean / max) and the fairness min/max (target >= 0.7
-// when the CPU cannot serve every client at the camera's rate).
+// when the CPU cannot serve every client at the camera's rate). Clients with
+// gRPC's default channel, and with a frame-sized receive window (as the iris
+// CLI's): with the default, each connection's window grows from its own
+// estimate, and streams whose window stays small wait longest in Write.
 //
 // BM_StalledClientMemory: a client in another process opens a stream and
 // never reads, while one here reads at full rate; irisd's RSS must not grow.
@@ -73,11 +76,18 @@ constexpr double kCheapCameraFps = 30;
 double g_duration_s = 3;  // per streaming run
 double g_stall_s = 60;    // BM_StalledClientMemory
 
-std::shared_ptr<grpc::Channel> NewChannel(const std::string& address) {
+// `frame_window`: a fixed HTTP/2 receive window that holds a whole frame,
+// as the iris CLI sets (service/cli/client.cc), instead of gRPC's default,
+// which grows each connection's window from its own estimate.
+std::shared_ptr<grpc::Channel> NewChannel(const std::string& address, bool frame_window = false) {
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(64 << 20);
   // One TCP connection per client, as separate client processes would have.
   arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  if (frame_window) {
+    arguments.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+    arguments.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 4 << 20);
+  }
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
 }
 
@@ -131,8 +141,8 @@ struct ClientResult {
 
 // Reads a stream for `duration_s` after its first frame.
 ClientResult RunClient(const std::string& address, const v1::FrameOptions& options,
-                       double duration_s) {
-  auto stub = v1::CameraService::NewStub(NewChannel(address));
+                       double duration_s, bool frame_window = false) {
+  auto stub = v1::CameraService::NewStub(NewChannel(address, frame_window));
   grpc::ClientContext context;
   v1::StreamFramesRequest request;
   request.set_camera_id("cam0");
@@ -267,11 +277,13 @@ BENCHMARK(BM_CaptureUnderLoad)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
 
-// Args: {encoding (iris.v1.Encoding: 1 raw, 2 PNG, 3 JPEG), clients}.
+// Args: {encoding (iris.v1.Encoding: 1 raw, 2 PNG, 3 JPEG), clients,
+// frame_window (0: gRPC's default client channel; 1: as the iris CLI's)}.
 void BM_ServeUnderLoad(benchmark::State& state) {
   v1::FrameOptions options;
   options.set_encoding(v1::Encoding(state.range(0)));
   const int clients = int(state.range(1));
+  const bool frame_window = state.range(2) != 0;
   std::unique_ptr<Server> server = Server::Start(kCheapCameraUri, CameraManagerOptions{});
   const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the grabber has started
@@ -281,8 +293,9 @@ void BM_ServeUnderLoad(benchmark::State& state) {
     const uint64_t grabbed_before = grabber.Stats().frames_grabbed;
     const auto start = std::chrono::steady_clock::now();
     for (int i = 0; i < clients; ++i) {
-      threads.emplace_back(
-          [&, i] { results[size_t(i)] = RunClient(server->address, options, g_duration_s); });
+      threads.emplace_back([&, i] {
+        results[size_t(i)] = RunClient(server->address, options, g_duration_s, frame_window);
+      });
     }
     for (auto& thread : threads) thread.join();
     if (clients == 0) std::this_thread::sleep_for(std::chrono::duration<double>(g_duration_s));
@@ -307,16 +320,19 @@ void BM_ServeUnderLoad(benchmark::State& state) {
   const char* encoding = options.encoding() == v1::ENCODING_PNG    ? "PNG"
                          : options.encoding() == v1::ENCODING_JPEG ? "JPEG"
                                                                    : "raw";
-  state.SetLabel(
-      fmt::format("{} clients, {}, grabber {}", clients, encoding, grabber.Stats().priority));
+  state.SetLabel(fmt::format("{} clients, {}, {} window, grabber {}", clients, encoding,
+                             frame_window ? "frame-sized" : "default", grabber.Stats().priority));
   server->server->Shutdown(absl::Seconds(1));
 }
 BENCHMARK(BM_ServeUnderLoad)
-    ->ArgNames({"encoding", "clients"})
-    ->Args({v1::ENCODING_RAW, 0})  // the camera alone
-    ->Args({v1::ENCODING_RAW, 32})
-    ->Args({v1::ENCODING_PNG, 32})
-    ->Args({v1::ENCODING_JPEG, 32})
+    ->ArgNames({"encoding", "clients", "frame_window"})
+    ->Args({v1::ENCODING_RAW, 0, 0})  // the camera alone
+    ->Args({v1::ENCODING_RAW, 32, 0})
+    ->Args({v1::ENCODING_RAW, 32, 1})
+    ->Args({v1::ENCODING_PNG, 32, 0})
+    ->Args({v1::ENCODING_PNG, 32, 1})
+    ->Args({v1::ENCODING_JPEG, 32, 0})
+    ->Args({v1::ENCODING_JPEG, 32, 1})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
