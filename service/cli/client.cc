@@ -142,6 +142,12 @@ std::shared_ptr<grpc::Channel> MakeChannel(const ClientOptions& options, std::st
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
   arguments.SetMaxSendMessageSize(kMaxMessageBytes);
+  // A fixed receive window that holds a whole frame (a 1280x960 BGR frame
+  // is 3.7 MB): with gRPC's default, grown from each connection's estimate,
+  // a stream whose window stays small waits a round trip per 64 KB and gets
+  // a fraction of the rate of the others (streaming_bench, BM_ServeUnderLoad).
+  arguments.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  arguments.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, kStreamWindowBytes);
   return grpc::experimental::CreateCustomChannelWithInterceptors(
       options.server, credentials, arguments, std::move(interceptors));
 }

@@ -37,6 +37,9 @@ struct ClientOptions {
 // The receive limit of MakeChannel's channels: as irisd's send limit, so that
 // whole frames up to 64 MiB (a 4K BGR frame is 25 MB) get through.
 inline constexpr int kMaxMessageBytes = 64 << 20;
+// The HTTP/2 receive window of each stream of MakeChannel's channels, fixed
+// (no BDP probing): it holds a 1280x960 BGR frame whole.
+inline constexpr int kStreamWindowBytes = 4 << 20;
 
 // The environment variable that names the default irisd address.
 inline constexpr char kServerEnvironmentVariable[] = "IRIS_SERVER";
