@@ -54,17 +54,18 @@ absl::StatusOr<std::shared_ptr<const v1::Frame>> EncodedFrames::MessageOf(
     made_.wait(lock);
   }
   making_ = true;
-  making_id_ = id;
   lock.unlock();
   absl::StatusOr<std::shared_ptr<const v1::Frame>> message = Make(frame);
   lock.lock();
   making_ = false;
-  if (message.ok()) {
+  // A stream behind the others (its frame older than the one kept) must not
+  // make the newer frame be encoded again.
+  if (message.ok() && (!have_latest_ || id.host_timestamp_ns >= latest_id_.host_timestamp_ns)) {
     have_latest_ = true;
     latest_id_ = id;
     latest_ = *message;
-    ++encodes_;
   }
+  if (message.ok()) ++encodes_;
   lock.unlock();
   made_.notify_all();
   return message;

@@ -6,7 +6,7 @@
 // Thread-safe. The first stream to ask for a frame makes its message (under
 // one of the EncoderSlots, so that at most a fixed number of encodes run at
 // once across irisd); streams asking for the same frame meanwhile wait for
-// it and share the result. Only the newest message is kept.
+// it and share the result. Only the message of the newest frame is kept.
 #pragma once
 
 #include <condition_variable>
@@ -90,7 +90,6 @@ class EncodedFrames {
   mutable std::mutex mutex_;
   std::condition_variable made_;
   bool making_ = false;
-  FrameId making_id_;
   bool have_latest_ = false;
   FrameId latest_id_;
   std::shared_ptr<const v1::Frame> latest_;

@@ -613,6 +613,50 @@ TEST_F(CameraServiceTest, UndistortedStreamsOfOneViewShareOneFeed) {
   EXPECT_TRUE(WaitUntilIdle("cam2"));
 }
 
+TEST_F(CameraServiceTest, StreamsOfOneCameraInDifferentFormatsEachGetTheirOwn) {
+  // Streams share a frame's encoding only when they ask for the same one.
+  struct Asked {
+    v1::Encoding encoding;
+    double scale;
+    int quality;
+  };
+  // Four: the most one connection may open on a camera.
+  const std::vector<Asked> asked = {{v1::ENCODING_PNG, 1, 0},
+                                    {v1::ENCODING_PNG, 1, 0},
+                                    {v1::ENCODING_PNG, 0.5, 0},
+                                    {v1::ENCODING_JPEG, 1, 20}};
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::Frame>>> readers;
+  for (const Asked& a : asked) {
+    v1::StreamFramesRequest request;
+    request.set_camera_id("cam0");
+    request.mutable_options()->set_encoding(a.encoding);
+    request.mutable_options()->set_scale(a.scale);
+    request.mutable_options()->set_jpeg_quality(a.quality);
+    contexts.push_back(Context());
+    readers.push_back(stub().StreamFrames(contexts.back().get(), request));
+  }
+  std::vector<v1::Frame> frames(asked.size());
+  for (int round = 0; round < 3; ++round) {
+    for (size_t i = 0; i < asked.size(); ++i) ASSERT_TRUE(readers[i]->Read(&frames[i])) << i;
+  }
+  for (size_t i = 0; i < asked.size(); ++i) {
+    EXPECT_EQ(frames[i].encoding(), asked[i].encoding) << i;
+    const cv::Mat image = Decode(frames[i]);
+    EXPECT_EQ(image.cols, asked[i].scale == 1 ? 640 : 320) << i;
+    EXPECT_EQ(image.rows, asked[i].scale == 1 ? 480 : 240) << i;
+  }
+  EXPECT_EQ(frames[0].data().substr(1, 3), "PNG");
+  EXPECT_EQ(frames[2].data().substr(1, 3), "PNG");
+  EXPECT_EQ(frames[3].data().substr(0, 2), "\xFF\xD8") << "a JPEG file";
+  if (frames[0].sequence() == frames[1].sequence()) {
+    EXPECT_EQ(frames[0].data(), frames[1].data()) << "one frame, one encoding";
+  }
+  for (auto& context : contexts) context->TryCancel();
+  for (auto& reader : readers) reader->Finish();
+  EXPECT_TRUE(WaitUntilIdle("cam0"));
+}
+
 TEST_F(CameraServiceTest, ALostCameraIsReopenedAndItsStreamGoesOn) {
   v1::StreamFramesRequest request;
   request.set_camera_id("cam1");

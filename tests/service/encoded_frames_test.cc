@@ -67,6 +67,17 @@ TEST(EncodedFrames, EachNewFrameIsEncodedOnceAndCarriesItsOwnSequence) {
   }
 }
 
+TEST(EncodedFrames, AStreamBehindTheOthersDoesNotMakeTheNewerFrameBeEncodedAgain) {
+  EncoderSlots slots(1);
+  EncodedFrames encoded(Png(), nullptr, &slots);
+  ASSERT_TRUE(encoded.MessageOf(GreyFrame(2)).ok());
+  absl::StatusOr<std::shared_ptr<const v1::Frame>> older = encoded.MessageOf(GreyFrame(1));
+  ASSERT_TRUE(older.ok()) << older.status();
+  EXPECT_EQ((*older)->sequence(), 1u);
+  ASSERT_TRUE(encoded.MessageOf(GreyFrame(2)).ok());
+  EXPECT_EQ(encoded.encodes(), 2u);
+}
+
 TEST(EncodedFrames, RawFramesKeepTheCameraBytes) {
   EncoderSlots slots(1);
   EncodedFrames encoded(FrameSpec{}, nullptr, &slots);
