@@ -1,6 +1,7 @@
 // What a client asked a frame to look like (iris.v1.FrameOptions), checked
-// once per call, and the per-stream work that turns a camera frame into an
-// iris.v1.Frame message: conversion, scaling, PNG/JPEG encoding.
+// once per call, and the work that turns a camera frame into an
+// iris.v1.Frame message: conversion, scaling, PNG/JPEG encoding. Streams do
+// it through EncodedFrames, once per frame for all that ask the same.
 #pragma once
 
 #include <array>

@@ -65,7 +65,8 @@ class CameraServiceImpl final : public v1::CameraService::Service {
   // calibration), ResourceExhausted (too many streams).
   absl::StatusOr<FrameSubscription> Subscribe(const ManagedCamera& camera, const FrameSpec& spec,
                                               std::string_view client, bool stream);
-  // The message for one frame of `subscription`.
+  // The message for one frame of `subscription`: a copy of the one its
+  // EncodedFrames made for every stream asking the same.
   absl::Status ToMessage(const drivers::Frame& frame, const FrameSubscription& subscription,
                          v1::Frame* out) const;
 
