@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up a fresh machine if needed, builds, and runs every test.
 #   scripts/test.sh                     everything, as CI runs it
-#   scripts/test.sh --quick             without the benchmarks' smoke runs (label bench)
+#   scripts/test.sh --quick             without the benchmarks' smoke runs and the long runs (labels bench, long)
 #   scripts/test.sh --sanitize address  every test under ASan + UBSan (build-asan/)
 #   scripts/test.sh --sanitize thread   the threaded components under TSan (build-tsan/)
 # Other arguments go to ctest (e.g. -R calibration_session). A sanitizer
@@ -22,7 +22,7 @@ ctest_args=()
 sanitize=""
 while [ $# -gt 0 ]; do
   case "$1" in
-    --quick) ctest_args+=(-LE bench) ;;
+    --quick) ctest_args+=(-LE 'bench|long') ;;
     --sanitize)
       sanitize=${2:-}
       shift
