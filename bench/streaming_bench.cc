@@ -43,6 +43,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -227,6 +228,40 @@ BENCHMARK(BM_Stream)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
 
+// Runs `clients` clients at once (each `run_client`, which reads for
+// g_duration_s) and sets the run's time and counters: the camera's rate, as
+// frames/s and as a fraction of `native_fps`, and the clients' rates (min,
+// mean, max) and fairness (min / max).
+void MeasureCameraAndClients(benchmark::State& state, const drivers::Grabber& grabber, int clients,
+                             double native_fps, const std::function<ClientResult()>& run_client) {
+  std::vector<ClientResult> results(static_cast<size_t>(clients));
+  std::vector<std::thread> threads;
+  const uint64_t grabbed_before = grabber.Stats().frames_grabbed;
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < clients; ++i) {
+    threads.emplace_back([&, i] { results[size_t(i)] = run_client(); });
+  }
+  for (auto& thread : threads) thread.join();
+  if (clients == 0) std::this_thread::sleep_for(std::chrono::duration<double>(g_duration_s));
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double camera_fps = double(grabber.Stats().frames_grabbed - grabbed_before) / seconds;
+  double min_fps = clients > 0 ? 1e9 : 0, max_fps = 0, total = 0;
+  for (const ClientResult& r : results) {
+    const double fps = r.seconds > 0 ? double(r.frames) / r.seconds : 0;
+    min_fps = std::min(min_fps, fps);
+    max_fps = std::max(max_fps, fps);
+    total += fps;
+  }
+  state.SetIterationTime(seconds);
+  state.counters["camera_fps"] = camera_fps;
+  state.counters["camera_frac"] = camera_fps / native_fps;
+  state.counters["client_fps_min"] = min_fps;
+  state.counters["client_fps_mean"] = clients > 0 ? total / clients : 0;
+  state.counters["client_fps_max"] = max_fps;
+  state.counters["fairness"] = max_fps > 0 ? min_fps / max_fps : 0;
+}
+
 // Args: {clients, capture priority (GrabberOptions::realtime_priority)}.
 void BM_CaptureUnderLoad(benchmark::State& state) {
   const int clients = int(state.range(0));
@@ -237,32 +272,8 @@ void BM_CaptureUnderLoad(benchmark::State& state) {
   const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the grabber has started
   for (auto _ : state) {
-    std::vector<ClientResult> results(static_cast<size_t>(clients));
-    std::vector<std::thread> threads;
-    const uint64_t grabbed_before = grabber.Stats().frames_grabbed;
-    const auto start = std::chrono::steady_clock::now();
-    for (int i = 0; i < clients; ++i) {
-      threads.emplace_back(
-          [&, i] { results[size_t(i)] = RunClient(server->address, false, g_duration_s); });
-    }
-    for (auto& thread : threads) thread.join();
-    if (clients == 0) std::this_thread::sleep_for(std::chrono::duration<double>(g_duration_s));
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    const double camera_fps = double(grabber.Stats().frames_grabbed - grabbed_before) / seconds;
-    double min_fps = clients > 0 ? 1e9 : 0, max_fps = 0, total = 0;
-    for (const ClientResult& r : results) {
-      const double fps = r.seconds > 0 ? double(r.frames) / r.seconds : 0;
-      min_fps = std::min(min_fps, fps);
-      max_fps = std::max(max_fps, fps);
-      total += fps;
-    }
-    state.SetIterationTime(seconds);
-    state.counters["camera_fps"] = camera_fps;
-    state.counters["camera_frac"] = camera_fps / kRenderingCameraFps;
-    state.counters["client_fps_min"] = min_fps;
-    state.counters["client_fps_max"] = max_fps;
-    state.counters["client_fps_mean"] = clients > 0 ? total / clients : 0;
+    MeasureCameraAndClients(state, grabber, clients, kRenderingCameraFps,
+                            [&] { return RunClient(server->address, false, g_duration_s); });
   }
   state.SetLabel(fmt::format("{} clients, grabber {}", clients, grabber.Stats().priority));
   server->server->Shutdown(absl::Seconds(1));
@@ -288,34 +299,9 @@ void BM_ServeUnderLoad(benchmark::State& state) {
   const drivers::Grabber& grabber = *server->cameras->cameras()[0]->grabber;
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the grabber has started
   for (auto _ : state) {
-    std::vector<ClientResult> results(static_cast<size_t>(clients));
-    std::vector<std::thread> threads;
-    const uint64_t grabbed_before = grabber.Stats().frames_grabbed;
-    const auto start = std::chrono::steady_clock::now();
-    for (int i = 0; i < clients; ++i) {
-      threads.emplace_back([&, i] {
-        results[size_t(i)] = RunClient(server->address, options, g_duration_s, frame_window);
-      });
-    }
-    for (auto& thread : threads) thread.join();
-    if (clients == 0) std::this_thread::sleep_for(std::chrono::duration<double>(g_duration_s));
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    const double camera_fps = double(grabber.Stats().frames_grabbed - grabbed_before) / seconds;
-    double min_fps = clients > 0 ? 1e9 : 0, max_fps = 0, total = 0;
-    for (const ClientResult& r : results) {
-      const double fps = r.seconds > 0 ? double(r.frames) / r.seconds : 0;
-      min_fps = std::min(min_fps, fps);
-      max_fps = std::max(max_fps, fps);
-      total += fps;
-    }
-    state.SetIterationTime(seconds);
-    state.counters["camera_fps"] = camera_fps;
-    state.counters["camera_frac"] = camera_fps / kCheapCameraFps;
-    state.counters["client_fps_min"] = min_fps;
-    state.counters["client_fps_mean"] = clients > 0 ? total / clients : 0;
-    state.counters["client_fps_max"] = max_fps;
-    state.counters["fairness"] = max_fps > 0 ? min_fps / max_fps : 0;
+    MeasureCameraAndClients(state, grabber, clients, kCheapCameraFps, [&] {
+      return RunClient(server->address, options, g_duration_s, frame_window);
+    });
   }
   const char* encoding = options.encoding() == v1::ENCODING_PNG    ? "PNG"
                          : options.encoding() == v1::ENCODING_JPEG ? "JPEG"
