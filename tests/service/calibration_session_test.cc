@@ -45,6 +45,17 @@ Sim MakeSim(const std::string& uri) {
   return {*scene, std::move(*renderer)};
 }
 
+// The first frame of `sim`, encoded by OpenCV as `extension` (".png",
+// ".jpg"); empty if it could not be.
+std::vector<uint8_t> EncodedFirstFrame(const Sim& sim, const std::string& extension) {
+  const drivers::Frame frame = sim.Render(0);
+  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
+                    size_t(frame.stride));
+  std::vector<uint8_t> encoded;
+  if (!cv::imencode(extension, mat, encoded)) encoded.clear();
+  return encoded;
+}
+
 SessionOptions OptionsFor(const Sim& sim, int target_views = 15) {
   SessionOptions options;
   options.target = sim.scene.target;
@@ -349,11 +360,8 @@ TEST(CalibrationSession, UploadedImagesAreDecodedAndChecked) {
   auto session = CalibrationSession::Create(options);
   ASSERT_TRUE(session.ok());
 
-  const drivers::Frame frame = sim.Render(0);
-  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
-                    size_t(frame.stride));
-  std::vector<uint8_t> png;
-  ASSERT_TRUE(cv::imencode(".png", mat, png));
+  const std::vector<uint8_t> png = EncodedFirstFrame(sim, ".png");
+  ASSERT_FALSE(png.empty());
   auto added = (*session)->AddEncodedImage(png, "board.png");
   ASSERT_TRUE(added.ok()) << added.status();
   EXPECT_TRUE(added->accepted) << added->message;
@@ -374,7 +382,7 @@ TEST(CalibrationSession, UploadedImagesAreDecodedAndChecked) {
   EXPECT_EQ(refused->code, "wrong_size");
 
   cv::Mat small;
-  cv::resize(mat, small, cv::Size(320, 240));
+  cv::resize(cv::imdecode(png, cv::IMREAD_GRAYSCALE), small, cv::Size(320, 240));
   std::vector<uint8_t> small_png;
   ASSERT_TRUE(cv::imencode(".png", small, small_png));
   auto wrong = (*session)->AddEncodedImage(small_png, "small.png");
@@ -451,11 +459,8 @@ TEST(CalibrationSession, RefusesATruncatedJpegAsInvalidArgument) {
   const Sim sim = MakeSim(kHeld);
   auto session = CalibrationSession::Create(OptionsFor(sim));
   ASSERT_TRUE(session.ok());
-  const drivers::Frame frame = sim.Render(0);
-  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
-                    size_t(frame.stride));
-  std::vector<uint8_t> jpeg;
-  ASSERT_TRUE(cv::imencode(".jpg", mat, jpeg));
+  const std::vector<uint8_t> jpeg = EncodedFirstFrame(sim, ".jpg");
+  ASSERT_FALSE(jpeg.empty());
   ASSERT_TRUE((*session)->AddEncodedImage(jpeg, "whole.jpg").ok());
   const std::vector<uint8_t> cut(jpeg.begin(), jpeg.begin() + jpeg.size() * 3 / 10);
   absl::StatusOr<ViewEvent> added = (*session)->AddEncodedImage(cut, "cut.jpg");
@@ -492,11 +497,8 @@ TEST(CalibrationSession, UploadsStopWhenCancelledAndRespectTheSharedMemoryBudget
   const Sim sim = MakeSim(kHeld);
   auto session = CalibrationSession::Create(OptionsFor(sim));
   ASSERT_TRUE(session.ok());
-  const drivers::Frame frame = sim.Render(0);
-  const cv::Mat mat(frame.height, frame.width, CV_8UC1, const_cast<uint8_t*>(frame.data.get()),
-                    size_t(frame.stride));
-  std::vector<uint8_t> png;
-  ASSERT_TRUE(cv::imencode(".png", mat, png));
+  const std::vector<uint8_t> png = EncodedFirstFrame(sim, ".png");
+  ASSERT_FALSE(png.empty());
 
   int polls = 0;
   UploadLimits cancelled{.cancelled = [&] { return ++polls > 2; }};
@@ -505,8 +507,9 @@ TEST(CalibrationSession, UploadsStopWhenCancelledAndRespectTheSharedMemoryBudget
   EXPECT_EQ(polls, 3);  // stopped at the first poll that said so
   EXPECT_EQ((*session)->Progress().views_accepted + (*session)->Progress().views_rejected, 0);
 
+  const cv::Mat decoded = cv::imdecode(png, cv::IMREAD_GRAYSCALE);
   const int64_t needs =
-      int64_t(frame.width) * frame.height * CalibrationSession::kWorkingBytesPerPixel;
+      int64_t(decoded.cols) * decoded.rows * CalibrationSession::kWorkingBytesPerPixel;
   image::MemoryBudget budget(needs + needs / 2);
   // Another upload holds a third of the budget: this one does not fit.
   absl::StatusOr<image::MemoryBudget::Lease> other = budget.Reserve(needs / 2 + 1);
