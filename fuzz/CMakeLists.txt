@@ -7,6 +7,7 @@ iris_add_fuzzer(NAME calibration_json_fuzzer SRCS calibration_json_fuzzer.cc
   DEPS iris::calib iris::store)
 iris_add_fuzzer(NAME opencv_yaml_fuzzer SRCS opencv_yaml_fuzzer.cc DEPS iris::calib)
 iris_add_fuzzer(NAME add_image_fuzzer SRCS add_image_fuzzer.cc DEPS iris::session)
+iris_add_fuzzer(NAME image_decode_fuzzer SRCS image_decode_fuzzer.cc DEPS iris::image)
 iris_add_fuzzer(NAME convert_fuzzer SRCS convert_fuzzer.cc DEPS iris::drivers)
 if(IRIS_WITH_V4L2)
   iris_add_fuzzer(NAME v4l2_ioctl_fuzzer SRCS v4l2_ioctl_fuzzer.cc DEPS iris::v4l2_emulation)

@@ -17,7 +17,7 @@ targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
   # opencv_yaml_fuzzer is left out until OpenCV 4.6's YAML reader no longer
   # hangs on an input it found (README, "Reliability"); run it by name.
-  targets=(target_yaml_fuzzer camera_uri_fuzzer calibration_json_fuzzer add_image_fuzzer
+  targets=(target_yaml_fuzzer camera_uri_fuzzer calibration_json_fuzzer image_decode_fuzzer add_image_fuzzer
            convert_fuzzer v4l2_ioctl_fuzzer rpc_fuzzer)
 fi
 
