@@ -405,9 +405,11 @@ TEST_F(CameraServiceTest, StreamFramesDeliversIncreasingSequencesAtTheCameraRate
   for (size_t i = 1; i < sequences.size(); ++i) {
     EXPECT_GT(sequences[i], sequences[i - 1]);
     EXPECT_GT(host_ns[i], host_ns[i - 1]);
-    // On the camera's clock each frame is 1/60 s after the one before it.
-    EXPECT_NEAR(double(device_ns[i] - device_ns[i - 1]),
-                double(sequences[i] - sequences[i - 1]) * 1e9 / 60, 1.0);
+    // On the camera's clock each frame is 1/60 s after the one before it,
+    // to the nanosecond its period is rounded to (a slow reader skips
+    // frames, and the rounding adds up over them).
+    const double frames_apart = double(sequences[i] - sequences[i - 1]);
+    EXPECT_NEAR(double(device_ns[i] - device_ns[i - 1]), frames_apart * 1e9 / 60, frames_apart);
   }
   EXPECT_TRUE(WaitUntilIdle("cam0"));
 }
