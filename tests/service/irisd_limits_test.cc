@@ -33,6 +33,21 @@ constexpr const char* kCamera =
     "sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=30&noise=0&shot_noise=0&hold=1000000";
 constexpr const char* kToken = "hostile-test-token";
 
+// Under ASan, irisd's freed memory waits in the allocator's quarantine
+// (256 MiB by default) before it is reused, so its RSS says nothing about
+// what irisd holds: the memory bounds are checked in the normal build only.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kRssMeasuresIrisd = false;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kRssMeasuresIrisd = false;
+#else
+constexpr bool kRssMeasuresIrisd = true;
+#endif
+#else
+constexpr bool kRssMeasuresIrisd = true;
+#endif
+
 // A field of /proc/PID/status in bytes ("VmRSS", "VmHWM"); -1 if absent.
 int64_t ProcStatusBytes(pid_t pid, const std::string& field) {
   std::ifstream status(fmt::format("/proc/{}/status", pid));
@@ -145,8 +160,10 @@ TEST(IrisdLimits, RequestsWithoutTheTokenAreRefusedBeforeTheirMessageIsRead) {
                            Mib(irisd.idle_rss), Mib(peak), kClients);
   // Whole messages would be 24 x 30 MiB; refused at their headers they cost
   // the transport's windows only.
-  EXPECT_LT(peak - irisd.idle_rss, 64 << 20)
-      << "idle " << Mib(irisd.idle_rss) << ", peak " << Mib(peak);
+  if (kRssMeasuresIrisd) {
+    EXPECT_LT(peak - irisd.idle_rss, 64 << 20)
+        << "idle " << Mib(irisd.idle_rss) << ", peak " << Mib(peak);
+  }
 }
 
 TEST(IrisdLimits, MethodsWithoutImagesRefuseLargeRequestsSayingWhy) {
@@ -262,7 +279,9 @@ TEST(IrisdLimits, SixtyFourHostileClientsStayWithinTheMemoryBudget) {
   // frame stream (two 320x240 frames and gRPC's buffers) for the 16
   // streams, and 4 MiB per session for the 8 sessions.
   const int64_t budget = 2 * irisd.idle_rss + 16 * (1 << 20) + 8 * (4 << 20);
-  EXPECT_LT(peak, budget) << "peak " << Mib(peak) << ", budget " << Mib(budget);
+  if (kRssMeasuresIrisd) {
+    EXPECT_LT(peak, budget) << "peak " << Mib(peak) << ", budget " << Mib(budget);
+  }
 
   // The abandoned sessions expire with their lease: the session limit is free again.
   auto stub = v1::CalibrationService::NewStub(
