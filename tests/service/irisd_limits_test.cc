@@ -60,6 +60,18 @@ int64_t ProcStatusBytes(pid_t pid, const std::string& field) {
 
 std::string Mib(int64_t bytes) { return fmt::format("{:.0f} MiB", bytes / 1048576.0); }
 
+// CreateSession of an image session on a 9x6 checkerboard, with the token.
+bool CreateSessionWithToken(v1::CalibrationService::Stub& stub) {
+  grpc::ClientContext context;
+  context.AddMetadata("authorization", std::string("Bearer ") + kToken);
+  v1::CreateSessionRequest request;
+  request.mutable_target()->set_target_yaml(
+      "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
+      "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n");
+  v1::Session session;
+  return stub.CreateSession(&context, request, &session).ok();
+}
+
 // One serialized AddImageRequest of `image_bytes` bytes, shared (not copied)
 // by every call that sends it.
 class BigAddImage {
@@ -238,18 +250,9 @@ TEST(IrisdLimits, SixtyFourHostileClientsStayWithinTheMemoryBudget) {
         }
         case 3: {
           if (i % 8 == 3) {  // a session, abandoned
-            grpc::ClientContext context;
-            context.AddMetadata("authorization", std::string("Bearer ") + kToken);
-            v1::CreateSessionRequest request;
-            request.mutable_target()->set_target_yaml(
-                "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
-                "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n");
-            v1::Session session;
-            if (v1::CalibrationService::NewStub(
-                    grpc::CreateChannel(address, grpc::InsecureChannelCredentials()))
-                    ->CreateSession(&context, request, &session)
-                    .ok())
-              ++sessions;
+            auto stub = v1::CalibrationService::NewStub(
+                grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+            if (CreateSessionWithToken(*stub)) ++sessions;
           } else {  // a streaming client, killed
             auto cli = test_support::ChildProcess::Start(
                 {"/bin/sh", "-c",
@@ -286,18 +289,8 @@ TEST(IrisdLimits, SixtyFourHostileClientsStayWithinTheMemoryBudget) {
   // The abandoned sessions expire with their lease: the session limit is free again.
   auto stub = v1::CalibrationService::NewStub(
       grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
-  EXPECT_TRUE(test_support::Eventually(
-      [&] {
-        grpc::ClientContext context;
-        context.AddMetadata("authorization", std::string("Bearer ") + kToken);
-        v1::CreateSessionRequest request;
-        request.mutable_target()->set_target_yaml(
-            "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
-            "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n");
-        v1::Session session;
-        return stub->CreateSession(&context, request, &session).ok();
-      },
-      std::chrono::seconds(10), std::chrono::milliseconds(100)));
+  EXPECT_TRUE(test_support::Eventually([&] { return CreateSessionWithToken(*stub); },
+                                       std::chrono::seconds(10), std::chrono::milliseconds(100)));
 }
 
 }  // namespace
