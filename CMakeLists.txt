@@ -31,7 +31,7 @@ find_package(CLI11 CONFIG QUIET)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
-# Image decoding with the header read first (service/image/).
+# Image decoding with the header read first (image/).
 find_package(JPEG REQUIRED)
 find_package(PNG REQUIRED)
 
@@ -48,6 +48,7 @@ target_link_libraries(iris_opencv_aruco INTERFACE iris_opencv opencv_aruco)
 add_library(iris::opencv_aruco ALIAS iris_opencv_aruco)
 
 add_subdirectory(geometry)
+add_subdirectory(image)
 add_subdirectory(drivers)
 add_subdirectory(sim)
 add_subdirectory(backends)  # the list of backends, above drivers/ and sim/

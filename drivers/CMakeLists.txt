@@ -3,7 +3,7 @@ iris_add_library(NAME iris_drivers ALIAS iris::drivers
   SRCS clock.cc frame.cc frame_source.cc camera_uri.cc camera_registry.cc frame_queue.cc grabber.cc
     convert.cc worker_pool.cc
   PUBLIC_DEPS absl::status absl::statusor absl::time
-  PRIVATE_DEPS fmt::fmt iris::opencv)
+  PRIVATE_DEPS fmt::fmt iris::image iris::opencv)
 
 # The hardware backends, one target each; backends/ lists them.
 if(IRIS_WITH_V4L2)

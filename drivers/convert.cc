@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "iris/image/decode.h"
 
 namespace iris::drivers {
 namespace {
@@ -172,6 +173,24 @@ absl::StatusOr<Frame> DecodeJpeg(const Frame& frame, PixelFormat format) {
       frame.data.get()[2] != 0xFF) {
     return absl::InvalidArgumentError(fmt::format(
         "{}: {} bytes are not a JPEG image (no SOI marker)", Describe(frame), frame.size_bytes));
+  }
+  // The size the JPEG declares, checked before OpenCV allocates for it: a
+  // corrupt frame can declare 63864 x 11011 (convert_fuzzer found one).
+  auto header = image::ReadImageHeader({frame.data.get(), frame.size_bytes});
+  if (!header.ok()) {
+    return absl::InvalidArgumentError(fmt::format("{}: {} bytes are not a JPEG image: {}",
+                                                  Describe(frame), frame.size_bytes,
+                                                  std::string(header.status().message())));
+  }
+  if (frame.width > 0 && frame.height > 0 &&
+      (header->width != frame.width || header->height != frame.height)) {
+    return absl::InvalidArgumentError(fmt::format("{}: the JPEG image inside is {}x{}",
+                                                  Describe(frame), header->width, header->height));
+  }
+  if (header->Pixels() > image::kDefaultMaxPixels) {
+    return absl::InvalidArgumentError(
+        fmt::format("{}: the JPEG image inside is {}x{}, above {} pixels", Describe(frame),
+                    header->width, header->height, image::kDefaultMaxPixels));
   }
   const cv::Mat encoded(1, int(frame.size_bytes), CV_8UC1, const_cast<uint8_t*>(frame.data.get()));
   const int flags = (format == PixelFormat::kMono8 ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR) |

@@ -10,7 +10,7 @@ namespace iris::drivers {
 
 FrameQueue::FrameQueue(SubscriptionOptions options) : options_(options) {}
 
-absl::StatusOr<Frame> FrameQueue::Next(absl::Duration timeout) {
+absl::StatusOr<Frame> FrameQueue::Next(absl::Duration timeout, uint64_t* dropped_so_far) {
   std::unique_lock lock(mutex_);
   const auto ready = [this] { return !frames_.empty() || is_closed_; };
   if (timeout == absl::InfiniteDuration()) {
@@ -23,6 +23,7 @@ absl::StatusOr<Frame> FrameQueue::Next(absl::Duration timeout) {
     Frame frame = std::move(frames_.front());
     frames_.pop_front();
     ++delivered_;
+    if (dropped_so_far != nullptr) *dropped_so_far = dropped_.load();
     return frame;
   }
   if (is_closed_) return closed_;

@@ -42,10 +42,7 @@ case "$sanitize" in
     # Not a sanitizer report: built by clang-14, this radtan8 solve on an
     # ill-posed lens settles 0.62 from zero on one term (limit 0.5, seed 7);
     # the gcc suite runs it. See the README.
-    # Under investigation: under ASan, 1 run in 4, a max_fps stream counted
-    # as many frames skipped as the sequence advanced (dropped_before 3 for a
-    # gap of 3), a possible double count; the gcc suite runs it.
-    export GTEST_FILTER=${GTEST_FILTER:--Calibrate.RadTan8GivesALensOfLowerRationalDegreeItsOwnTerms:CameraServiceTest.MaxFpsCapsTheRateAndCountsTheSkippedFrames}
+    export GTEST_FILTER=${GTEST_FILTER:--Calibrate.RadTan8GivesALensOfLowerRationalDegreeItsOwnTerms}
     # Not yet robust under ASan: their live sessions detect slower than the
     # camera's 30 fps with hold=3, so views look moving (2 of 15 in 90 s;
     # the Python session's watch runs past its 60 s deadline).

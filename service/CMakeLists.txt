@@ -1,14 +1,6 @@
 find_package(CLI11 REQUIRED)
 find_package(OpenSSL REQUIRED)
 
-# PNG and JPEG to grey, size checked from the library's own header read
-# before decoding: uploads (sessions) and image folders (the CLI) alike.
-iris_add_library(NAME iris_image ALIAS iris::image
-  SRCS image/decode.cc
-  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/image/include
-  PUBLIC_DEPS absl::status absl::statusor
-  PRIVATE_DEPS fmt::fmt JPEG::JPEG PNG::PNG)
-
 # The calibration store (service/store/) and live calibration sessions
 # (service/session/): no gRPC in either, so they are tested without a server.
 iris_add_library(NAME iris_store ALIAS iris::store

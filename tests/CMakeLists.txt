@@ -1,5 +1,6 @@
 add_subdirectory(support)
 add_subdirectory(geometry)
+add_subdirectory(image)
 add_subdirectory(drivers)
 add_subdirectory(sim)
 add_subdirectory(backends)

@@ -247,9 +247,14 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
   v1::Frame message;
   while (!context->IsCancelled()) {
     if (context_.ShuttingDown()) return ShuttingDownStatus();
-    absl::StatusOr<drivers::Frame> frame = subscription->queue().Next(kPollInterval);
+    // The drops as of this frame, read with it: read after the encoding
+    // instead, they would count frames newer than it (a slow encode, as under
+    // ASan, made a max_fps stream report 3 dropped in a sequence gap of 3).
+    uint64_t queue_now = 0;
+    absl::StatusOr<drivers::Frame> frame = subscription->queue().Next(kPollInterval, &queue_now);
     if (absl::IsDeadlineExceeded(frame.status())) continue;  // e.g. reconnecting
     if (!frame.ok()) return StreamEnded(**camera, frame.status());
+    const uint64_t upstream_now = subscription->upstream_dropped();
     if (!cap.Admit(frame->host_timestamp_ns)) {
       ++skipped;
       continue;
@@ -259,8 +264,6 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
       ++skipped;  // a corrupt camera frame (MJPEG): skip it, as if the camera had
       continue;
     }
-    const uint64_t queue_now = subscription->queue().dropped();
-    const uint64_t upstream_now = subscription->upstream_dropped();
     message.set_dropped_before(queue_now - queue_dropped + upstream_now - upstream_dropped +
                                skipped);
     queue_dropped = queue_now;

@@ -405,6 +405,47 @@ TEST(Mjpeg, RejectsImageOfAnotherSize) {
   EXPECT_NE(bgr.status().message().find("64x48"), absl::string_view::npos) << bgr.status();
 }
 
+// A JPEG whose frame header (SOF0) declares `width` x `height`: the scan
+// data stays that of the 64x48 image it was encoded from.
+std::vector<uint8_t> JpegDeclaring(int width, int height) {
+  auto jpeg = EncodeAs(ColourRamp(), PixelFormat::kMjpeg);
+  EXPECT_TRUE(jpeg.ok()) << jpeg.status();
+  std::vector<uint8_t> bytes(jpeg->data.get(), jpeg->data.get() + jpeg->size_bytes);
+  for (size_t i = 0; i + 9 < bytes.size(); ++i) {
+    if (bytes[i] == 0xFF && bytes[i + 1] == 0xC0) {  // SOF0: length, precision, height, width
+      bytes[i + 5] = uint8_t(height >> 8);
+      bytes[i + 6] = uint8_t(height);
+      bytes[i + 7] = uint8_t(width >> 8);
+      bytes[i + 8] = uint8_t(width);
+      return bytes;
+    }
+  }
+  ADD_FAILURE() << "no SOF0 marker";
+  return bytes;
+}
+
+TEST(Mjpeg, RejectsADeclaredSizeOtherThanTheFramesBeforeDecoding) {
+  const Frame frame = MakeFrame(kWidth, kHeight, PixelFormat::kMjpeg, JpegDeclaring(11011, 63864));
+  for (const auto& result : {ToMono8(frame), ToBgr8(frame)}) {
+    EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument) << result.status();
+    EXPECT_NE(result.status().message().find("11011x63864"), absl::string_view::npos)
+        << result.status();
+  }
+}
+
+TEST(Mjpeg, RejectsADeclaredSizeAboveFiftyMegapixelsWhenTheFrameGivesNone) {
+  // 700 MP, 2 GB of colour pixels: refused from the header alone. A frame
+  // without a size cannot come from Frame::FromBytes, but a driver can make
+  // one by hand.
+  Frame frame = MakeFrame(kWidth, kHeight, PixelFormat::kMjpeg, JpegDeclaring(11011, 63864));
+  frame.width = 0;
+  frame.height = 0;
+  auto bgr = ToBgr8(frame);
+  EXPECT_EQ(bgr.status().code(), absl::StatusCode::kInvalidArgument) << bgr.status();
+  EXPECT_NE(bgr.status().message().find("above 50000000 pixels"), absl::string_view::npos)
+      << bgr.status();
+}
+
 TEST(Mjpeg, LowerQualityGivesFewerBytes) {
   auto high = EncodeAs(ColourRamp(), PixelFormat::kMjpeg, 95);
   auto low = EncodeAs(ColourRamp(), PixelFormat::kMjpeg, 10);

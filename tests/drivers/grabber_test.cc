@@ -256,6 +256,20 @@ TEST(FrameQueue, DropOldestKeepsTheNewestUpToCapacity) {
   EXPECT_EQ(queue.Next(absl::ZeroDuration())->sequence, 4u);
 }
 
+TEST(FrameQueue, CountsDropsWithTheFrameTheyPreceded) {
+  FrameQueue queue(kLatest);
+  for (uint64_t i = 0; i < 3; ++i) queue.Push(Frame{.sequence = i});
+  uint64_t dropped_so_far = 0;
+  ASSERT_EQ(queue.Next(absl::ZeroDuration(), &dropped_so_far)->sequence, 2u);
+  EXPECT_EQ(dropped_so_far, 2u);  // 0 and 1, both older than 2
+  // Frames lost after 2 was taken (while its reader was busy with it) are
+  // counted with the next frame, not with 2.
+  for (uint64_t i = 3; i < 7; ++i) queue.Push(Frame{.sequence = i});
+  EXPECT_EQ(queue.dropped(), 5u);
+  ASSERT_EQ(queue.Next(absl::ZeroDuration(), &dropped_so_far)->sequence, 6u);
+  EXPECT_EQ(dropped_so_far, 5u);  // 3 more: 3, 4 and 5
+}
+
 TEST(FrameQueue, NextTimesOutWithDeadlineExceeded) {
   FrameQueue queue(kLatest);
   const absl::Time start = absl::Now();

@@ -40,10 +40,8 @@ endif()
 # IntrinsicsService end to end through the irisd binary, in C++ and Python.
 iris_add_test(NAME calibration_store_test SRCS calibration_store_test.cc
   DEPS iris::test_support iris::store fmt::fmt TIMEOUT 120)
-iris_add_test(NAME image_decode_test SRCS image_decode_test.cc
-  DEPS iris::image iris::opencv ZLIB::ZLIB)
 iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
-  DEPS iris::session iris::sim iris::opencv ZLIB::ZLIB fmt::fmt TIMEOUT 120)
+  DEPS iris::test_support iris::session iris::sim iris::opencv ZLIB::ZLIB fmt::fmt TIMEOUT 120)
 iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc
   DEPS iris::test_support iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
 target_compile_definitions(calibration_e2e_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"

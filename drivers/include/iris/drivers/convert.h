@@ -17,7 +17,8 @@ namespace iris::drivers {
 
 // Grey, 8 bits. Mono16 keeps the high byte of the significant bits
 // (`mono16_bits`, 16 unless the camera packs 10 or 12 bits low).
-// InvalidArgument for a corrupt MJPEG or a buffer smaller than the size says.
+// InvalidArgument for a corrupt MJPEG, one that declares another size than
+// the frame's (or above 50 MP), or a buffer smaller than the size says.
 absl::StatusOr<Frame> ToMono8(const Frame& frame, int mono16_bits = 16);
 // Blue-green-red, 8 bits per channel; Bayer is demosaiced, MJPEG decoded.
 absl::StatusOr<Frame> ToBgr8(const Frame& frame, int mono16_bits = 16);

@@ -37,7 +37,11 @@ class FrameQueue {
   // Blocks up to `timeout`. DeadlineExceeded when no frame came, Cancelled
   // once the queue is closed and empty, or the grabber's error (e.g.
   // Unavailable when the camera was lost and could not be reopened).
-  absl::StatusOr<Frame> Next(absl::Duration timeout);
+  // `dropped_so_far`, when given, gets dropped() as of the frame returned,
+  // read with it: every frame dropped by then is older than it (the queue
+  // drops its oldest), so the difference between two calls is exactly what
+  // was lost between their frames.
+  absl::StatusOr<Frame> Next(absl::Duration timeout, uint64_t* dropped_so_far = nullptr);
 
   uint64_t delivered() const { return delivered_.load(); }
   uint64_t dropped() const { return dropped_.load(); }  // lost in this queue

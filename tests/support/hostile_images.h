@@ -1,6 +1,7 @@
-// Hostile image files, made in the test: small files that declare huge
-// images, a JPEG whose real frame hides behind a fake one, and the
-// process's peak memory to check what decoding them costs.
+// Hostile image files, made in the test (of the decoder, the sessions and
+// the CLI): small files that declare huge images, a JPEG whose real frame
+// hides behind a fake one, and the process's peak memory to check what
+// decoding them costs.
 #pragma once
 
 #include <zlib.h>
