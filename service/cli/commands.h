@@ -11,7 +11,8 @@ namespace iris::cli {
 
 void AddListCommand(CLI::App& app, int* exit_code);
 void AddGrabCommand(CLI::App& app, int* exit_code);
-// Over gRPC, to an irisd (client.h): `iris cameras`, `iris stream`.
+// Over gRPC, to an irisd (client.h): `iris cameras` and `iris camera ID`,
+// `iris stream`.
 void AddCamerasCommand(CLI::App& app, int* exit_code);
 void AddStreamCommand(CLI::App& app, int* exit_code);
 void AddCalibrateCommand(CLI::App& app, int* exit_code);

@@ -21,6 +21,7 @@
 namespace iris::cli {
 namespace {
 
+using ::testing::ContainsRegex;
 using ::testing::HasSubstr;
 
 constexpr const char* kCamera =
@@ -199,6 +200,40 @@ TEST(IrisCli, CamerasAndStreamTalkToIrisd) {
   result = RunIris(fmt::format("cameras --server {}", irisd->address()));
   EXPECT_EQ(result.exit_code, 1) << result.output;
   EXPECT_THAT(result.output, HasSubstr("UNAUTHENTICATED"));
+}
+
+TEST(IrisCli, CameraShowsItsControlsAndSetsThemInTheOrderGiven) {
+  auto irisd = StartIrisd({});
+  ASSERT_NE(irisd, nullptr);
+  const std::string server = "--server " + irisd->address();
+
+  test_support::CommandResult result =
+      RunIris(fmt::format("camera cam0 --set gain_db=6 --set exposure_us=5000 {}", server));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("gain_db set to 6 dB"));
+  EXPECT_THAT(result.output, HasSubstr("exposure_us set to 5000 us"));
+  EXPECT_THAT(result.output, HasSubstr("frames grabbed"));
+  EXPECT_THAT(result.output, HasSubstr("reconnects 0"));
+  EXPECT_THAT(result.output, ContainsRegex("exposure_us +5000 us"));
+
+  // A refused setting stops the ones after it: exposure stays at 5000.
+  result = RunIris(fmt::format("camera cam0 --set gain_db=99 --set exposure_us=7000 {}", server));
+  EXPECT_EQ(result.exit_code, 1) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("OUT_OF_RANGE"));
+  result = RunIris(fmt::format("camera cam0 {}", server));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_THAT(result.output, ContainsRegex("exposure_us +5000 us"));
+  EXPECT_THAT(result.output, ContainsRegex("gain_db +6 dB"));
+
+  result = RunIris(fmt::format("camera cam0 --set gain {}", server));
+  EXPECT_EQ(result.exit_code, 2) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("expected NAME=VALUE"));
+  result = RunIris(fmt::format("camera cam0 --set gain_db=loud {}", server));
+  EXPECT_EQ(result.exit_code, 2) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("loud is not a number"));
+  result = RunIris(fmt::format("camera cam9 {}", server));
+  EXPECT_EQ(result.exit_code, 1) << result.output;
+  EXPECT_THAT(result.output, HasSubstr("NOT_FOUND"));
 }
 
 // As git and kubectl take them: connection flags before the subcommand, or
