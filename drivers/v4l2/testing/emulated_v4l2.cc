@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <deque>
@@ -203,11 +204,13 @@ void NearestSize(const EmulatedFormat& format, int* width, int* height) {
     return;
   }
   // v4l2_find_nearest_size: the least |dw| + |dh|.
+  // In 64 bits: a client may ask for any int size (v4l2_ioctl_fuzzer asked
+  // for 1111639235 wide, whose distances overflowed an int).
   int best = -1;
-  int best_error = 0;
+  int64_t best_error = 0;
   for (size_t i = 0; i < format.sizes.size(); ++i) {
-    const int error =
-        std::abs(format.sizes[i].first - *width) + std::abs(format.sizes[i].second - *height);
+    const int64_t error = std::abs(int64_t(format.sizes[i].first) - *width) +
+                          std::abs(int64_t(format.sizes[i].second) - *height);
     if (best < 0 || error < best_error) {
       best = int(i);
       best_error = error;
