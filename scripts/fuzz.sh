@@ -34,8 +34,11 @@ for target in "${targets[@]}"; do
   mkdir -p "$corpus"
   echo "fuzz.sh: $target for ${seconds}s"
   # -timeout: an input that takes 10 s is a hang; -rss_limit_mb: one that
-  # needs 2 GiB is a memory bomb. Both count as crashes.
+  # needs 2 GiB is a memory bomb. Both count as crashes. A fixed seed
+  # (IRIS_FUZZ_SEED, default 1) makes a run repeat the last one's inputs, so
+  # that CI fails for a change, not for a luckier draw; 0 draws a new seed.
   "$build_dir/fuzz/$target" "$corpus" "fuzz/corpus/$target" \
+    -seed="${IRIS_FUZZ_SEED:-1}" \
     -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
     -artifact_prefix="$work/artifacts/$target-" -print_final_stats=1 \
     ${IRIS_FUZZ_ARGS:-} 2>"$work/$target.log" || {
