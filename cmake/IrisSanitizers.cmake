@@ -27,6 +27,14 @@ if(iris_sanitize_flags)
   add_compile_options(${iris_sanitize_flags})
   add_link_options(${iris_sanitize_flags})
 endif()
+# How many times slower than the release build the tests may find this one:
+# tests of live sessions hold each simulated view this much longer, so that a
+# detector 2-15x slower still sees the board held still.
+if(IRIS_SANITIZE)
+  set(IRIS_TEST_TIME_SCALE 8)
+else()
+  set(IRIS_TEST_TIME_SCALE 1)
+endif()
 
 if(IRIS_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")

@@ -45,14 +45,19 @@ iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
 iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc
   DEPS iris::test_support iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
 target_compile_definitions(calibration_e2e_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
-                                                        IRIS_CLI_PATH="$<TARGET_FILE:iris>")
+                                                        IRIS_CLI_PATH="$<TARGET_FILE:iris>"
+                                                        IRIS_TEST_TIME_SCALE=${IRIS_TEST_TIME_SCALE})
 add_dependencies(calibration_e2e_test irisd iris)
 if(IRIS_PYTHON_STUBS_DIR AND EXISTS ${IRIS_TEST_PYTHON})
   add_test(NAME irisd_python_calibrate_test
     COMMAND ${IRIS_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/calibrate_test.py
             $<TARGET_FILE:irisd>)
   set_tests_properties(irisd_python_calibrate_test PROPERTIES
-    ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 90)
+    ENVIRONMENT "PYTHONPATH=${IRIS_PYTHON_STUBS_DIR};PYTHONDONTWRITEBYTECODE=1;IRIS_TEST_TIME_SCALE=${IRIS_TEST_TIME_SCALE}"
+    TIMEOUT 90)
+  if(IRIS_SANITIZE)
+    set_tests_properties(irisd_python_calibrate_test PROPERTIES TIMEOUT 360)
+  endif()
 endif()
 
 # kill -9 while committing: store_commit_loop commits in a loop, the test

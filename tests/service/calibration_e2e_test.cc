@@ -33,10 +33,12 @@ namespace fs = std::filesystem;
 // The simulator's truth, written into its URI.
 constexpr double kFx = 520, kFy = 516, kCx = 322.5, kCy = 236.0;
 constexpr double kK1 = -0.12, kK2 = 0.03;
+// Each view held for 3 frames, longer in a slower (sanitized) build, so that
+// the session sees it still between two detections.
 const std::string kCamera = fmt::format(
     "sim:checkerboard?width=640&height=480&fx={}&fy={}&cx={}&cy={}&dist={},{},0,0,0&fps=30&"
-    "hold=3&blur=0.5&noise=1&seed=5",
-    kFx, kFy, kCx, kCy, kK1, kK2);
+    "hold={}&blur=0.5&noise=1&seed=5",
+    kFx, kFy, kCx, kCy, kK1, kK2, 3 * IRIS_TEST_TIME_SCALE);
 
 using test_support::TempDir;
 

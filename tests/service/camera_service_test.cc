@@ -477,12 +477,13 @@ TEST_F(CameraServiceTest, ASlowClientDropsFramesWhileAFastOneKeepsTheFullRate) {
     ++fast_frames;
     fast_dropped += frame.dropped_before();
   }
-  ASSERT_EQ(fast_frames, 180);
   const uint64_t camera_frames = frame.sequence() - first;
   context->TryCancel();
   reader->Finish();
   stop = true;
-  slow.join();
+  slow.join();  // before any assertion, which would leave it running
+
+  EXPECT_EQ(fast_frames, 180) << "the fast stream ended early";
 
   EXPECT_GT(slow_dropped, 0u) << slow_frames << " slow frames";
   // The full rate: the fast client gets nearly every frame the camera sent.

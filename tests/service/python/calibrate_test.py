@@ -7,6 +7,7 @@ Run by CTest with PYTHONPATH set to the generated stubs:
     python3 calibrate_test.py /path/to/irisd
 """
 
+import os
 import re
 import shutil
 import subprocess
@@ -21,8 +22,12 @@ from iris.v1 import calibration_pb2, calibration_pb2_grpc, camera_pb2, camera_pb
 
 IRISD = None  # set from argv in __main__
 TRUTH = {"fx": 480.0, "fy": 482.0, "cx": 318.0, "cy": 241.0, "k1": -0.1, "k2": 0.02}
+# How many times slower this build runs than a release one (sanitizers): each
+# view is held that much longer, and the collection may take that much longer.
+TIME_SCALE = int(os.environ.get("IRIS_TEST_TIME_SCALE", "1"))
 CAMERA = ("sim:checkerboard?width=640&height=480&fx={fx}&fy={fy}&cx={cx}&cy={cy}"
-          "&dist={k1},{k2},0,0,0&fps=30&hold=3&blur=0.5&noise=1&seed=21").format(**TRUTH)
+          "&dist={k1},{k2},0,0,0&fps=30&hold={hold}&blur=0.5&noise=1&seed=21").format(
+              hold=3 * TIME_SCALE, **TRUTH)
 TARGET_YAML = """target_type: checkerboard
 targetCols: 9
 targetRows: 6
@@ -64,7 +69,8 @@ class CalibrateFromPythonTest(unittest.TestCase):
 
         start = time.monotonic()
         watch = self.calibration.WatchSession(
-            calibration_pb2.WatchSessionRequest(session_id=session.session_id), timeout=60)
+            calibration_pb2.WatchSessionRequest(session_id=session.session_id),
+            timeout=60 * TIME_SCALE)
         progress = None
         for progress in watch:
             if progress.enough_views:
@@ -77,7 +83,7 @@ class CalibrateFromPythonTest(unittest.TestCase):
         self.assertGreater(progress.coverage.image_fraction, 0.2)
 
         result = self.calibration.Solve(
-            calibration_pb2.SolveRequest(session_id=session.session_id), timeout=30)
+            calibration_pb2.SolveRequest(session_id=session.session_id), timeout=30 * TIME_SCALE)
         values = {p.name: p.value for p in result.parameters}
         for name in ("fx", "fy"):
             self.assertAlmostEqual(values[name], TRUTH[name], delta=0.005 * TRUTH[name])
