@@ -43,10 +43,6 @@ case "$sanitize" in
     # ill-posed lens settles 0.62 from zero on one term (limit 0.5, seed 7);
     # the gcc suite runs it. See the README.
     export GTEST_FILTER=${GTEST_FILTER:--Calibrate.RadTan8GivesALensOfLowerRationalDegreeItsOwnTerms}
-    # Not yet robust under ASan: their live sessions detect slower than the
-    # camera's 30 fps with hold=3, so views look moving (2 of 15 in 90 s;
-    # the Python session's watch runs past its 60 s deadline).
-    ctest_args+=(-E '^(calibration_e2e_test|irisd_python_calibrate_test)$')
     ;;
   thread)
     export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/scripts/tsan.supp}
