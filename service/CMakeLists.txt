@@ -67,4 +67,8 @@ target_link_libraries(iris PRIVATE iris::client iris::proto gRPC::grpc++)
 # `iris calibrate --camera` (a live session) and `iris intrinsics`.
 target_sources(iris PRIVATE cli/live_calibrate.cc cli/intrinsics_command.cc)
 
+# --version prints project(VERSION).
+target_compile_definitions(irisd PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(iris PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
+
 install(TARGETS irisd iris RUNTIME DESTINATION bin)

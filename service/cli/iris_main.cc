@@ -6,6 +6,7 @@
 
 int main(int argc, char** argv) {
   CLI::App app{"iris: camera acquisition and calibration"};
+  app.set_version_flag("--version", "iris " IRIS_VERSION);
   app.require_subcommand(1);
   int exit_code = 0;
   iris::cli::AddListCommand(app, &exit_code);

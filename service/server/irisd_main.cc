@@ -4,6 +4,7 @@
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
 //         [--max-streams-per-camera N] [--session-lease-s S] [--max-image-megapixels N]
 //         [--image-memory-mib N]
+//   irisd --version
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -32,6 +33,7 @@ namespace {
 // must stop at once: 0 after --help, 2 for a bad flag (said on stderr).
 std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
   CLI::App app{"irisd: camera acquisition and calibration service"};
+  app.set_version_flag("--version", "irisd " IRIS_VERSION);
   app.add_option("--config", flags->config_path, "YAML config file (flags override it)");
   app.add_option("--listen", flags->listen, "Address to listen on, host:port");
   app.add_option("--camera", flags->cameras, "Camera URI to open (repeatable)");
