@@ -19,30 +19,33 @@ option(IRIS_WITH_LIBCAMERA "Build the libcamera backend" ON)
 option(IRIS_BUILD_TESTS "Build the tests" ON)
 option(IRIS_BUILD_BENCH "Build the benchmarks" ON)
 
+# Every dependency is looked up here, once.
 find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
 find_package(absl REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+# aruco: ChArUco markers, from opencv_contrib (Debian: libopencv-contrib-dev).
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d aruco)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Ceres REQUIRED)
-find_package(CLI11 CONFIG QUIET)
+find_package(CLI11 CONFIG REQUIRED)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)
 # Image decoding with the header read first (image/).
 find_package(JPEG REQUIRED)
 find_package(PNG REQUIRED)
 
-# OpenCV's CMake config exports plain library names; wrap them once.
+# OpenCV's CMake config exports plain library names; wrap them once. Markers
+# (aruco) only for the targets that read or draw them.
 add_library(iris_opencv INTERFACE)
 target_include_directories(iris_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(iris_opencv INTERFACE ${OpenCV_LIBS})
+target_link_libraries(iris_opencv INTERFACE opencv_core opencv_imgproc opencv_imgcodecs
+                                            opencv_calib3d)
 add_library(iris::opencv ALIAS iris_opencv)
-# ChArUco markers: opencv_contrib's aruco module (Debian: libopencv-contrib-dev),
-# only for the targets that read or draw markers.
-find_package(OpenCV 4 REQUIRED COMPONENTS aruco)
 add_library(iris_opencv_aruco INTERFACE)
 target_link_libraries(iris_opencv_aruco INTERFACE iris_opencv opencv_aruco)
 add_library(iris::opencv_aruco ALIAS iris_opencv_aruco)

@@ -13,12 +13,12 @@ packages=(
   # image decoding (header read before the pixels)
   libjpeg62-turbo-dev libpng-dev
   # camera stacks
-  libaravis-dev aravis-tools libusb-1.0-0-dev libcamera-dev libv4l-dev
+  libaravis-dev aravis-tools libusb-1.0-0-dev libcamera-dev
   # RPC
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libabsl-dev libssl-dev openssl python3 python3-grpcio python3-protobuf
-  # config, output, command line, logging
-  libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev libspdlog-dev
+  # config, output, command line
+  libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

@@ -1,6 +1,3 @@
-find_package(CLI11 REQUIRED)
-find_package(OpenSSL REQUIRED)
-
 # The calibration store (service/store/) and live calibration sessions
 # (service/session/): no gRPC in either, so they are tested without a server.
 iris_add_library(NAME iris_store ALIAS iris::store

@@ -1,5 +1,3 @@
-find_package(Threads REQUIRED)
-
 iris_add_library(NAME iris_sim ALIAS iris::sim
   SRCS scene.cc renderer.cc sim_camera.cc views.cc pattern.cc aruco_markers.cc random.cc
        print_effects.cc

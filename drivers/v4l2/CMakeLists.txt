@@ -6,7 +6,6 @@ if(NOT IRIS_HAVE_VIDEODEV2_H)
   message(FATAL_ERROR "IRIS_WITH_V4L2 needs <linux/videodev2.h> (Debian: linux-libc-dev); "
                       "or configure with -DIRIS_WITH_V4L2=OFF")
 endif()
-find_package(Threads REQUIRED)
 
 iris_add_library(NAME iris_v4l2 ALIAS iris::v4l2
   SRCS kernel_syscalls.cc device.cc formats.cc v4l2_camera.cc v4l2_backend.cc focus.cc
