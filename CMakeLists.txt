@@ -32,6 +32,8 @@ find_package(fmt REQUIRED)
 find_package(Ceres REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
+# sd_notify for irisd's systemd unit (Debian: libsystemd-dev).
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)

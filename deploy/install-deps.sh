@@ -19,6 +19,8 @@ packages=(
   libabsl-dev libssl-dev openssl python3 python3-grpcio python3-protobuf
   # config, output, command line
   libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev
+  # irisd's systemd unit: sd_notify (Type=notify, watchdog)
+  libsystemd-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

@@ -11,7 +11,7 @@ install -d /etc/iris
 [ -f /etc/iris/irisd.yaml ] || install -m 0644 deploy/irisd.yaml /etc/iris/irisd.yaml
 id iris >/dev/null 2>&1 || useradd --system --no-create-home --groups video iris
 install -m 0644 deploy/udev/99-iris-cameras.rules /etc/udev/rules.d/ 2>/dev/null || true
-sed "s#/usr/local/bin/irisd#$prefix/bin/irisd#" deploy/systemd/irisd.service \
+sed "s#/usr/bin/irisd#$prefix/bin/irisd#" deploy/systemd/irisd.service \
   > /etc/systemd/system/irisd.service
 if command -v systemctl >/dev/null && [ -d /run/systemd/system ]; then
   systemctl daemon-reload

@@ -64,6 +64,10 @@ target_link_libraries(iris PRIVATE iris::client iris::proto gRPC::grpc++)
 # `iris calibrate --camera` (a live session) and `iris intrinsics`.
 target_sources(iris PRIVATE cli/live_calibrate.cc cli/intrinsics_command.cc)
 
+# Type=notify and the watchdog of the systemd unit (systemd_notify.h).
+target_sources(irisd PRIVATE server/systemd_notify.cc)
+target_link_libraries(irisd PRIVATE PkgConfig::SYSTEMD)
+
 # --version prints project(VERSION).
 target_compile_definitions(irisd PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
 target_compile_definitions(iris PRIVATE IRIS_VERSION="${PROJECT_VERSION}")

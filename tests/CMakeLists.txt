@@ -6,6 +6,7 @@ add_subdirectory(sim)
 add_subdirectory(backends)
 add_subdirectory(calib)
 add_subdirectory(service)
+add_subdirectory(deploy)
 
 # Every tracked C++ file is clang-formatted with the repo's .clang-format.
 find_program(CLANG_FORMAT clang-format)

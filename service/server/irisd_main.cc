@@ -25,6 +25,7 @@
 #include "iris/server/intrinsics_service.h"
 #include "iris/server/server.h"
 #include "protobuf_log.h"
+#include "systemd_notify.h"
 
 namespace iris::service {
 namespace {
@@ -134,11 +135,12 @@ void PrintBanner(const DaemonConfig& config, const IrisServer& server, const Cam
 }
 
 // Serves until SIGINT or SIGTERM (in `signals`, blocked), then shuts down.
-void ServeUntilSignal(IrisServer* server, const sigset_t& signals) {
+void ServeUntilSignal(IrisServer* server, const sigset_t& signals, SystemdNotifier* systemd) {
   std::thread waiter([&] {
     int signal_number = 0;
     sigwait(&signals, &signal_number);
     std::cout << fmt::format("irisd: signal {}, shutting down\n", signal_number) << std::flush;
+    systemd->Stopping();
     server->Shutdown();
   });
   server->Wait();
@@ -178,7 +180,9 @@ int Run(int argc, char** argv) {
                                   MakeServices(context, *config));
   if (!server.ok()) return Fail(server.status(), 1);
   PrintBanner(*config, **server, **cameras, auth);
-  ServeUntilSignal(server->get(), signals);
+  SystemdNotifier systemd;
+  systemd.Ready();
+  ServeUntilSignal(server->get(), signals, &systemd);
   return 0;
 }
 

@@ -96,3 +96,9 @@ iris_add_test(NAME protobuf_log_test SRCS protobuf_log_test.cc
 target_include_directories(protobuf_log_test PRIVATE ${PROJECT_SOURCE_DIR}/service/server)
 target_compile_definitions(protobuf_log_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
 add_dependencies(protobuf_log_test irisd)
+
+# irisd under a Type=notify unit: READY=1, watchdog pings, STOPPING=1.
+iris_add_test(NAME systemd_notify_test SRCS systemd_notify_test.cc
+  DEPS iris::test_support TIMEOUT 60)
+target_compile_definitions(systemd_notify_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
+add_dependencies(systemd_notify_test irisd)
