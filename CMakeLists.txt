@@ -19,7 +19,8 @@ option(IRIS_WITH_LIBCAMERA "Build the libcamera backend" ON)
 option(IRIS_BUILD_TESTS "Build the tests" ON)
 option(IRIS_BUILD_BENCH "Build the benchmarks" ON)
 
-# Every dependency is looked up here, once.
+# Every dependency is looked up here, once; cmake/IrisConfig.cmake.in repeats
+# the list for projects that link the installed libraries.
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
 find_package(absl REQUIRED)
@@ -60,6 +61,8 @@ add_subdirectory(backends)  # the list of backends, above drivers/ and sim/
 add_subdirectory(calib)
 add_subdirectory(proto)
 add_subdirectory(service)
+add_subdirectory(deploy)  # config, systemd unit, udev rule
+include(IrisInstall)      # headers, libraries, CMake package config
 
 if(IRIS_BUILD_TESTS)
   enable_testing()

@@ -4,7 +4,7 @@
 
 # What the detection and calibration benchmarks share (bench_support.h).
 iris_add_library(NAME iris_bench_support SRCS bench_support.cc
-  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR} NO_INSTALL
   PUBLIC_DEPS iris::calib iris::sim iris::opencv
   PRIVATE_DEPS iris::drivers fmt::fmt)
 

@@ -33,8 +33,17 @@ endforeach()
 
 add_library(iris_proto STATIC ${generated_srcs})
 add_library(iris::proto ALIAS iris_proto)
-target_include_directories(iris_proto SYSTEM PUBLIC ${generated_dir})
+# Installed under include/iris/proto: grpc/health/ must not land beside gRPC's own headers.
+target_include_directories(iris_proto SYSTEM PUBLIC
+  $<BUILD_INTERFACE:${generated_dir}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/iris/proto>)
 target_link_libraries(iris_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+set_target_properties(iris_proto PROPERTIES EXPORT_NAME proto)
+install(TARGETS iris_proto EXPORT IrisTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev)
+install(DIRECTORY ${generated_dir}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/iris/proto COMPONENT dev
+        FILES_MATCHING PATTERN "*.h")
+# The API itself, for clients in other languages.
+install(FILES ${IRIS_PROTO_FILES} DESTINATION ${CMAKE_INSTALL_DATADIR}/iris/proto/iris/v1
+        COMPONENT dev)
 
 # Python stubs for clients and the end-to-end tests (Debian's python3-grpcio).
 find_program(GRPC_PYTHON_PLUGIN grpc_python_plugin)
@@ -59,4 +68,9 @@ if(GRPC_PYTHON_PLUGIN)
     COMMENT "protoc python stubs")
   add_custom_target(iris_proto_python ALL DEPENDS ${python_outputs})
   set(IRIS_PYTHON_STUBS_DIR ${python_dir} PARENT_SCOPE)
+  # Debian's python3 reads /usr/lib/python3/dist-packages (the python3-iris package).
+  set(IRIS_INSTALL_PYTHONDIR lib/python3/dist-packages CACHE STRING
+      "Where the Python stubs are installed, relative to the prefix")
+  install(DIRECTORY ${python_dir}/iris DESTINATION ${IRIS_INSTALL_PYTHONDIR} COMPONENT python
+          FILES_MATCHING PATTERN "*.py")
 endif()

@@ -72,4 +72,5 @@ target_link_libraries(irisd PRIVATE PkgConfig::SYSTEMD)
 target_compile_definitions(irisd PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
 target_compile_definitions(iris PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
 
-install(TARGETS irisd iris RUNTIME DESTINATION bin)
+install(TARGETS irisd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT irisd)
+install(TARGETS iris RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT iris)

@@ -19,6 +19,6 @@ iris_add_library(NAME iris_aravis ALIAS iris::aravis
 # own GVCP/GVSP, which resends), for tests and demos; the backend never links it.
 iris_add_library(NAME iris_aravis_fake ALIAS iris::aravis_fake
   SRCS testing/fake_gv_camera.cc
-  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/testing/include
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/testing/include NO_INSTALL
   PUBLIC_DEPS iris::aravis absl::statusor
   PRIVATE_DEPS PkgConfig::ARAVIS fmt::fmt)

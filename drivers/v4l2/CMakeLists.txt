@@ -15,6 +15,6 @@ iris_add_library(NAME iris_v4l2 ALIAS iris::v4l2
 # Used by tests/drivers/v4l2; the adapter never links it.
 iris_add_library(NAME iris_v4l2_emulation ALIAS iris::v4l2_emulation
   SRCS testing/emulated_v4l2.cc
-  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/testing/include
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/testing/include NO_INSTALL
   PUBLIC_DEPS iris::v4l2
   PRIVATE_DEPS iris::sim fmt::fmt Threads::Threads)
