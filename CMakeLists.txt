@@ -63,6 +63,7 @@ add_subdirectory(proto)
 add_subdirectory(service)
 add_subdirectory(deploy)  # config, systemd unit, udev rule
 include(IrisInstall)      # headers, libraries, CMake package config
+include(IrisPackaging)    # CPack: the .deb packages
 
 if(IRIS_BUILD_TESTS)
   enable_testing()

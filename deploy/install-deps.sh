@@ -21,6 +21,8 @@ packages=(
   libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev
   # irisd's systemd unit: sd_notify (Type=notify, watchdog)
   libsystemd-dev
+  # packages: dpkg-shlibdeps finds the runtime Depends (cpack -G DEB)
+  dpkg-dev file
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )
