@@ -16,7 +16,9 @@ fail() { echo "FAIL: $*"; exit 1; }
 
 deb_of() {
   local debs=("$tmp"/packages/"$1"_*.deb)
-  [ ${#debs[@]} -eq 1 ] && [ -f "${debs[0]}" ] || fail "no single $1_*.deb in: $(ls "$tmp/packages")"
+  if [ ${#debs[@]} -ne 1 ] || [ ! -f "${debs[0]}" ]; then
+    fail "no single $1_*.deb in: $(ls "$tmp/packages")"
+  fi
   echo "${debs[0]}"
 }
 # $1 package, then the paths its data must hold.
@@ -66,6 +68,13 @@ dpkg-deb -x "$irisd_deb" "$root"
 dpkg-deb -x "$(deb_of iris)" "$root"
 grep -qx "ExecStart=/usr/bin/irisd --config /etc/iris/irisd.yaml" \
   "$root/usr/lib/systemd/system/irisd.service" || fail "ExecStart of the packaged unit"
+# systemd-analyze verify needs the binary where the unit says: a copy naming the extracted one.
+if command -v systemd-analyze > /dev/null; then
+  mkdir "$tmp/unit"
+  sed "s#/usr/bin/irisd#$root/usr/bin/irisd#" "$root/usr/lib/systemd/system/irisd.service" \
+    > "$tmp/unit/irisd.service"
+  systemd-analyze verify "$tmp/unit/irisd.service" || fail "systemd-analyze verify"
+fi
 [ "$("$root/usr/bin/irisd" --version)" = "irisd $version" ] || fail "irisd --version"
 [ "$("$root/usr/bin/iris" --version)" = "iris $version" ] || fail "iris --version"
 echo "PASS"
