@@ -21,4 +21,6 @@ RUN apt-get update && \
     install -d -o iris -g iris -m 0750 /var/lib/iris
 USER iris
 EXPOSE 50051
-ENTRYPOINT ["/usr/bin/irisd", "--config", "/etc/iris/irisd.yaml", "--listen", "0.0.0.0:50051"]
+ENTRYPOINT ["/usr/bin/irisd"]
+# Arguments apart, so that a pod's args (deploy/k8s) replace them instead of repeating --config.
+CMD ["--config", "/etc/iris/irisd.yaml", "--listen", "0.0.0.0:50051"]
