@@ -1,6 +1,3 @@
-find_package(CLI11 REQUIRED)
-find_package(OpenSSL REQUIRED)
-
 # The calibration store (service/store/) and live calibration sessions
 # (service/session/): no gRPC in either, so they are tested without a server.
 iris_add_library(NAME iris_store ALIAS iris::store
@@ -67,4 +64,13 @@ target_link_libraries(iris PRIVATE iris::client iris::proto gRPC::grpc++)
 # `iris calibrate --camera` (a live session) and `iris intrinsics`.
 target_sources(iris PRIVATE cli/live_calibrate.cc cli/intrinsics_command.cc)
 
-install(TARGETS irisd iris RUNTIME DESTINATION bin)
+# Type=notify and the watchdog of the systemd unit (systemd_notify.h).
+target_sources(irisd PRIVATE server/systemd_notify.cc)
+target_link_libraries(irisd PRIVATE PkgConfig::SYSTEMD)
+
+# --version prints project(VERSION).
+target_compile_definitions(irisd PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(iris PRIVATE IRIS_VERSION="${PROJECT_VERSION}")
+
+install(TARGETS irisd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT irisd)
+install(TARGETS iris RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT iris)

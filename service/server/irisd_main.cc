@@ -4,6 +4,7 @@
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
 //         [--max-streams-per-camera N] [--session-lease-s S] [--max-image-megapixels N]
 //         [--image-memory-mib N]
+//   irisd --version
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -24,6 +25,7 @@
 #include "iris/server/intrinsics_service.h"
 #include "iris/server/server.h"
 #include "protobuf_log.h"
+#include "systemd_notify.h"
 
 namespace iris::service {
 namespace {
@@ -32,6 +34,7 @@ namespace {
 // must stop at once: 0 after --help, 2 for a bad flag (said on stderr).
 std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
   CLI::App app{"irisd: camera acquisition and calibration service"};
+  app.set_version_flag("--version", "irisd " IRIS_VERSION);
   app.add_option("--config", flags->config_path, "YAML config file (flags override it)");
   app.add_option("--listen", flags->listen, "Address to listen on, host:port");
   app.add_option("--camera", flags->cameras, "Camera URI to open (repeatable)");
@@ -132,11 +135,12 @@ void PrintBanner(const DaemonConfig& config, const IrisServer& server, const Cam
 }
 
 // Serves until SIGINT or SIGTERM (in `signals`, blocked), then shuts down.
-void ServeUntilSignal(IrisServer* server, const sigset_t& signals) {
+void ServeUntilSignal(IrisServer* server, const sigset_t& signals, SystemdNotifier* systemd) {
   std::thread waiter([&] {
     int signal_number = 0;
     sigwait(&signals, &signal_number);
     std::cout << fmt::format("irisd: signal {}, shutting down\n", signal_number) << std::flush;
+    systemd->Stopping();
     server->Shutdown();
   });
   server->Wait();
@@ -176,7 +180,9 @@ int Run(int argc, char** argv) {
                                   MakeServices(context, *config));
   if (!server.ok()) return Fail(server.status(), 1);
   PrintBanner(*config, **server, **cameras, auth);
-  ServeUntilSignal(server->get(), signals);
+  SystemdNotifier systemd;
+  systemd.Ready();
+  ServeUntilSignal(server->get(), signals, &systemd);
   return 0;
 }
 
