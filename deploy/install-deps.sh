@@ -19,8 +19,9 @@ packages=(
   libabsl-dev libssl-dev openssl python3 python3-grpcio python3-protobuf
   # config, output, command line
   libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev
-  # irisd's systemd unit: sd_notify (Type=notify, watchdog)
-  libsystemd-dev
+  # irisd's systemd unit: sd_notify (Type=notify, watchdog); systemd-analyze
+  # rates and verifies the unit in the tests
+  libsystemd-dev systemd
   # packages: dpkg-shlibdeps finds the runtime Depends (cpack -G DEB)
   dpkg-dev file
   # tests and benchmarks

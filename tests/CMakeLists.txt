@@ -6,7 +6,11 @@ add_subdirectory(sim)
 add_subdirectory(backends)
 add_subdirectory(calib)
 add_subdirectory(service)
-add_subdirectory(deploy)
+# Installing and packaging test the release build: a sanitized build's
+# libraries cannot be linked by a project built without the sanitizers.
+if(NOT IRIS_SANITIZE)
+  add_subdirectory(deploy)
+endif()
 
 # Every tracked C++ file is clang-formatted with the repo's .clang-format.
 find_program(CLANG_FORMAT clang-format)
