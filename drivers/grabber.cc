@@ -67,6 +67,7 @@ GrabberStats Grabber::Stats() const {
   stats.source = std::move(source_stats);
   // Frames of the last second; none lately reads as 0 fps.
   const int64_t now = clock_->NowNs();
+  if (last_frame_ns_) stats.last_frame_age = absl::Nanoseconds(now - *last_frame_ns_);
   const auto first =
       std::lower_bound(recent_host_ns_.begin(), recent_host_ns_.end(), now - kFpsWindowNs);
   const auto count = recent_host_ns_.end() - first;
@@ -252,6 +253,7 @@ void Grabber::Record(const Frame& frame) {
   }
   last_sequence_ = frame.sequence;
   have_sequence_ = true;
+  last_frame_ns_ = now;
   recent_host_ns_.push_back(now);
   while (recent_host_ns_.front() < now - kFpsWindowNs) recent_host_ns_.pop_front();
 }

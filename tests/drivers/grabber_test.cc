@@ -794,5 +794,17 @@ TEST(Grabber, EstimatesFramesPerSecondOverTheLastSecondOfItsClock) {
   EXPECT_EQ(grabber->Info().uri, "fake:scripted");
 }
 
+TEST(Grabber, TellsTheAgeOfTheLastFrameOnItsClock) {
+  auto script = std::make_shared<Script>();
+  auto clock = std::make_shared<ManualClock>();
+  auto grabber = StartGrabber(script, OnClock(clock));
+  EXPECT_EQ(grabber->Stats().last_frame_age, std::nullopt) << "no frame yet";
+  script->Release(1);
+  ASSERT_TRUE(Eventually([&] { return Grabbed(*grabber) == 1; }));
+  EXPECT_EQ(grabber->Stats().last_frame_age, absl::ZeroDuration());
+  clock->Advance(absl::Milliseconds(250));
+  EXPECT_EQ(grabber->Stats().last_frame_age, absl::Milliseconds(250));
+}
+
 }  // namespace
 }  // namespace iris::drivers

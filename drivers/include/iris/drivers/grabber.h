@@ -11,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -31,6 +32,9 @@ struct GrabberStats {
   uint64_t grab_errors = 0;     // failed grabs other than timeouts
   uint64_t reconnects = 0;
   double fps = 0;  // over the last second or so
+  // Since the last frame the source delivered (on GrabberOptions::clock);
+  // nullopt before the first.
+  std::optional<absl::Duration> last_frame_age;
   bool connected = false;
   // Controls set through SetControl that the camera refused when they were
   // set again after the last reconnect: "gain_db = 12: <the camera's error>".
@@ -124,6 +128,7 @@ class Grabber {
   mutable std::mutex stats_mutex_;
   GrabberStats stats_;
   std::deque<int64_t> recent_host_ns_;  // for the fps estimate
+  std::optional<int64_t> last_frame_ns_;
   uint64_t last_sequence_ = 0;
   bool have_sequence_ = false;
 
