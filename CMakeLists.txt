@@ -31,6 +31,8 @@ find_package(CLI11 CONFIG QUIET)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+# irisd --metrics (service/server/metrics.h) and its benchmark.
+find_package(prometheus-cpp CONFIG REQUIRED)
 # Image decoding with the header read first (image/).
 find_package(JPEG REQUIRED)
 find_package(PNG REQUIRED)

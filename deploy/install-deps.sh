@@ -19,6 +19,8 @@ packages=(
   libabsl-dev libssl-dev openssl python3 python3-grpcio python3-protobuf
   # config, output, command line, logging
   libyaml-cpp-dev nlohmann-json3-dev libfmt-dev libcli11-dev libspdlog-dev
+  # metrics (irisd --metrics): Prometheus registry and its HTTP exposer
+  prometheus-cpp-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

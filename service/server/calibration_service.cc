@@ -3,14 +3,16 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <iostream>
 #include <limits>
 #include <random>
 #include <vector>
 
 #include "auth.h"
 #include "calibration_convert.h"
+#include "iris/drivers/clock.h"
 #include "iris/server/current_calibration.h"
+#include "log.h"
+#include "metrics.h"
 #include "status.h"
 
 namespace iris::service {
@@ -64,6 +66,12 @@ CalibrationServiceImpl::~CalibrationServiceImpl() {
 void CalibrationServiceImpl::Close(const Entry& entry) {
   entry.session->Close();
   if (entry.feed) entry.feed->Stop();
+}
+
+void CalibrationServiceImpl::CountEnded(const Entry& entry, SessionEvent why) const {
+  if (context_.metrics == nullptr) return;
+  context_.metrics->Session(why);
+  context_.metrics->SessionEnded(absl::Nanoseconds(drivers::MonotonicNowNs() - entry.created_ns));
 }
 
 std::shared_ptr<CalibrationServiceImpl::Entry> CalibrationServiceImpl::RemoveLocked(
@@ -143,8 +151,10 @@ void CalibrationServiceImpl::ExpireIdleSessions() {
     lock.unlock();
     for (const std::shared_ptr<Entry>& entry : expired) {
       Close(*entry);
-      std::cerr << fmt::format("irisd: calibration session {} expired ({:.0f} s unused)\n",
-                               entry->id, absl::ToDoubleSeconds(options_.session_lease));
+      CountEnded(*entry, SessionEvent::kExpired);
+      LogLine(fmt::format("calibration session {} expired ({:.0f} s unused)", entry->id,
+                          absl::ToDoubleSeconds(options_.session_lease)),
+              entry->camera);
     }
     lock.lock();
   }
@@ -316,8 +326,10 @@ grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
   if (!reservation.ok()) return ToGrpcStatus(reservation.status());
   if (taken_over) {
     Close(*taken_over);
-    std::cerr << fmt::format("irisd: calibration session {} on {} taken over by {}\n",
-                             taken_over->id, (*camera)->id, id);
+    CountEnded(*taken_over, SessionEvent::kTakenOver);
+    LogLine(fmt::format("calibration session {} on {} taken over by {}", taken_over->id,
+                        (*camera)->id, id),
+            *camera);
   }
   if (grpc::Status s = SizeSession(*camera, *request, options_.first_frame_timeout, &*options);
       !s.ok()) {
@@ -329,15 +341,18 @@ grpc::Status CalibrationServiceImpl::CreateSession(grpc::ServerContext* context,
 
   auto entry = std::make_shared<Entry>();
   entry->id = id;
+  entry->created_ns = drivers::MonotonicNowNs();
   entry->camera = *camera;
   entry->session = std::move(*created);
   if (*camera != nullptr) {
     entry->feed = session::CameraFeed::Start(entry->session, (*camera)->grabber.get());
   }
   (*reservation)->Commit(std::move(entry));
-  std::cerr << fmt::format("irisd: calibration session {} on {} ({}x{}, {} views wanted)\n", id,
-                           *camera != nullptr ? (*camera)->id : "uploaded images", options->width,
-                           options->height, options->target_views);
+  if (context_.metrics != nullptr) context_.metrics->Session(SessionEvent::kCreated);
+  LogLine(fmt::format("calibration session {} on {} ({}x{}, {} views wanted)", id,
+                      *camera != nullptr ? (*camera)->id : "uploaded images", options->width,
+                      options->height, options->target_views),
+          *camera);
   response->set_session_id(id);
   response->set_camera_id(*camera != nullptr ? (*camera)->id : "");
   response->set_width(options->width);
@@ -432,7 +447,12 @@ grpc::Status CalibrationServiceImpl::Solve(grpc::ServerContext* context,
   if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
+  const int64_t start_ns = drivers::MonotonicNowNs();
   absl::StatusOr<session::SolveOutput> solved = (*entry)->session->Solve();
+  if (context_.metrics != nullptr) {
+    context_.metrics->SolveTook(absl::Nanoseconds(drivers::MonotonicNowNs() - start_ns));
+    context_.metrics->Session(solved.ok() ? SessionEvent::kSolved : SessionEvent::kSolveFailed);
+  }
   if (!solved.ok()) return ToGrpcStatus(solved.status());
   const session::SessionOptions& options = (*entry)->session->options();
   *response = ToProto(*solved, options.serial, options.camera_id);
@@ -445,10 +465,16 @@ grpc::Status CalibrationServiceImpl::Commit(grpc::ServerContext* context,
   if (auto s = CheckCall(*context_.auth, *context, *request); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Entry>> entry = Find(request->session_id());
   if (!entry.ok()) return ToGrpcStatus(entry.status());
+  const int64_t start_ns = drivers::MonotonicNowNs();
   absl::StatusOr<store::StoredCalibration> stored = (*entry)->session->Commit(context_.store);
+  if (context_.metrics != nullptr && context_.store != nullptr) {
+    context_.metrics->CommitTook(absl::Nanoseconds(drivers::MonotonicNowNs() - start_ns));
+    if (stored.ok()) context_.metrics->Session(SessionEvent::kCommitted);
+  }
   if (!stored.ok()) return ToGrpcStatus(stored.status());
-  std::cerr << fmt::format("irisd: session {} committed {} version {} ({})\n", (*entry)->id,
-                           store::KeyName(stored->key), stored->version, stored->file);
+  LogLine(fmt::format("session {} committed {} version {} ({})", (*entry)->id,
+                      store::KeyName(stored->key), stored->version, stored->file),
+          (*entry)->camera);
   *response = ToProto(*stored);
   return grpc::Status::OK;
 }
@@ -472,7 +498,8 @@ grpc::Status CalibrationServiceImpl::CloseSession(grpc::ServerContext* context,
     entry = RemoveLocked(it, "");
   }
   Close(*entry);
-  std::cerr << fmt::format("irisd: calibration session {} closed\n", entry->id);
+  CountEnded(*entry, SessionEvent::kClosed);
+  LogLine(fmt::format("calibration session {} closed", entry->id), entry->camera);
   return grpc::Status::OK;
 }
 

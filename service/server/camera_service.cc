@@ -4,12 +4,13 @@
 
 #include <algorithm>
 #include <cmath>
-#include <iostream>
 #include <string>
 
 #include "auth.h"
 #include "frame_encoding.h"
 #include "frame_streams.h"
+#include "log.h"
+#include "metrics.h"
 #include "proto_convert.h"
 #include "status.h"
 #include "stream_watchdog.h"
@@ -236,6 +237,9 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
   if (!subscription.ok()) return ToGrpcStatus(subscription.status());
   const std::unique_ptr<StreamWatchdog::Watch> watch = watchdog_->Add(context);
   const std::string client = context->peer();  // "unknown" once cancelled
+  StreamMetrics* const metrics =
+      context_.metrics != nullptr ? context_.metrics->StreamsOf(**camera) : nullptr;
+  const StreamMetrics::Client counted(metrics);
 
   // The queue holds the newest frame (or --stream-queue-frames): while Write
   // blocks on a slow client, newer frames displace older ones there
@@ -274,6 +278,7 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
     const bool written = writer->Write(message);
     watch->EndWrite();
     if (!written) break;  // the client went away, or took nothing for too long
+    if (metrics != nullptr) metrics->FrameSent(message.ByteSizeLong(), message.dropped_before());
   }
   if (watch->TimedOut()) {
     // The client reads nothing, so it sees the call cancelled; this is for
@@ -282,7 +287,7 @@ grpc::Status CameraServiceImpl::StreamFrames(grpc::ServerContext* context,
         "the stream of camera {} to {} ended: its client took no frame for {} "
         "(--stream-idle-timeout)",
         (*camera)->id, Echo(client), absl::FormatDuration(watchdog_->idle_timeout()));
-    std::cerr << "irisd: " << why << "\n";
+    LogLine(LogLevel::kWarning, why, *camera);
     return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, why);
   }
   return grpc::Status::OK;

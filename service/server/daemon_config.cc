@@ -7,6 +7,8 @@
 #include <cmath>
 #include <fstream>
 
+#include "log.h"
+
 namespace iris::service {
 namespace {
 
@@ -48,6 +50,8 @@ absl::Status ReadConfigFile(const std::string& path, DaemonConfig* config) {
            ReadSetting(root, "session_lease_s", path, &config->session_lease_s),
            ReadSetting(root, "max_image_megapixels", path, &config->max_image_megapixels),
            ReadSetting(root, "image_memory_mib", path, &config->image_memory_mib),
+           ReadSetting(root, "metrics", path, &config->metrics),
+           ReadSetting(root, "log_format", path, &config->log_format),
        }) {
     if (!status.ok()) return status;
   }
@@ -87,6 +91,11 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags) {
   }
   Override(flags.max_image_megapixels, &config.max_image_megapixels);
   Override(flags.image_memory_mib, &config.image_memory_mib);
+  Override(flags.metrics, &config.metrics);
+  Override(flags.log_format, &config.log_format);
+  if (absl::StatusOr<LogFormat> format = ParseLogFormat(config.log_format); !format.ok()) {
+    return format.status();
+  }
   if (config.stream_queue_frames < 1 || config.stream_queue_frames > kMaxStreamQueueFrames) {
     return absl::InvalidArgumentError(fmt::format("stream_queue_frames = {}: expected 1 to {}",
                                                   config.stream_queue_frames,

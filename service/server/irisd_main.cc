@@ -3,7 +3,7 @@
 //   irisd --listen 127.0.0.1:50051 --camera 'sim:checkerboard' --store /var/lib/iris
 //         [--config irisd.yaml] [--discover] [--token-file F] [--tls-cert F --tls-key F]
 //         [--max-streams-per-camera N] [--session-lease-s S] [--max-image-megapixels N]
-//         [--image-memory-mib N]
+//         [--image-memory-mib N] [--metrics 127.0.0.1:9464] [--log-format text|json]
 //
 // Flags override the config file (daemon_config.h). SIGINT/SIGTERM shut down
 // cleanly.
@@ -23,6 +23,8 @@
 #include "iris/server/daemon_config.h"
 #include "iris/server/intrinsics_service.h"
 #include "iris/server/server.h"
+#include "log.h"
+#include "metrics.h"
 #include "protobuf_log.h"
 
 namespace iris::service {
@@ -65,6 +67,10 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
                  "AddImage: memory all uploads at once may use to decode and detect; beyond, "
                  "RESOURCE_EXHAUSTED at once")
       ->check(CLI::PositiveNumber);
+  app.add_option("--metrics", flags->metrics,
+                 "host:port to serve Prometheus metrics on, at /metrics (default: off)");
+  app.add_option("--log-format", flags->log_format,
+                 "stderr lines as text (default) or json (one object a line)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -74,7 +80,7 @@ std::optional<int> ParseCommandLine(int argc, char** argv, DaemonFlags* flags) {
 }
 
 int Fail(const absl::Status& status, int exit_code) {
-  std::cerr << "irisd: " << status.message() << "\n";
+  LogLine(LogLevel::kError, std::string(status.message()));
   return exit_code;
 }
 
@@ -95,7 +101,7 @@ absl::StatusOr<std::unique_ptr<store::CalibrationStore>> OpenStore(const std::st
   std::vector<std::string> problems;
   auto calibrations = store::CalibrationStore::Open(dir, &problems);
   for (const std::string& problem : problems) {
-    std::cerr << fmt::format("irisd: store {}: {}\n", dir, problem);
+    LogLine(LogLevel::kWarning, fmt::format("store {}: {}", dir, problem));
   }
   return calibrations;
 }
@@ -150,6 +156,7 @@ int Run(int argc, char** argv) {
   if (std::optional<int> exit_code = ParseCommandLine(argc, argv, &flags)) return *exit_code;
   absl::StatusOr<DaemonConfig> config = LoadDaemonConfig(flags);
   if (!config.ok()) return Fail(config.status(), 2);
+  SetLogFormat(*ParseLogFormat(config->log_format));  // checked by LoadDaemonConfig
   absl::StatusOr<std::string> token = ReadTokenFile(config->token_file);
   if (!token.ok()) return Fail(token.status(), 2);
 
@@ -159,12 +166,19 @@ int Run(int argc, char** argv) {
   if (!cameras.ok()) return Fail(cameras.status(), 2);
   auto calibrations = OpenStore(config->store_dir);
   if (!calibrations.ok()) return Fail(calibrations.status(), 2);
+  std::unique_ptr<Metrics> metrics;
+  if (!config->metrics.empty()) {
+    absl::StatusOr<std::unique_ptr<Metrics>> served = Metrics::Serve(config->metrics, **cameras);
+    if (!served.ok()) return Fail(served.status(), 2);
+    metrics = *std::move(served);
+  }
 
   const TokenAuth auth(*token);
   ShutdownFlag shutdown;
   ServiceContext context{cameras->get(), &auth};
   context.shutdown = &shutdown;
   context.store = calibrations->get();
+  context.metrics = metrics.get();
   context.current_calibration = [calibration_store = context.store](const ManagedCamera& camera) {
     return CurrentCalibration(*calibration_store, camera);
   };
@@ -172,10 +186,16 @@ int Run(int argc, char** argv) {
                                    .tls_cert_file = config->tls_cert_file,
                                    .tls_key_file = config->tls_key_file,
                                    .token = *token,
-                                   .shutdown = &shutdown},
+                                   .shutdown = &shutdown,
+                                   .metrics = metrics.get()},
                                   MakeServices(context, *config));
   if (!server.ok()) return Fail(server.status(), 1);
   PrintBanner(*config, **server, **cameras, auth);
+  if (metrics != nullptr) {
+    std::cout << fmt::format("  metrics on {} (port {}), at /metrics\n", config->metrics,
+                             metrics->port())
+              << std::flush;
+  }
   ServeUntilSignal(server->get(), signals);
   return 0;
 }

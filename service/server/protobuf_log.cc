@@ -3,10 +3,10 @@
 #include <fmt/format.h>
 #include <google/protobuf/stubs/logging.h>
 
-#include <cstdio>
 #include <mutex>
 
 #include "iris/drivers/clock.h"
+#include "log.h"
 
 namespace iris::service {
 
@@ -37,6 +37,19 @@ namespace {
 std::mutex log_mutex;
 LogLimiter* log_limiter = nullptr;  // set once by LimitProtobufLog, never freed
 
+LogLevel LevelOf(google::protobuf::LogLevel level) {
+  switch (level) {
+    case google::protobuf::LOGLEVEL_INFO:
+      return LogLevel::kInfo;
+    case google::protobuf::LOGLEVEL_WARNING:
+      return LogLevel::kWarning;
+    case google::protobuf::LOGLEVEL_ERROR:
+    case google::protobuf::LOGLEVEL_FATAL:
+      return LogLevel::kError;
+  }
+  return LogLevel::kError;
+}
+
 const char* LevelName(google::protobuf::LogLevel level) {
   switch (level) {
     case google::protobuf::LOGLEVEL_INFO:
@@ -66,9 +79,8 @@ void HandleProtobufLog(google::protobuf::LogLevel level, const char* filename, i
     } else {
       lines = log_limiter->Admit(drivers::MonotonicNowNs(), text);
     }
-    for (const std::string& out : lines) std::fprintf(stderr, "%s\n", out.c_str());
+    for (const std::string& out : lines) LogLibraryLine(LevelOf(level), out);
   }
-  std::fflush(stderr);
 }
 
 }  // namespace

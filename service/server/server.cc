@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "auth.h"
+#include "metrics.h"
 
 namespace iris::service {
 namespace {
@@ -65,6 +66,11 @@ absl::StatusOr<std::unique_ptr<IrisServer>> IrisServer::Start(
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 20'000);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10'000);
   for (auto& service : server->services_) builder.RegisterService(service.get());
+  if (options.metrics != nullptr) {
+    std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> factories;
+    factories.push_back(options.metrics->MakeInterceptorFactory());
+    builder.experimental().SetInterceptorCreators(std::move(factories));
+  }
   server->server_ = builder.BuildAndStart();
   if (!server->server_ || server->port_ == 0) {
     return absl::UnavailableError(fmt::format(

@@ -96,3 +96,10 @@ iris_add_test(NAME protobuf_log_test SRCS protobuf_log_test.cc
 target_include_directories(protobuf_log_test PRIVATE ${PROJECT_SOURCE_DIR}/service/server)
 target_compile_definitions(protobuf_log_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
 add_dependencies(protobuf_log_test irisd)
+# irisd --metrics (a scrape over HTTP, counters moving with frames and calls)
+# and --log-format json, through the binary.
+iris_add_test(NAME irisd_metrics_test SRCS irisd_metrics_test.cc
+  DEPS iris::test_support iris::proto gRPC::grpc++ nlohmann_json::nlohmann_json fmt::fmt
+  TIMEOUT 120)
+target_compile_definitions(irisd_metrics_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
+add_dependencies(irisd_metrics_test irisd)

@@ -240,5 +240,35 @@ TEST(ReadTokenFile, AMissingOrEmptyFileIsAnErrorNamingIt) {
   EXPECT_THAT(token.status().message(), HasSubstr(empty));
 }
 
+TEST(LoadDaemonConfig, MetricsAndLogFormatComeFromTheFileAndFlagsOverrideThem) {
+  TempDir dir("daemon_config");
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig({});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->metrics, "") << "off by default";
+  EXPECT_EQ(config->log_format, "text");
+
+  const std::string path = dir.File("irisd.yaml", "metrics: 127.0.0.1:9464\nlog_format: json\n");
+  config = LoadDaemonConfig({.config_path = path});
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->metrics, "127.0.0.1:9464");
+  EXPECT_EQ(config->log_format, "json");
+
+  DaemonFlags flags{.config_path = path};
+  flags.metrics = "0.0.0.0:9100";
+  flags.log_format = "text";
+  config = LoadDaemonConfig(flags);
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_EQ(config->metrics, "0.0.0.0:9100");
+  EXPECT_EQ(config->log_format, "text");
+}
+
+TEST(LoadDaemonConfig, ALogFormatOtherThanTextOrJsonIsRefused) {
+  DaemonFlags flags;
+  flags.log_format = "xml";
+  absl::StatusOr<DaemonConfig> config = LoadDaemonConfig(flags);
+  EXPECT_TRUE(absl::IsInvalidArgument(config.status())) << config.status();
+  EXPECT_THAT(config.status().message(), HasSubstr("log_format = xml: expected text or json"));
+}
+
 }  // namespace
 }  // namespace iris::service

@@ -23,6 +23,8 @@
 
 namespace iris::service {
 
+enum class SessionEvent;  // what metrics count (metrics.h)
+
 struct CalibrationServiceOptions {
   int max_sessions = 8;                                   // RESOURCE_EXHAUSTED beyond
   int64_t max_image_bytes = 32 << 20;                     // AddImage: RESOURCE_EXHAUSTED beyond
@@ -70,6 +72,7 @@ class CalibrationServiceImpl final : public v1::CalibrationService::Service {
  private:
   struct Entry {
     std::string id;
+    int64_t created_ns = 0;                 // drivers::MonotonicNowNs()
     const ManagedCamera* camera = nullptr;  // null for an image session
     std::shared_ptr<session::CalibrationSession> session;
     std::unique_ptr<session::CameraFeed> feed;  // camera sessions
@@ -92,6 +95,8 @@ class CalibrationServiceImpl final : public v1::CalibrationService::Service {
   std::shared_ptr<Entry> RemoveLocked(std::map<std::string, std::shared_ptr<Entry>>::iterator it,
                                       std::string ended_by);
   static void Close(const Entry& entry);
+  // Counts a session that ended (closed, expired, taken over) and its life.
+  void CountEnded(const Entry& entry, SessionEvent why) const;
   // Under mutex_: "expires in 12 s" or "held by 2 call(s)", for messages.
   std::string LeaseStateLocked(const Entry& entry) const;
   // The lease thread: closes sessions idle for session_lease.

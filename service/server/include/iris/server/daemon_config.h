@@ -41,6 +41,9 @@ struct DaemonConfig {
   // memory every AddImage at once may use (CalibrationServiceOptions).
   int max_image_megapixels = int(CalibrationServiceOptions{}.max_image_pixels / 1'000'000);  // >= 1
   int image_memory_mib = int(CalibrationServiceOptions{}.image_memory_bytes >> 20);          // >= 1
+  // host:port to serve Prometheus metrics on (/metrics); empty: off.
+  std::string metrics;
+  std::string log_format = "text";  // "text" or "json" (one object a line)
 };
 
 // What the command line gave; nullopt keeps the config file's value, or the
@@ -61,6 +64,8 @@ struct DaemonFlags {
   std::optional<double> session_lease_s;
   std::optional<int> max_image_megapixels;
   std::optional<int> image_memory_mib;
+  std::optional<std::string> metrics;
+  std::optional<std::string> log_format;
 };
 
 // The defaults, then the config file at `flags.config_path` (when given),
@@ -68,7 +73,7 @@ struct DaemonFlags {
 // cameras (a list), discover, store, tls_cert, tls_key, token_file,
 // max_streams_per_camera, stream_queue_frames, max_streams_per_client,
 // stream_idle_timeout_s, session_lease_s, max_image_megapixels,
-// image_memory_mib. Other keys are ignored.
+// image_memory_mib, metrics, log_format. Other keys are ignored.
 //
 // Errors (InvalidArgument):
 // - "config <path>: ..." for a file that cannot be read, is not YAML or not
@@ -77,8 +82,8 @@ struct DaemonFlags {
 //   max_image_megapixels or image_memory_mib below 1, stream_queue_frames
 //   outside 1..kMaxStreamQueueFrames, max_streams_per_client outside
 //   1..max_streams_per_camera, stream_idle_timeout_s negative or not finite,
-//   or session_lease_s not a positive number of seconds (at most a day),
-//   from the file or the flags.
+//   session_lease_s not a positive number of seconds (at most a day), or
+//   log_format neither text nor json, from the file or the flags.
 absl::StatusOr<DaemonConfig> LoadDaemonConfig(const DaemonFlags& flags);
 
 // The bearer token on the first line of the file at `path`, without

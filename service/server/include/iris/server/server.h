@@ -26,6 +26,8 @@ class Service;
 
 namespace iris::service {
 
+class Metrics;  // --metrics; private to the server (metrics.h)
+
 // Bearer-token authentication: when irisd has a token, every call must carry
 // the metadata "authorization: Bearer <token>" or gets UNAUTHENTICATED.
 // Health checks and reflection stay open so that probes and generic clients
@@ -71,6 +73,9 @@ struct ServerOptions {
   int max_receive_message_bytes = (32 << 20) + (64 << 10);
   // Raised first by IrisServer::Shutdown; borrowed, outlives the server.
   ShutdownFlag* shutdown = nullptr;
+  // Counts every call (method, status code, latency); null: metrics are off.
+  // Borrowed, outlives the server.
+  Metrics* metrics = nullptr;
 };
 
 // The calibration a camera has now (from the intrinsics store, for the
@@ -90,6 +95,9 @@ struct ServiceContext {
   store::CalibrationStore* store = nullptr;
   // The server's (ServerOptions::shutdown); null: never raised.
   const ShutdownFlag* shutdown = nullptr;
+  // What the handlers count (frames sent, sessions, commits); null: metrics
+  // are off.
+  Metrics* metrics = nullptr;
 
   bool ShuttingDown() const { return shutdown != nullptr && shutdown->raised(); }
 };
