@@ -74,3 +74,9 @@ if(IRIS_WITH_ARAVIS)
     set_tests_properties(aravis_loopback_bench_smoke PROPERTIES RESOURCE_LOCK aravis_loopback)
   endif()
 endif()
+
+# What irisd --metrics adds to each streamed frame (StreamMetrics, a private
+# class of irisd) beside the copy and serialization of the frame it counts.
+iris_add_bench(NAME metrics_bench SRCS metrics_bench.cc
+  DEPS iris::server iris::proto prometheus-cpp::core)
+target_include_directories(metrics_bench PRIVATE ${PROJECT_SOURCE_DIR}/service/server)
