@@ -19,3 +19,7 @@ stream_idle_timeout_s: 30
 # tls_cert: /etc/iris/tls/server.crt
 # tls_key: /etc/iris/tls/server.key
 # token_file: /etc/iris/token
+# Prometheus metrics at http://HOST:PORT/metrics (off when absent), and
+# stderr as one JSON object a line for a log collector (default: text).
+# metrics: 127.0.0.1:9464
+# log_format: json
