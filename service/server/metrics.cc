@@ -62,8 +62,8 @@ std::string MethodLabel(std::string_view method) {
   return "unknown";
 }
 
-// "host:port" with a port of 0 to 65535; civetweb would take a bare port as
-// every interface of the host.
+// "host:port" with a port of 0 to 65535. A bare port is refused: it says
+// nothing of the interface, and the endpoint has no token.
 bool IsHostPort(std::string_view address) {
   const size_t colon = address.rfind(':');
   if (colon == std::string_view::npos || colon == 0) return false;
