@@ -38,6 +38,8 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
+# irisd --metrics (service/server/metrics.h) and its benchmark.
+find_package(prometheus-cpp CONFIG REQUIRED)
 # Image decoding with the header read first (image/).
 find_package(JPEG REQUIRED)
 find_package(PNG REQUIRED)

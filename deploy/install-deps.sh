@@ -24,6 +24,8 @@ packages=(
   libsystemd-dev systemd
   # packages: dpkg-shlibdeps finds the runtime Depends (cpack -G DEB)
   dpkg-dev file
+  # metrics (irisd --metrics): the Prometheus registry and text format
+  prometheus-cpp-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

@@ -107,3 +107,11 @@ iris_add_test(NAME systemd_notify_test SRCS systemd_notify_test.cc
   DEPS iris::test_support TIMEOUT 60)
 target_compile_definitions(systemd_notify_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
 add_dependencies(systemd_notify_test irisd)
+
+# irisd --metrics (a scrape over HTTP, counters moving with frames and calls)
+# and --log-format json, through the binary.
+iris_add_test(NAME irisd_metrics_test SRCS irisd_metrics_test.cc
+  DEPS iris::test_support iris::proto gRPC::grpc++ nlohmann_json::nlohmann_json fmt::fmt
+  TIMEOUT 120)
+target_compile_definitions(irisd_metrics_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>")
+add_dependencies(irisd_metrics_test irisd)
