@@ -38,8 +38,10 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
-# irisd --metrics (service/server/metrics.h) and its benchmark.
+# irisd --metrics (service/server/metrics.h) and its benchmark: the registry
+# and text format from prometheus-cpp, HTTP from cpp-httplib.
 find_package(prometheus-cpp CONFIG REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # Image decoding with the header read first (image/).
 find_package(JPEG REQUIRED)
 find_package(PNG REQUIRED)

@@ -24,8 +24,9 @@ packages=(
   libsystemd-dev systemd
   # packages: dpkg-shlibdeps finds the runtime Depends (cpack -G DEB)
   dpkg-dev file
-  # metrics (irisd --metrics): the Prometheus registry and text format
-  prometheus-cpp-dev
+  # metrics (irisd --metrics): the Prometheus registry and text format, and
+  # the HTTP server that serves them
+  prometheus-cpp-dev libcpp-httplib-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

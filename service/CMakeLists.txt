@@ -40,7 +40,8 @@ target_sources(iris_server PRIVATE server/protobuf_log.cc)
 # --metrics: Prometheus metrics served over HTTP (metrics.h); stderr lines as
 # text or JSON (log.h).
 target_sources(iris_server PRIVATE server/metrics.cc server/log.cc)
-target_link_libraries(iris_server PRIVATE prometheus-cpp::core nlohmann_json::nlohmann_json)
+target_link_libraries(iris_server PRIVATE prometheus-cpp::core PkgConfig::HTTPLIB
+                                          nlohmann_json::nlohmann_json)
 
 # irisd's settings: config file and command line merged (LoadDaemonConfig).
 target_sources(iris_server PRIVATE server/daemon_config.cc)

@@ -4,8 +4,7 @@
 #include <google/protobuf/descriptor.h>
 #include <grpcpp/support/server_interceptor.h>
 #include <grpcpp/support/status.h>
-#include <netdb.h>
-#include <poll.h>
+#include <httplib.h>
 #include <prometheus/collectable.h>
 #include <prometheus/counter.h>
 #include <prometheus/family.h>
@@ -13,13 +12,11 @@
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
-#include <sys/eventfd.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
+#include <chrono>
 #include <cstring>
 #include <optional>
 #include <thread>
@@ -183,9 +180,12 @@ class Metrics::CameraCollector final : public prometheus::Collectable {
   const CameraManager& cameras_;
 };
 
-// Answers GET /metrics on a socket of its own, one connection at a time: a
-// scrape every few seconds needs no more, and a client that sends nothing
-// holds it for at most kIoTimeout.
+// Answers GET /metrics with cpp-httplib, on one worker thread: a scrape
+// every few seconds needs no more, and a client that sends nothing holds it
+// for at most kIoTimeout. (prometheus-cpp's own Exposer runs on Debian's
+// civetweb, whose 100 KB worker stacks glibc's printf overflowed in irisd:
+// libquadmath, there for the solvers, registers a printf modifier that
+// sends every printf down its slow path.)
 class Metrics::HttpEndpoint {
  public:
   // Unavailable naming the address and the system's reason.
@@ -196,104 +196,50 @@ class Metrics::HttpEndpoint {
     if (host.size() > 2 && host.front() == '[' && host.back() == ']') {
       host = host.substr(1, host.size() - 2);  // [::1]
     }
-    const std::string port = address.substr(colon + 1);
-    addrinfo hints{};
-    hints.ai_family = AF_UNSPEC;
-    hints.ai_socktype = SOCK_STREAM;
-    hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
-    addrinfo* found = nullptr;
-    if (const int error = getaddrinfo(host.c_str(), port.c_str(), &hints, &found); error != 0) {
-      return Unlistenable(address, gai_strerror(error));
+    int port = 0;
+    const std::string port_text = address.substr(colon + 1);
+    std::from_chars(port_text.data(), port_text.data() + port_text.size(), port);
+    auto endpoint = std::unique_ptr<HttpEndpoint>(new HttpEndpoint);
+    httplib::Server& server = endpoint->server_;
+    server.new_task_queue = [] { return new httplib::ThreadPool(1); };
+    server.set_read_timeout(kIoTimeout);
+    server.set_write_timeout(kIoTimeout);
+    server.set_keep_alive_max_count(1);
+    server.Get("/metrics", [metrics](const httplib::Request&, httplib::Response& response) {
+      response.set_content(metrics->Scrape(), "text/plain; version=0.0.4; charset=utf-8");
+    });
+    server.set_error_handler([](const httplib::Request&, httplib::Response& response) {
+      if (response.status == 404) response.set_content("not found: try /metrics\n", "text/plain");
+    });
+    errno = 0;
+    if (port == 0) {
+      endpoint->port_ = server.bind_to_any_port(host);  // -1 when it cannot
+    } else {
+      endpoint->port_ = server.bind_to_port(host, port) ? port : -1;
     }
-    auto endpoint = std::unique_ptr<HttpEndpoint>(new HttpEndpoint(metrics));
-    endpoint->listen_fd_ = socket(found->ai_family, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    const int yes = 1;
-    const bool listening =
-        endpoint->listen_fd_ >= 0 &&
-        setsockopt(endpoint->listen_fd_, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes)) == 0 &&
-        bind(endpoint->listen_fd_, found->ai_addr, found->ai_addrlen) == 0 &&
-        listen(endpoint->listen_fd_, 16) == 0;
-    const int error = errno;
-    freeaddrinfo(found);
-    if (!listening) return Unlistenable(address, std::strerror(error));
-    sockaddr_storage bound{};
-    socklen_t length = sizeof(bound);
-    getsockname(endpoint->listen_fd_, reinterpret_cast<sockaddr*>(&bound), &length);
-    endpoint->port_ =
-        ntohs(bound.ss_family == AF_INET6 ? reinterpret_cast<const sockaddr_in6&>(bound).sin6_port
-                                          : reinterpret_cast<const sockaddr_in&>(bound).sin_port);
-    endpoint->stop_fd_ = eventfd(0, EFD_CLOEXEC);
-    if (endpoint->stop_fd_ < 0) return Unlistenable(address, std::strerror(errno));
-    endpoint->thread_ = std::thread([raw = endpoint.get()] { raw->Serve(); });
+    if (endpoint->port_ < 0) {
+      return absl::UnavailableError(fmt::format(
+          "metrics = '{}': cannot listen there ({}); expected host:port of this host, "
+          "e.g. 127.0.0.1:9464",
+          address, errno != 0 ? std::strerror(errno) : "the host is not an address of this host"));
+    }
+    endpoint->thread_ = std::thread([&server] { server.listen_after_bind(); });
     return endpoint;
   }
 
   ~HttpEndpoint() {
-    if (thread_.joinable()) {
-      const uint64_t one = 1;
-      [[maybe_unused]] const ssize_t written = write(stop_fd_, &one, sizeof(one));
-      thread_.join();
-    }
-    if (stop_fd_ >= 0) close(stop_fd_);
-    if (listen_fd_ >= 0) close(listen_fd_);
+    server_.stop();
+    if (thread_.joinable()) thread_.join();
   }
 
   int port() const { return port_; }
 
  private:
-  static constexpr int kIoTimeoutMs = 2000;
-  static constexpr size_t kMaxRequestBytes = 8192;
+  static constexpr std::chrono::seconds kIoTimeout{2};
 
-  explicit HttpEndpoint(const Metrics* metrics) : metrics_(metrics) {}
+  HttpEndpoint() = default;
 
-  static absl::Status Unlistenable(const std::string& address, const char* reason) {
-    return absl::UnavailableError(
-        fmt::format("metrics = '{}': cannot listen there ({}); expected host:port of this host, "
-                    "e.g. 127.0.0.1:9464",
-                    address, reason));
-  }
-
-  void Serve() {
-    pollfd fds[2] = {{listen_fd_, POLLIN, 0}, {stop_fd_, POLLIN, 0}};
-    while (true) {
-      if (poll(fds, 2, -1) < 0 && errno != EINTR) return;
-      if (fds[1].revents != 0) return;
-      if ((fds[0].revents & POLLIN) == 0) continue;
-      const int client = accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
-      if (client < 0) continue;
-      Answer(client);
-      close(client);
-    }
-  }
-
-  void Answer(int client) const {
-    const timeval timeout{.tv_sec = kIoTimeoutMs / 1000, .tv_usec = 0};
-    setsockopt(client, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof(timeout));
-    setsockopt(client, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
-    std::string request;
-    char buffer[1024];
-    while (request.find("\r\n\r\n") == std::string::npos && request.size() < kMaxRequestBytes) {
-      const ssize_t n = read(client, buffer, sizeof(buffer));
-      if (n <= 0) return;
-      request.append(buffer, size_t(n));
-    }
-    const bool is_scrape =
-        request.rfind("GET /metrics ", 0) == 0 || request.rfind("GET /metrics?", 0) == 0;
-    const std::string body = is_scrape ? metrics_->Scrape() : "not found: try /metrics\n";
-    const std::string response = fmt::format(
-        "HTTP/1.0 {}\r\nContent-Type: text/plain; version=0.0.4; charset=utf-8\r\n"
-        "Content-Length: {}\r\nConnection: close\r\n\r\n{}",
-        is_scrape ? "200 OK" : "404 Not Found", body.size(), body);
-    for (size_t sent = 0; sent < response.size();) {
-      const ssize_t n = send(client, response.data() + sent, response.size() - sent, MSG_NOSIGNAL);
-      if (n <= 0) return;
-      sent += size_t(n);
-    }
-  }
-
-  const Metrics* const metrics_;
-  int listen_fd_ = -1;
-  int stop_fd_ = -1;
+  httplib::Server server_;
   int port_ = 0;
   std::thread thread_;
 };

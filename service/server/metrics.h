@@ -9,12 +9,8 @@
 //   auto metrics = Metrics::Serve("127.0.0.1:9464", *cameras);
 //   curl http://127.0.0.1:9464/metrics
 //
-// The endpoint is served by a thread of its own, one scrape at a time
-// (HTTP/1.0, the connection closed after each answer), not by
-// prometheus-cpp's civetweb Exposer: Debian's civetweb gives its workers
-// 100 KB stacks, which glibc's printf overflows in irisd (libquadmath, there
-// for the solvers, registers a printf modifier, and every printf then takes
-// the slow path that uses far more stack).
+// The endpoint is cpp-httplib's server on one worker thread of its own
+// (metrics.cc says why not prometheus-cpp's Exposer).
 //
 // Thread-safe.
 #pragma once
