@@ -354,9 +354,7 @@ TEST(CalibrationService, BadInputGetsItsStatusCodeAndTheServerKeepsServing) {
   // Malformed, absurd and oversized targets. The long one is a valid board
   // with 48 KiB of extra keys (a CreateSession request may weigh 64 KiB):
   // it is refused unparsed.
-  std::string huge_yaml =
-      "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.03\n"
-      "colSpacingMeters: 0.03\n";
+  std::string huge_yaml = test_support::kSimCheckerboardYaml;
   for (int key = 0; huge_yaml.size() < (48 << 10); ++key) {
     huge_yaml += "extra" + std::to_string(key) + ": 1\n";
   }
@@ -572,8 +570,7 @@ TEST(IrisCli, CalibratesLiveOverGrpcAndPrintsTheStoredIntrinsics) {
   auto irisd = Irisd::Start(store.path());
   ASSERT_NE(irisd, nullptr);
   const std::string target = files.path() + "/target.yaml";
-  std::ofstream(target) << "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
-                           "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n";
+  std::ofstream(target) << test_support::kSimCheckerboardYaml;
   const std::string json = files.path() + "/result.json";
   const std::string server = fmt::format("--server {}", irisd->address());
   const CommandResult calibrated = RunIris(fmt::format(
@@ -612,8 +609,7 @@ TEST(IrisCli, LiveCalibrationSaysWhatToDoWhenNoViewComes) {
        "--store", store.path()});
   ASSERT_NE(irisd, nullptr);
   const std::string target = files.path() + "/target.yaml";
-  std::ofstream(target) << "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
-                           "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n";
+  std::ofstream(target) << test_support::kSimCheckerboardYaml;
   const CommandResult waved = RunIris(fmt::format(
       "--server {} calibrate --camera cam0 --target {} --timeout 6", irisd->address(), target));
   EXPECT_NE(waved.exit_code, 0) << waved.output;

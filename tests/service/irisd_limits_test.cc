@@ -65,9 +65,7 @@ bool CreateSessionWithToken(v1::CalibrationService::Stub& stub) {
   grpc::ClientContext context;
   context.AddMetadata("authorization", std::string("Bearer ") + kToken);
   v1::CreateSessionRequest request;
-  request.mutable_target()->set_target_yaml(
-      "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\n"
-      "rowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n");
+  request.mutable_target()->set_target_yaml(test_support::kSimCheckerboardYaml);
   v1::Session session;
   return stub.CreateSession(&context, request, &session).ok();
 }

@@ -36,9 +36,7 @@ using ::testing::HasSubstr;
 
 constexpr const char* kCamera =
     "sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=60&noise=0&shot_noise=0&hold=1000000";
-constexpr const char* kTargetYaml =
-    "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.03\n"
-    "colSpacingMeters: 0.03\n";
+constexpr const char* kTargetYaml = test_support::kSimCheckerboardYaml;
 
 // irisd with `args`, its stderr to `stderr_path`, and the ports it printed.
 struct Irisd {

@@ -225,15 +225,20 @@ TEST(IrisCli, CameraShowsItsControlsAndSetsThemInTheOrderGiven) {
   EXPECT_THAT(result.output, ContainsRegex("exposure_us +5000 us"));
   EXPECT_THAT(result.output, ContainsRegex("gain_db +6 dB"));
 
-  result = RunIris(fmt::format("camera cam0 --set gain {}", server));
-  EXPECT_EQ(result.exit_code, 2) << result.output;
-  EXPECT_THAT(result.output, HasSubstr("expected NAME=VALUE"));
-  result = RunIris(fmt::format("camera cam0 --set gain_db=loud {}", server));
-  EXPECT_EQ(result.exit_code, 2) << result.output;
-  EXPECT_THAT(result.output, HasSubstr("loud is not a number"));
-  result = RunIris(fmt::format("camera cam9 {}", server));
-  EXPECT_EQ(result.exit_code, 1) << result.output;
-  EXPECT_THAT(result.output, HasSubstr("NOT_FOUND"));
+  const struct {
+    std::string args;
+    int exit_code;
+    std::string says;
+  } kBadInput[] = {
+      {"camera cam0 --set gain", 2, "expected NAME=VALUE"},
+      {"camera cam0 --set gain_db=loud", 2, "loud is not a number"},
+      {"camera cam9", 1, "NOT_FOUND"},
+  };
+  for (const auto& bad : kBadInput) {
+    result = RunIris(bad.args + " " + server);
+    EXPECT_EQ(result.exit_code, bad.exit_code) << bad.args << ": " << result.output;
+    EXPECT_THAT(result.output, HasSubstr(bad.says)) << bad.args;
+  }
 }
 
 // As git and kubectl take them: connection flags before the subcommand, or

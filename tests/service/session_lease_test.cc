@@ -30,9 +30,7 @@ using ::testing::HasSubstr;
 
 constexpr const char* kCamera =
     "sim:checkerboard?width=320&height=240&fx=250&fy=250&fps=30&noise=0&shot_noise=0&hold=1000000";
-constexpr const char* kTargetYaml =
-    "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.03\n"
-    "colSpacingMeters: 0.03\n";
+constexpr const char* kTargetYaml = test_support::kSimCheckerboardYaml;
 
 // CalibrationService in this process on cam0 = kCamera, its leases timed by
 // a manual clock.

@@ -21,6 +21,12 @@
 
 namespace iris::test_support {
 
+// The target.yaml of the simulated camera's checkerboard (sim:checkerboard's
+// default: 9x6 inner corners, 30 mm squares).
+inline constexpr char kSimCheckerboardYaml[] =
+    "target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 0.03\n"
+    "colSpacingMeters: 0.03\n";
+
 // Polls `condition` every `poll` until it holds or `timeout` passes; true
 // when it held. For waiting on another thread's progress, not for timing it.
 template <typename Condition>
