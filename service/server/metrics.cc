@@ -182,10 +182,11 @@ class Metrics::CameraCollector final : public prometheus::Collectable {
 
 // Answers GET /metrics with cpp-httplib, on one worker thread: a scrape
 // every few seconds needs no more, and a client that sends nothing holds it
-// for at most kIoTimeout. (prometheus-cpp's own Exposer runs on Debian's
-// civetweb, whose 100 KB worker stacks glibc's printf overflowed in irisd:
-// libquadmath, there for the solvers, registers a printf modifier that
-// sends every printf down its slow path.)
+// for at most kIoTimeout. (prometheus-cpp's own Exposer, on Debian's
+// civetweb, crashed irisd in glibc's printf on its first scrape; most likely
+// its 100 KB worker stacks overflowed, as libquadmath, there for the
+// solvers, registers a printf modifier that sends every printf down a
+// slower, deeper path. The same Exposer works in a small program.)
 class Metrics::HttpEndpoint {
  public:
   // Unavailable naming the address and the system's reason.
