@@ -40,8 +40,9 @@ endif()
 # IntrinsicsService end to end through the irisd binary, in C++ and Python.
 iris_add_test(NAME calibration_store_test SRCS calibration_store_test.cc
   DEPS iris::test_support iris::store fmt::fmt TIMEOUT 120)
+# 32 s in a release build; 407-481 s under ASan (its timeout is 4x this one).
 iris_add_test(NAME calibration_session_test SRCS calibration_session_test.cc
-  DEPS iris::test_support iris::session iris::sim iris::opencv ZLIB::ZLIB fmt::fmt TIMEOUT 120)
+  DEPS iris::test_support iris::session iris::sim iris::opencv ZLIB::ZLIB fmt::fmt TIMEOUT 240)
 iris_add_test(NAME calibration_e2e_test SRCS calibration_e2e_test.cc
   DEPS iris::test_support iris::proto gRPC::grpc++ iris::opencv fmt::fmt TIMEOUT 120)
 target_compile_definitions(calibration_e2e_test PRIVATE IRISD_PATH="$<TARGET_FILE:irisd>"
