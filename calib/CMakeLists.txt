@@ -2,6 +2,7 @@
 # Ceres refinement under solve/; target detection under detect/. Ceres stays out of the public headers.
 iris_add_library(NAME iris_calib ALIAS iris::calib
   SRCS solve/homography.cc solve/zhang.cc solve/projection_matrix.cc solve/calibrate.cc
+       solve/calibrate_rig.cc
        detect/detect.cc detect/checkerboard.cc detect/saddle_refine.cc
   PUBLIC_DEPS iris::geometry Eigen3::Eigen absl::status absl::statusor
   PRIVATE_DEPS Ceres::ceres fmt::fmt iris::opencv)

@@ -15,6 +15,7 @@
 #include "absl/status/status.h"
 #include "iris/calib/homography.h"
 #include "iris/calib/zhang.h"
+#include "pose_block.h"
 #include "rational_prior.h"
 #include "reprojection_cost.h"
 
@@ -83,16 +84,6 @@ struct View {
   std::vector<bool> inlier;  // per corner
   std::vector<Eigen::Vector2d> residuals;
 };
-
-std::array<double, kPoseSize> PoseFromRigid(const geometry::Rigid3& rigid) {
-  const std::array<double, 3> angle_axis = rigid.AngleAxis();
-  return {angle_axis[0],        angle_axis[1],        angle_axis[2],
-          rigid.translation[0], rigid.translation[1], rigid.translation[2]};
-}
-
-geometry::Rigid3 RigidFromPose(const std::array<double, kPoseSize>& pose) {
-  return geometry::Rigid3::FromAngleAxis({pose[0], pose[1], pose[2]}, {pose[3], pose[4], pose[5]});
-}
 
 ceres::CostFunction* MakeCost(geometry::ModelId model, const Corner& corner) {
   return geometry::VisitModel(model, [&](auto m) -> ceres::CostFunction* {

@@ -34,3 +34,5 @@ iris_add_test(NAME charuco_detect_test SRCS charuco_detect_test.cc detect_test_s
 # One test per variation of bench/robustness_bench.cc, beside OpenCV's detectors.
 iris_add_test(NAME detect_robustness_test SRCS detect_robustness_test.cc detect_test_support.cc
   DEPS iris::calib iris::sim iris::drivers iris::opencv fmt::fmt)
+iris_add_test(NAME calibrate_rig_test SRCS calibrate_rig_test.cc synthetic_views.cc
+  DEPS iris::calib)

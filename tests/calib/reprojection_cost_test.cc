@@ -156,5 +156,78 @@ TYPED_TEST(CornerReprojectionCostTest, RefusesACornerBehindTheCamera) {
   EXPECT_FALSE(cost.Evaluate(parameters, residual.data(), nullptr));
 }
 
+// The rig residual written the obvious way: board to rig, rig to camera.
+template <typename Model>
+struct PlainRigReprojection {
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* cam_from_rig, const T* rig_from_board,
+                  T* residual) const {
+    const T corner[3] = {T(corner_in_board.x()), T(corner_in_board.y()), T(corner_in_board.z())};
+    T in_rig[3], in_cam[3];
+    ceres::AngleAxisRotatePoint(rig_from_board, corner, in_rig);
+    for (int i = 0; i < 3; ++i) in_rig[i] += rig_from_board[3 + i];
+    ceres::AngleAxisRotatePoint(cam_from_rig, in_rig, in_cam);
+    for (int i = 0; i < 3; ++i) in_cam[i] += cam_from_rig[3 + i];
+    T pixel[2];
+    if (!Model::ImgFromCam(intrinsics, in_cam, pixel)) return false;
+    residual[0] = pixel[0] - T(observed.x());
+    residual[1] = pixel[1] - T(observed.y());
+    return true;
+  }
+  Eigen::Vector3d corner_in_board;
+  Eigen::Vector2d observed;
+};
+
+TYPED_TEST(CornerReprojectionCostTest, RigCostMatchesNumericDerivativesAndTheComposedPose) {
+  using Model = TypeParam;
+  constexpr int kParams = Model::kNumParams;
+  const std::vector<double> intrinsics = Intrinsics<Model>();
+  // A second camera 12 cm to the right, yawed 5 degrees, and a tiny rotation.
+  const std::vector<std::array<double, kPoseSize>> cam_from_rigs = {
+      {0, -0.087, 0, -0.12, 0, 0.01}, {1e-9, 0, -2e-9, 0.3, -0.02, 0}};
+  for (const std::array<double, kPoseSize>& cam_from_rig : cam_from_rigs) {
+    for (const Case& c : Cases()) {
+      const Eigen::Vector2d observed(600, 400);
+      const RigCornerReprojectionCost<Model> analytic(c.corner_in_board, observed);
+      // Central differences: from its first step of 1% of a parameter,
+      // Ridders' extrapolation misses the translation derivatives of the
+      // radtan lenses by up to 4% at these far-off-axis points.
+      const ceres::NumericDiffCostFunction<PlainRigReprojection<Model>, ceres::CENTRAL, 2, kParams,
+                                           kPoseSize, kPoseSize>
+          numeric(new PlainRigReprojection<Model>{c.corner_in_board, observed});
+      const double* parameters[3] = {intrinsics.data(), cam_from_rig.data(),
+                                     c.cam_from_board.data()};
+      std::array<double, 2> ours{}, finite{};
+      std::array<double, 2 * kParams> ours_k{}, finite_k{};
+      std::array<double, 2 * kPoseSize> ours_rig{}, finite_rig{}, ours_board{}, finite_board{};
+      double* ours_jacobians[3] = {ours_k.data(), ours_rig.data(), ours_board.data()};
+      double* finite_jacobians[3] = {finite_k.data(), finite_rig.data(), finite_board.data()};
+      const bool in_front = analytic.Evaluate(parameters, ours.data(), ours_jacobians);
+      // Where the composed point is behind the camera both refuse it.
+      ASSERT_EQ(in_front, numeric.Evaluate(parameters, finite.data(), finite_jacobians));
+      if (!in_front) continue;
+      for (int i = 0; i < 2; ++i) EXPECT_NEAR(ours[i], finite[i], 1e-9);
+      for (size_t i = 0; i < ours_k.size(); ++i) {
+        EXPECT_NEAR(ours_k[i], finite_k[i], 1e-5 * (1 + std::abs(finite_k[i]))) << i;
+      }
+      for (size_t i = 0; i < ours_rig.size(); ++i) {
+        EXPECT_NEAR(ours_rig[i], finite_rig[i], 1e-5 * (1 + std::abs(finite_rig[i])))
+            << "d residual / d cam_from_rig, entry " << i;
+        EXPECT_NEAR(ours_board[i], finite_board[i], 1e-5 * (1 + std::abs(finite_board[i])))
+            << "d residual / d rig_from_board, entry " << i;
+      }
+      // With cam_from_rig the identity it is the single-camera residual.
+      const std::array<double, kPoseSize> identity{};
+      const double* at_identity[3] = {intrinsics.data(), identity.data(), c.cam_from_board.data()};
+      std::array<double, 2> rig_residual{};
+      ASSERT_TRUE(analytic.Evaluate(at_identity, rig_residual.data(), nullptr));
+      const CornerReprojectionCost<Model> single(c.corner_in_board, observed);
+      const auto alone = Evaluate<kParams>(single, intrinsics.data(), c.cam_from_board.data());
+      EXPECT_NEAR(rig_residual[0], alone.residual[0], 1e-9);
+      EXPECT_NEAR(rig_residual[1], alone.residual[1], 1e-9);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace iris::calib

@@ -129,4 +129,17 @@ std::vector<ViewObservations> ObserveViews(const geometry::Camera& camera,
   return views;
 }
 
+std::vector<ViewObservations> ObserveWholeBoards(const geometry::Camera& camera,
+                                                 const geometry::TargetSpec& target,
+                                                 std::span<const geometry::Rigid3> cam_from_board,
+                                                 double noise_px, std::mt19937* rng) {
+  std::vector<ViewObservations> views = ObserveViews(camera, target, cam_from_board, noise_px, rng);
+  for (size_t v = 0; v < views.size(); ++v) {
+    if (!AllCornersInside(camera, target, cam_from_board[v], /*margin_px=*/5)) {
+      views[v].corners.clear();
+    }
+  }
+  return views;
+}
+
 }  // namespace iris::calib::testing

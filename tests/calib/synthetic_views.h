@@ -49,4 +49,11 @@ std::vector<ViewObservations> ObserveViews(const geometry::Camera& camera,
                                            std::span<const geometry::Rigid3> cam_from_board,
                                            double noise_px, std::mt19937* rng);
 
+// As ObserveViews, but as a checkerboard detector sees them: a view whose
+// board is not wholly inside the image (5 px margin) has no corners.
+std::vector<ViewObservations> ObserveWholeBoards(const geometry::Camera& camera,
+                                                 const geometry::TargetSpec& target,
+                                                 std::span<const geometry::Rigid3> cam_from_board,
+                                                 double noise_px, std::mt19937* rng);
+
 }  // namespace iris::calib::testing
