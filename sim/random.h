@@ -17,7 +17,7 @@ inline uint64_t SplitMix64(uint64_t x) {
 }
 
 // Independent streams: the views and the noise of one seed must not share draws.
-enum class Stream : uint64_t { kViews = 1, kNoise = 2, kLighting = 3 };
+enum class Stream : uint64_t { kViews = 1, kNoise = 2, kLighting = 3, kRigCameraNoise = 4 };
 
 inline uint64_t StreamSeed(uint64_t seed, Stream stream, uint64_t index, uint64_t sub = 0) {
   return SplitMix64(SplitMix64(SplitMix64(seed ^ (uint64_t(stream) << 56)) ^ index) ^ sub);

@@ -143,6 +143,12 @@ void ExposeRows(const SimScene& scene, const Sensor& sensor, const std::vector<f
                 int stride, uint8_t* pixels) {
   const int w = scene.camera.width, h = scene.camera.height;
   const int radius = int(taps.size()) / 2;
+  // The cameras of a rig draw noise of their own (camera 0's is a single camera's).
+  const uint64_t noise_seed =
+      scene.rig && scene.rig->index > 0
+          ? internal::StreamSeed(scene.seed, internal::Stream::kRigCameraNoise,
+                                 uint64_t(scene.rig->index))
+          : scene.seed;
   internal::ParallelRows(h, [&](int row_begin, int row_end) {
     std::vector<float> level(size_t(w), 0.0f);
     for (int y = row_begin; y < row_end; ++y) {
@@ -161,7 +167,7 @@ void ExposeRows(const SimScene& scene, const Sensor& sensor, const std::vector<f
       if (sensor.noisy) {
         // One generator per row: the image does not depend on the thread split.
         internal::FastNormal normal(
-            internal::StreamSeed(scene.seed, internal::Stream::kNoise, sequence, uint64_t(y)));
+            internal::StreamSeed(noise_seed, internal::Stream::kNoise, sequence, uint64_t(y)));
         for (int x = 0; x < w; ++x) {
           const float variance =
               sensor.read_variance + sensor.shot_per_level * std::max(level[x], 0.0f);

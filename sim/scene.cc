@@ -3,10 +3,14 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <array>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <numbers>
 #include <optional>
 #include <span>
 #include <sstream>
@@ -91,20 +95,27 @@ struct SceneSource {
   CameraUri keys;
   std::optional<TargetSpec> target;  // from a scene file; the `target` key wins
   std::vector<geometry::Rigid3> poses;
+  // A scene file's `rig:` list (its lens keys are in `keys` as cam<i>.<key>);
+  // empty without one.
+  std::vector<geometry::Rigid3> file_cam_from_rig;
 };
 
 // Reads and validates the keys of one SceneSource; every error names the
 // key, its value and what was expected.
 class KeyReader {
  public:
-  explicit KeyReader(const CameraUri& keys) : keys_(keys) {}
+  // `spelled`: how the user wrote a key where it differs (cam1.fx for fx).
+  explicit KeyReader(const CameraUri& keys, std::map<std::string, std::string> spelled = {})
+      : keys_(keys), spelled_(std::move(spelled)) {}
 
   bool Has(std::string_view key) const { return keys_.query.count(std::string(key)) > 0; }
   std::string Raw(std::string_view key) const { return keys_.Get(key); }
 
   absl::Status Error(std::string_view key, std::string_view expected) const {
-    return absl::InvalidArgumentError(
-        fmt::format("'{}={}': expected {}", key, keys_.Get(key), expected));
+    const auto spelled = spelled_.find(std::string(key));
+    return absl::InvalidArgumentError(fmt::format("'{}={}': expected {}",
+                                                  spelled == spelled_.end() ? key : spelled->second,
+                                                  keys_.Get(key), expected));
   }
 
   // A finite number in [lo, hi]; `expected` says so in words.
@@ -155,6 +166,7 @@ class KeyReader {
 
  private:
   const CameraUri& keys_;
+  const std::map<std::string, std::string> spelled_;
 };
 
 #define IRIS_RETURN_IF_ERROR(expr)          \
@@ -328,6 +340,184 @@ absl::StatusOr<SimScene> BuildScene(const SceneSource& source) {
   return scene;
 }
 
+// ---- Rigs ----------------------------------------------------------------
+
+constexpr int kMaxRigCameras = 8;
+constexpr std::array<std::string_view, 4> kRigKeys = {"cameras", "camera", "baseline",
+                                                      "toe_in_deg"};
+constexpr std::array<std::string_view, 8> kLensKeys = {"model", "width", "height", "fx",
+                                                       "fy",    "cx",    "cy",     "dist"};
+constexpr std::string_view kLensKeyList = "model, width, height, fx, fy, cx, cy or dist";
+constexpr double kDegree = std::numbers::pi / 180;
+
+bool IsRigKey(std::string_view key) {
+  return std::find(kRigKeys.begin(), kRigKeys.end(), key) != kRigKeys.end();
+}
+bool IsLensKey(std::string_view key) {
+  return std::find(kLensKeys.begin(), kLensKeys.end(), key) != kLensKeys.end();
+}
+
+// "cam<i>.<key>" as (i, key); nullopt for any other key. The index is spelled
+// without leading zeros, so that one camera's key has one spelling.
+std::optional<std::pair<int, std::string>> SplitCameraKey(std::string_view key) {
+  if (!key.starts_with("cam")) return std::nullopt;
+  const size_t dot = key.find('.');
+  if (dot == std::string_view::npos) return std::nullopt;
+  const std::string_view digits = key.substr(3, dot - 3);
+  int index = 0;
+  auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), index);
+  if (digits.empty() || ec != std::errc() || ptr != digits.data() + digits.size() ||
+      (digits.size() > 1 && digits[0] == '0')) {
+    return std::nullopt;
+  }
+  return std::pair{index, std::string(key.substr(dot + 1))};
+}
+
+absl::Status KeyError(const std::string& key, const std::string& value, std::string_view expected) {
+  return absl::InvalidArgumentError(fmt::format("'{}={}': expected {}", key, value, expected));
+}
+
+// Camera i's lens keys: the unprefixed ones, overridden by its cam<i>.* keys.
+// A camera with its own model does not take another model's `dist`, nor one
+// with its own width (height) the shared `cx` (`cy`).
+struct LensKeys {
+  CameraUri keys;
+  std::map<std::string, std::string> spelled;  // fx -> cam1.fx
+};
+
+bool SameModel(const CameraUri& a, const CameraUri& b) {
+  auto model_a = geometry::ParseModelName(a.Get("model", "radtan5"));
+  auto model_b = geometry::ParseModelName(b.Get("model", "radtan5"));
+  return model_a.ok() && model_b.ok() && *model_a == *model_b;
+}
+
+absl::StatusOr<std::vector<geometry::Camera>> ReadRigLenses(
+    const CameraUri& shared, const std::map<std::string, std::string>& camera_keys,
+    int num_cameras) {
+  std::vector<LensKeys> lenses(static_cast<size_t>(num_cameras));
+  CameraUri shared_lens;
+  for (const auto& [key, value] : shared.query) {
+    if (IsLensKey(key)) shared_lens.query[key] = value;
+  }
+  for (const auto& [key, value] : camera_keys) {
+    const auto split = SplitCameraKey(key);
+    if (!split || split->first >= num_cameras) {
+      return KeyError(key, value,
+                      fmt::format("a key of a camera of the rig, cam0..cam{} (cameras={})",
+                                  num_cameras - 1, num_cameras));
+    }
+    const auto& [index, lens_key] = *split;
+    if (!IsLensKey(lens_key)) {
+      return KeyError(key, value,
+                      fmt::format("a lens key of camera {}: cam{}.<key> with <key> one of {}",
+                                  index, index, kLensKeyList));
+    }
+    lenses[size_t(index)].keys.query[lens_key] = value;
+    lenses[size_t(index)].spelled[lens_key] = key;
+  }
+  std::vector<geometry::Camera> cameras;
+  for (int i = 0; i < num_cameras; ++i) {
+    LensKeys& lens = lenses[size_t(i)];
+    CameraUri own = lens.keys;
+    lens.keys = shared_lens;
+    if (own.query.count("model") && !own.query.count("dist") && !SameModel(own, shared_lens)) {
+      lens.keys.query.erase("dist");
+    }
+    if (own.query.count("width")) lens.keys.query.erase("cx");
+    if (own.query.count("height")) lens.keys.query.erase("cy");
+    for (const auto& [key, value] : own.query) lens.keys.query[key] = value;
+    auto camera = ReadCamera(KeyReader(lens.keys, lens.spelled));
+    if (!camera.ok()) {
+      return absl::Status(
+          camera.status().code(),
+          fmt::format("camera {} of the rig: {}", i, std::string(camera.status().message())));
+    }
+    cameras.push_back(*camera);
+  }
+  return cameras;
+}
+
+// The cameras of `source`'s rig, and in `selected` its `camera` key; a
+// scene that is not a rig is a rig of one camera, built as always.
+absl::StatusOr<SimRig> BuildRig(const SceneSource& source, int* selected) {
+  *selected = 0;
+  SceneSource shared = source;  // what every camera has in common
+  CameraUri rig_keys;
+  std::map<std::string, std::string> camera_keys;
+  for (auto it = shared.keys.query.begin(); it != shared.keys.query.end();) {
+    if (IsRigKey(it->first)) {
+      rig_keys.query.insert(*it);
+    } else if (SplitCameraKey(it->first)) {
+      camera_keys.insert(*it);
+    } else {
+      ++it;
+      continue;
+    }
+    it = shared.keys.query.erase(it);
+  }
+  const int file_cameras = int(source.file_cam_from_rig.size());
+  const bool is_rig = source.name == "rig" || file_cameras > 0 || rig_keys.query.count("cameras");
+  if (!is_rig) {
+    if (!rig_keys.query.empty() || !camera_keys.empty()) {
+      const auto& [key, value] =
+          !rig_keys.query.empty() ? *rig_keys.query.begin() : *camera_keys.begin();
+      return KeyError(key, value,
+                      "a rig for a rig key: sim:rig, the key cameras=N or a scene file with rig:");
+    }
+    auto scene = BuildScene(source);
+    if (!scene.ok()) return scene.status();
+    return SimRig{.cameras = {*scene}, .cam_from_rig = {geometry::Rigid3{}}};
+  }
+
+  const KeyReader keys(rig_keys);
+  int num_cameras = file_cameras > 0 ? file_cameras : 2;
+  if (file_cameras > 0) {
+    for (std::string_view key : {"cameras", "baseline", "toe_in_deg"}) {
+      if (keys.Has(key)) {
+        return keys.Error(key, fmt::format("no {} key: the scene file's rig: lists {} cameras "
+                                           "and their poses",
+                                           key, file_cameras));
+      }
+    }
+  }
+  IRIS_RETURN_IF_ERROR(keys.Int("cameras", 2, kMaxRigCameras,
+                                fmt::format("a number of cameras in 2..{}", kMaxRigCameras),
+                                &num_cameras));
+  IRIS_RETURN_IF_ERROR(
+      keys.Int("camera", 0, num_cameras - 1,
+               fmt::format("a camera of the rig, 0..{} (cameras={})", num_cameras - 1, num_cameras),
+               selected));
+  double baseline = 0.12;
+  double toe_in_deg = 0;
+  IRIS_RETURN_IF_ERROR(keys.Double("baseline", -100, 100, "a baseline of -100..100 m", &baseline));
+  IRIS_RETURN_IF_ERROR(
+      keys.Double("toe_in_deg", -45, 45, "a toe-in of -45..45 degrees", &toe_in_deg));
+
+  auto scene = BuildScene(shared);
+  if (!scene.ok()) return scene.status();
+  auto lenses = ReadRigLenses(shared.keys, camera_keys, num_cameras);
+  if (!lenses.ok()) return lenses.status();
+
+  SimRig rig;
+  for (int i = 0; i < num_cameras; ++i) {
+    geometry::Rigid3 cam_from_rig;  // camera 0: the rig frame
+    if (file_cameras > 0) {
+      cam_from_rig = source.file_cam_from_rig[size_t(i)];
+    } else if (i > 0) {
+      cam_from_rig =
+          geometry::Rigid3::FromAngleAxis({0, -toe_in_deg * kDegree, 0}, {i * baseline, 0, 0})
+              .Inverse();
+    }
+    SimScene camera = *scene;
+    camera.camera = (*lenses)[size_t(i)];
+    camera.rig = SimScene::RigMember{
+        .index = i, .cam_from_rig = cam_from_rig, .views_camera = lenses->front()};
+    rig.cameras.push_back(std::move(camera));
+    rig.cam_from_rig.push_back(cam_from_rig);
+  }
+  return rig;
+}
+
 // ---- Scene files ---------------------------------------------------------
 
 absl::Status FileError(const std::string& path, std::string_view what) {
@@ -350,6 +540,27 @@ absl::StatusOr<std::array<double, 3>> ReadVector3(const YAML::Node& node, const 
   return v;
 }
 
+absl::StatusOr<geometry::Rigid3> ReadPose(const YAML::Node& pose, const std::string& path,
+                                          const std::string& where) {
+  if (!pose.IsMap()) {
+    return FileError(path,
+                     fmt::format("{}: expected {{angle_axis: [3], translation: [3]}}", where));
+  }
+  for (const auto& item : pose) {
+    const std::string key = item.first.as<std::string>();
+    if (key != "angle_axis" && key != "translation") {
+      return FileError(path, fmt::format("{}: unknown key '{}'; expected angle_axis and "
+                                         "translation",
+                                         where, key));
+    }
+  }
+  auto angle_axis = ReadVector3(pose["angle_axis"], path, where + ".angle_axis");
+  if (!angle_axis.ok()) return angle_axis.status();
+  auto translation = ReadVector3(pose["translation"], path, where + ".translation");
+  if (!translation.ok()) return translation.status();
+  return geometry::Rigid3::FromAngleAxis(*angle_axis, *translation);
+}
+
 absl::StatusOr<std::vector<geometry::Rigid3>> ReadPoses(const YAML::Node& node,
                                                         const std::string& path) {
   if (!node.IsSequence()) {
@@ -357,27 +568,78 @@ absl::StatusOr<std::vector<geometry::Rigid3>> ReadPoses(const YAML::Node& node,
   }
   std::vector<geometry::Rigid3> poses;
   for (size_t i = 0; i < node.size(); ++i) {
-    const YAML::Node pose = node[i];
-    const std::string where = fmt::format("poses[{}]", i);
-    if (!pose.IsMap()) {
-      return FileError(path,
-                       fmt::format("{}: expected {{angle_axis: [3], translation: [3]}}", where));
-    }
-    for (const auto& item : pose) {
-      const std::string key = item.first.as<std::string>();
-      if (key != "angle_axis" && key != "translation") {
-        return FileError(path, fmt::format("{}: unknown key '{}'; expected angle_axis and "
-                                           "translation",
-                                           where, key));
-      }
-    }
-    auto angle_axis = ReadVector3(pose["angle_axis"], path, where + ".angle_axis");
-    if (!angle_axis.ok()) return angle_axis.status();
-    auto translation = ReadVector3(pose["translation"], path, where + ".translation");
-    if (!translation.ok()) return translation.status();
-    poses.push_back(geometry::Rigid3::FromAngleAxis(*angle_axis, *translation));
+    auto pose = ReadPose(node[i], path, fmt::format("poses[{}]", i));
+    if (!pose.ok()) return pose.status();
+    poses.push_back(*pose);
   }
   return poses;
+}
+
+bool IsIdentity(const geometry::Rigid3& pose) {
+  constexpr double kTolerance = 1e-12;
+  const geometry::Rigid3 identity;
+  for (size_t i = 0; i < 9; ++i) {
+    if (std::abs(pose.rotation[i] - identity.rotation[i]) > kTolerance) return false;
+  }
+  for (double t : pose.translation) {
+    if (std::abs(t) > kTolerance) return false;
+  }
+  return true;
+}
+
+// A `rig:` list: each camera's lens keys go to `keys` as cam<i>.<key> (so
+// that query keys override them), its cam_from_rig to file_cam_from_rig.
+absl::Status ReadRig(const YAML::Node& node, const std::string& path, SceneSource* source) {
+  if (!node.IsSequence() || node.size() < 2 || node.size() > size_t(kMaxRigCameras)) {
+    return FileError(path, fmt::format("'rig' must be a list of 2..{} cameras, each a mapping of "
+                                       "lens keys and cam_from_rig",
+                                       kMaxRigCameras));
+  }
+  source->file_cam_from_rig.clear();
+  for (size_t i = 0; i < node.size(); ++i) {
+    const YAML::Node camera = node[i];
+    const std::string where = fmt::format("rig[{}]", i);
+    if (!camera.IsMap()) {
+      return FileError(path, fmt::format("{}: expected a mapping of lens keys ({}) and "
+                                         "cam_from_rig",
+                                         where, kLensKeyList));
+    }
+    std::optional<geometry::Rigid3> cam_from_rig;
+    for (const auto& item : camera) {
+      const std::string key = item.first.as<std::string>();
+      const YAML::Node& value = item.second;
+      const std::string camera_key = fmt::format("cam{}.{}", i, key);
+      if (key == "cam_from_rig") {
+        auto pose = ReadPose(value, path, where + ".cam_from_rig");
+        if (!pose.ok()) return pose.status();
+        cam_from_rig = *pose;
+      } else if (!IsLensKey(key)) {
+        return FileError(path, fmt::format("{}: unknown key '{}'; expected cam_from_rig or a "
+                                           "lens key: {}",
+                                           where, key, kLensKeyList));
+      } else if (key == "dist" && value.IsSequence()) {
+        std::string joined;
+        for (const auto& d : value) joined += (joined.empty() ? "" : ",") + d.Scalar();
+        source->keys.query[camera_key] = joined;
+      } else if (value.IsScalar()) {
+        source->keys.query[camera_key] = value.Scalar();
+      } else {
+        return FileError(path, fmt::format("{}: key '{}' must be a single value", where, key));
+      }
+    }
+    if (i == 0 && cam_from_rig && !IsIdentity(*cam_from_rig)) {
+      return FileError(path,
+                       "rig[0].cam_from_rig: camera 0's frame is the rig frame; expected "
+                       "it left out or the identity");
+    }
+    if (i > 0 && !cam_from_rig) {
+      return FileError(path, fmt::format("{}: expected cam_from_rig: {{angle_axis: [3], "
+                                         "translation: [3]}} (camera {} in camera 0's frame)",
+                                         where, i));
+    }
+    source->file_cam_from_rig.push_back(i == 0 ? geometry::Rigid3{} : *cam_from_rig);
+  }
+  return absl::OkStatus();
 }
 
 absl::Status ReadSceneKeys(const YAML::Node& root, const std::string& path, SceneSource* source) {
@@ -389,6 +651,8 @@ absl::Status ReadSceneKeys(const YAML::Node& root, const std::string& path, Scen
       auto poses = ReadPoses(value, path);
       if (!poses.ok()) return poses.status();
       source->poses = *std::move(poses);
+    } else if (key == "rig") {
+      if (absl::Status s = ReadRig(value, path, source); !s.ok()) return s;
     } else if (key == "target" && value.IsMap()) {
       auto target = geometry::ParseTargetYaml(YAML::Dump(value));
       if (!target.ok()) {
@@ -435,20 +699,25 @@ absl::StatusOr<SceneSource> ReadSceneFile(const std::string& path) {
   return source;
 }
 
-absl::StatusOr<SimScene> WithFileContext(absl::StatusOr<SimScene> scene, const std::string& path) {
-  if (scene.ok() || scene.status().message().find("scene file") == 0) return scene;
-  return absl::Status(scene.status().code(), fmt::format("scene file '{}': {}", path,
-                                                         std::string(scene.status().message())));
+template <typename T>
+absl::StatusOr<T> WithFileContext(absl::StatusOr<T> value, const std::string& path) {
+  if (value.ok() || value.status().message().find("scene file") == 0) return value;
+  return absl::Status(value.status().code(), fmt::format("scene file '{}': {}", path,
+                                                         std::string(value.status().message())));
 }
 
-}  // namespace
+bool IsBuiltIn(std::string_view name) {
+  return name == "checkerboard" || name == "aprilgrid" || name == "charuco" || name == "rig";
+}
 
-absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri) {
-  if (uri.path == "checkerboard" || uri.path == "aprilgrid" || uri.path == "charuco") {
+// The rig of a URI (a built-in scene or a file whose keys the query
+// overrides), and in `selected` its `camera` key.
+absl::StatusOr<SimRig> RigOfUri(const drivers::CameraUri& uri, int* selected) {
+  if (IsBuiltIn(uri.path)) {
     SceneSource source;
     source.name = uri.path;
     source.keys = uri;
-    return BuildScene(source);
+    return BuildRig(source, selected);
   }
   auto source = ReadSceneFile(uri.path);
   if (!source.ok()) return source.status();
@@ -457,14 +726,31 @@ absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri) {
     source->keys.query[key] = value;
     if (key == "target") source->target.reset();
   }
-  return WithFileContext(BuildScene(*source), uri.path);
+  return WithFileContext(BuildRig(*source, selected), uri.path);
+}
+
+}  // namespace
+
+absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri) {
+  int selected = 0;
+  auto rig = RigOfUri(uri, &selected);
+  if (!rig.ok()) return rig.status();
+  return std::move(rig->cameras[size_t(selected)]);
+}
+
+absl::StatusOr<SimRig> RigFromUri(const drivers::CameraUri& uri) {
+  int selected = 0;
+  return RigOfUri(uri, &selected);
 }
 
 absl::StatusOr<SimScene> LoadSceneYaml(const std::string& path) {
   auto source = ReadSceneFile(path);
   if (!source.ok()) return source.status();
   // A `target:` path was already resolved against the file's directory.
-  return WithFileContext(BuildScene(*source), path);
+  int selected = 0;
+  auto rig = WithFileContext(BuildRig(*source, &selected), path);
+  if (!rig.ok()) return rig.status();
+  return std::move(rig->cameras[size_t(selected)]);
 }
 
 }  // namespace iris::sim

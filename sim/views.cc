@@ -45,10 +45,16 @@ double BoardMargin(const geometry::TargetSpec& target) {
   return grid.tag_size_m * grid.tag_spacing;
 }
 
+// The lens the views are drawn for: camera 0's in a rig.
+const geometry::Camera& ViewsCamera(const SimScene& scene) {
+  return scene.rig ? scene.rig->views_camera : scene.camera;
+}
+
+// Draws rig_from_board (cam_from_board for a camera on its own).
 class ViewSampler {
  public:
   explicit ViewSampler(const SimScene& scene) : scene_(scene) {
-    const geometry::Camera& camera = scene.camera;
+    const geometry::Camera& camera = ViewsCamera(scene);
     const auto extent = scene.target.PatternExtent();
     centre_in_board_ = {(extent[0] + extent[2]) / 2, (extent[1] + extent[3]) / 2, 0};
     // Distance at which the board would span the whole image (its tighter axis).
@@ -75,7 +81,7 @@ class ViewSampler {
 
   geometry::Rigid3 Draw(uint64_t view) const {
     Random rng(StreamSeed(scene_.seed, Stream::kViews, view));
-    const geometry::Camera& camera = scene_.camera;
+    const geometry::Camera& camera = ViewsCamera(scene_);
     const ViewRange& views = scene_.views;
     for (int attempt = 0; attempt < kMaxAttempts; ++attempt) {
       const double roll = rng.Uniform(-views.max_roll_deg, views.max_roll_deg) * kDegree;
@@ -118,7 +124,7 @@ class ViewSampler {
         -Dot(normal_in_cam, centre_in_cam) / std::sqrt(Dot(centre_in_cam, centre_in_cam));
     if (!(cos_view > cos_max_view_angle_)) return false;
     if (!scene_.views.full_board) return true;
-    const geometry::Camera& camera = scene_.camera;
+    const geometry::Camera& camera = ViewsCamera(scene_);
     const double mx = kImageMarginFraction * camera.width;
     const double my = kImageMarginFraction * camera.height;
     for (const auto& point : outline_) {
@@ -187,7 +193,12 @@ geometry::Rigid3 Between(const geometry::Rigid3& from, const geometry::Rigid3& t
   return pose;
 }
 
-// Smooth motion: view k is held from k * cycle for pause_s, then glides to
+// What this camera sees of a board at `rig_from_board`.
+geometry::Rigid3 CamFromRigPose(const SimScene& scene, const geometry::Rigid3& rig_from_board) {
+  return scene.rig ? scene.rig->cam_from_rig * rig_from_board : rig_from_board;
+}
+
+// Smooth motion (rig_from_board): view k is held from k * cycle for pause_s, then glides to
 // view k + 1, easing in and out (a hand starts and stops gently).
 geometry::Rigid3 SmoothPoseAt(const SimScene& scene, const ViewSampler& sampler, double t_s) {
   const double cycle = scene.pause_s + scene.move_s;
@@ -227,23 +238,28 @@ std::vector<geometry::Rigid3> PosesDuringExposure(const SimScene& scene, uint64_
     return {CamFromBoardForFrame(scene, sequence)};
   }
   const ViewSampler sampler(scene);
+  const auto pose_at = [&](double t_s) {
+    return CamFromRigPose(scene, SmoothPoseAt(scene, sampler, t_s));
+  };
   const double t = double(sequence) / scene.fps;
   const double start = t - exposure_s / 2, end = t + exposure_s / 2;
-  const geometry::Rigid3 first = SmoothPoseAt(scene, sampler, start);
-  const double travel = ImageTravelPx(scene, first, SmoothPoseAt(scene, sampler, end));
+  const double travel = ImageTravelPx(scene, pose_at(start), pose_at(end));
   const int samples =
       int(std::clamp(std::ceil(travel / kMotionSampleStepPx), 1.0, double(kMaxMotionSamples)));
-  if (samples == 1) return {SmoothPoseAt(scene, sampler, t)};
+  if (samples == 1) return {pose_at(t)};
   std::vector<geometry::Rigid3> poses;
-  for (int i = 0; i < samples; ++i) {
-    poses.push_back(SmoothPoseAt(scene, sampler, start + exposure_s * (i + 0.5) / samples));
-  }
+  for (int i = 0; i < samples; ++i)
+    poses.push_back(pose_at(start + exposure_s * (i + 0.5) / samples));
   return poses;
 }
 
 }  // namespace internal
 
-geometry::Rigid3 CamFromBoardForFrame(const SimScene& scene, uint64_t sequence) {
+namespace {
+
+// The board pose of frame `sequence` in the rig frame (the camera's own
+// frame for a camera on its own).
+geometry::Rigid3 RigFromBoardForFrame(const SimScene& scene, uint64_t sequence) {
   const auto& scripted = scene.scripted_cam_from_board;
   if (!scripted.empty()) return scripted[sequence % scripted.size()];
   if (scene.motion == SimScene::Motion::kSmooth) {
@@ -252,6 +268,12 @@ geometry::Rigid3 CamFromBoardForFrame(const SimScene& scene, uint64_t sequence) 
   }
   const uint64_t view = sequence / uint64_t(std::max(scene.hold_frames, 1));
   return internal::ViewSampler(scene).Draw(view);
+}
+
+}  // namespace
+
+geometry::Rigid3 CamFromBoardForFrame(const SimScene& scene, uint64_t sequence) {
+  return internal::CamFromRigPose(scene, RigFromBoardForFrame(scene, sequence));
 }
 
 FrameTruth TruthForFrame(const SimScene& scene, uint64_t sequence) {

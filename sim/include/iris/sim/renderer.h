@@ -48,7 +48,9 @@ struct FrameTruth {
 };
 
 // The board pose of frame `sequence`: a pure function of the scene (its
-// seed or scripted poses), so a run can be reproduced frame by frame.
+// seed or scripted poses), so a run can be reproduced frame by frame. For a
+// camera of a rig, cam_from_rig * rig_from_board: every camera of the rig
+// sees the same rig_from_board at the same sequence.
 geometry::Rigid3 CamFromBoardForFrame(const SimScene& scene, uint64_t sequence);
 FrameTruth TruthForFrame(const SimScene& scene, uint64_t sequence);
 

@@ -90,6 +90,41 @@
 //                                   the rest of that opened instance; a fresh Open
 //                                   starts over. 0: never.
 //
+// A rig: N cameras fixed to one another and triggered together, each a camera
+// of its own (its own URI, serial and lens), all seeing the same board at the
+// same instant: frame n of every camera of a rig has the same sequence and
+// device time and shows the board in the same pose in the rig frame.
+//
+//   sim:rig?cameras=2&baseline=0.12&camera=1        (the checkerboard)
+//   sim:aprilgrid?cameras=3&camera=2&cam2.model=kb4&cam2.dist=0.1,0,0,0
+//   sim:scenes/lab_rig.yaml?camera=1                (a file with `rig:`)
+//
+// Camera 0's frame is the rig frame. Random views (and scripted poses) are
+// rig_from_board, drawn for camera 0's lens as for a single camera, so camera
+// 0 of a rig sees exactly what the same scene without the rig keys shows;
+// camera i sees cam_i_from_rig * rig_from_board, and may see part of the
+// board or none of it (full_board holds for camera 0 only). Every other key
+// applies to the whole rig; each camera draws its own noise.
+//   cameras [2]                     2..8 cameras; makes any scene a rig (`sim:rig`
+//                                   is a checkerboard rig without it)
+//   camera [0]                      0..cameras-1: which camera of the rig this is
+//   baseline [0.12]                 metres: camera i sits at x = i * baseline in
+//                                   the rig frame, looking along its z, so
+//                                   cam_i_from_rig is the translation
+//                                   (-i * baseline, 0, 0)
+//   toe_in_deg [0]                  -45..45 degrees: each camera i > 0 is turned
+//                                   about its y axis so that its optical axis
+//                                   swings this much towards camera 0's side
+//                                   (-x); with 2 cameras the axes then cross at
+//                                   z = baseline / tan(toe_in_deg)
+//   cam<i>.<lens key>               camera i's lens: model, width, height, fx, fy,
+//                                   cx, cy or dist, as above (cam1.model=kb4&
+//                                   cam1.width=640); the lens keys without a
+//                                   prefix are every camera's defaults, and
+//                                   cam0.* changes the lens the views are drawn for
+// Rig keys on a scene that is not a rig, a camera index outside the rig, and
+// an unknown cam<i>.<key> are InvalidArgument naming the key and the value.
+//
 // Every key has a default; unknown keys are an error (typos must not pass),
 // and a bad value is InvalidArgument naming the key, the value and what is
 // expected. A missing scene file is NotFound.
@@ -100,9 +135,20 @@
 //   target: board.yaml                                   # a path relative to the file
 //   poses:                                                # scripted cam_from_board
 //     - {angle_axis: [0, 0, 0], translation: [-0.12, -0.075, 0.5]}
+//   rig:                                                  # 2..8 cameras, a rig
+//     - {}                                                # camera 0: the rig frame
+//     - {model: kb4, width: 640, height: 480, fx: 300, dist: [0.1, 0, 0, 0],
+//        cam_from_rig: {angle_axis: [0, 0.1, 0], translation: [-0.12, 0, 0]}}
+// Each `rig:` entry takes the lens keys (as cam<i>.<key>, so query keys such as
+// cam1.fx override them) and, for every camera but camera 0, its pose
+// `cam_from_rig` (angle_axis in radians, translation in metres). Camera 0's
+// frame is the rig frame: its cam_from_rig is left out or the identity
+// (anything else is an error). With `rig:` the keys cameras, baseline and
+// toe_in_deg are errors; `poses:` are then rig_from_board.
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -166,12 +212,39 @@ struct SimScene {
   // Simulated unplug: Grab fails with Unavailable after this many frames of
   // one opened camera. 0: never.
   int disconnect_after_frames = 0;
+
+  // Set when this camera is one of a rig (RigFromUri). The random views and
+  // the scripted poses are then rig_from_board, drawn for `views_camera`, and
+  // this camera sees cam_from_rig * rig_from_board (CamFromBoardForFrame).
+  // Unset, the camera is on its own: the views are cam_from_board, drawn for
+  // `camera`.
+  struct RigMember {
+    int index = 0;                  // 0..N-1; camera 0's frame is the rig frame
+    geometry::Rigid3 cam_from_rig;  // identity for camera 0
+    geometry::Camera views_camera;  // camera 0's lens
+  };
+  std::optional<RigMember> rig;
 };
 
+// The cameras of a rig, as opened by `sim:` URIs with camera=0..N-1: the
+// ground truth of every camera at once, without opening any.
+//   auto rig = RigFromUri(*drivers::ParseCameraUri("sim:rig?baseline=0.2"));
+//   for (const SimScene& scene : rig->cameras)
+//     ... TruthForFrame(scene, n), Renderer::Create(scene) ...
+struct SimRig {
+  std::vector<SimScene> cameras;               // cameras[i].rig->index == i
+  std::vector<geometry::Rigid3> cam_from_rig;  // cameras[i].rig->cam_from_rig; [0] identity
+};
+
+// The scene of a `sim:` URI; for a rig, that of its camera `camera`.
 absl::StatusOr<SimScene> SceneFromUri(const drivers::CameraUri& uri);
+// Every camera of the rig a `sim:` URI names (its `camera` key is checked,
+// then ignored). A scene that is not a rig is a rig of one camera whose
+// SimScene has no `rig`.
+absl::StatusOr<SimRig> RigFromUri(const drivers::CameraUri& uri);
 // The YAML form: the same keys as the URI query, plus `poses:` (a list of
-// {angle_axis: [..], translation: [..]}, cam_from_board) and `target:` inline
-// or as a path.
+// {angle_axis: [..], translation: [..]}, cam_from_board), `target:` inline
+// or as a path, and `rig:`. For a rig, the camera its `camera` key names.
 absl::StatusOr<SimScene> LoadSceneYaml(const std::string& path);
 
 }  // namespace iris::sim
