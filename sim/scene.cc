@@ -366,8 +366,8 @@ std::optional<std::pair<int, std::string>> SplitCameraKey(std::string_view key) 
   const std::string_view digits = key.substr(3, dot - 3);
   int index = 0;
   auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), index);
-  if (digits.empty() || ec != std::errc() || ptr != digits.data() + digits.size() ||
-      (digits.size() > 1 && digits[0] == '0')) {
+  if (digits.empty() || digits[0] < '0' || digits[0] > '9' || ec != std::errc() ||
+      ptr != digits.data() + digits.size() || (digits.size() > 1 && digits[0] == '0')) {
     return std::nullopt;
   }
   return std::pair{index, std::string(key.substr(dot + 1))};
@@ -377,9 +377,6 @@ absl::Status KeyError(const std::string& key, const std::string& value, std::str
   return absl::InvalidArgumentError(fmt::format("'{}={}': expected {}", key, value, expected));
 }
 
-// Camera i's lens keys: the unprefixed ones, overridden by its cam<i>.* keys.
-// A camera with its own model does not take another model's `dist`, nor one
-// with its own width (height) the shared `cx` (`cy`).
 struct LensKeys {
   CameraUri keys;
   std::map<std::string, std::string> spelled;  // fx -> cam1.fx
@@ -391,6 +388,10 @@ bool SameModel(const CameraUri& a, const CameraUri& b) {
   return model_a.ok() && model_b.ok() && *model_a == *model_b;
 }
 
+// Camera i's lens: the unprefixed lens keys, overridden by its cam<i>.*
+// keys. A camera with its own model does not take another model's `dist`,
+// nor one with its own width (height) the shared `cx` (`cy`): they would
+// rarely fit it.
 absl::StatusOr<std::vector<geometry::Camera>> ReadRigLenses(
     const CameraUri& shared, const std::map<std::string, std::string>& camera_keys,
     int num_cameras) {
@@ -462,7 +463,7 @@ absl::StatusOr<SimRig> BuildRig(const SceneSource& source, int* selected) {
       const auto& [key, value] =
           !rig_keys.query.empty() ? *rig_keys.query.begin() : *camera_keys.begin();
       return KeyError(key, value,
-                      "a rig for a rig key: sim:rig, the key cameras=N or a scene file with rig:");
+                      "a rig for this key (sim:rig, the key cameras=N or a scene file with rig:)");
     }
     auto scene = BuildScene(source);
     if (!scene.ok()) return scene.status();

@@ -285,6 +285,8 @@ TEST(SimRig, BadRigKeysAreInvalidArgumentNamingTheKeyTheValueAndWhatIsExpected) 
       {"sim:rig?cameras=1", {"'cameras=1'", "2..8"}},
       {"sim:rig?cameras=two", {"'cameras=two'"}},
       {"sim:rig?cam5.fx=400", {"'cam5.fx=400'", "cam0..cam1"}},
+      {"sim:rig?cam-1.fx=400", {"cam-1.fx"}},
+      {"sim:rig?cam01.fx=400", {"cam01.fx"}},
       {"sim:rig?cam1.focal=400", {"'cam1.focal=400'", "fx"}},
       {"sim:rig?cam1.fx=abc", {"camera 1", "'cam1.fx=abc'", "focal length"}},
       {"sim:rig?cam1.model=kb5", {"'cam1.model=kb5'", "kb4"}},

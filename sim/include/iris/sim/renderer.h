@@ -68,7 +68,8 @@ class Renderer {
 
   // A Mono8 frame of the scene at `sequence` (Mono16 when the scene's format
   // is mono16; JPEG-compressed and decoded when it sets jpeg_quality), with noise drawn from a
-  // generator seeded by (scene.seed, sequence): the same call gives the same
+  // generator seeded by (scene.seed, sequence), and the camera's index in a
+  // rig (camera 0's noise is a single camera's): the same call gives the same
   // image. Thread-safe (const); uses up to two threads, and keeps two float
   // scratch images per calling thread. `pool` (borrowed) supplies the pixels.
   drivers::Frame Render(uint64_t sequence, const Exposure& exposure,

@@ -120,7 +120,10 @@
 //   cam<i>.<lens key>               camera i's lens: model, width, height, fx, fy,
 //                                   cx, cy or dist, as above (cam1.model=kb4&
 //                                   cam1.width=640); the lens keys without a
-//                                   prefix are every camera's defaults, and
+//                                   prefix are every camera's defaults, except
+//                                   that a camera with its own model does not
+//                                   take another model's dist, nor one with its
+//                                   own width (height) the shared cx (cy).
 //                                   cam0.* changes the lens the views are drawn for
 // Rig keys on a scene that is not a rig, a camera index outside the rig, and
 // an unknown cam<i>.<key> are InvalidArgument naming the key and the value.
@@ -137,7 +140,8 @@
 //     - {angle_axis: [0, 0, 0], translation: [-0.12, -0.075, 0.5]}
 //   rig:                                                  # 2..8 cameras, a rig
 //     - {}                                                # camera 0: the rig frame
-//     - {model: kb4, width: 640, height: 480, fx: 300, dist: [0.1, 0, 0, 0],
+//     - {model: kb4, width: 640, height: 480, fx: 300, fy: 300,
+//        dist: [0.1, 0, 0, 0],
 //        cam_from_rig: {angle_axis: [0, 0.1, 0], translation: [-0.12, 0, 0]}}
 // Each `rig:` entry takes the lens keys (as cam<i>.<key>, so query keys such as
 // cam1.fx override them) and, for every camera but camera 0, its pose
@@ -206,7 +210,8 @@ struct SimScene {
   int hold_frames = 1;  // jump: frames each random view is held still
   ViewRange views;
   // Scripted trajectory; when non-empty it replaces the random views and
-  // frame n shows poses[n % size] (the motion keys do not apply).
+  // frame n shows poses[n % size] (the motion keys do not apply). In a rig
+  // these are rig_from_board.
   std::vector<geometry::Rigid3> scripted_cam_from_board;
 
   // Simulated unplug: Grab fails with Unavailable after this many frames of
