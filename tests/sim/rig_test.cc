@@ -1,5 +1,6 @@
 // A rig of simulated cameras against its known truth: the extrinsics it was
-// given, one board pose in the rig frame per instant, each camera's own lens.
+// given, one board pose in the rig frame per instant, each camera's own lens;
+// and against OpenCV, which knows nothing of the simulator.
 #include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -8,8 +9,13 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <numbers>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -306,6 +312,91 @@ TEST(SimRig, BadRigKeysAreInvalidArgumentNamingTheKeyTheValueAndWhatIsExpected) 
   const SimRig grids = RigOrDie("sim:aprilgrid?cameras=3&camera=2");
   EXPECT_EQ(grids.cameras.size(), 3u);
   EXPECT_TRUE(grids.cameras[2].target.IsAprilGrid());
+}
+
+// cam_from_board as OpenCV finds it in `frame`: its chessboard corners,
+// labelled by the nearest truth corner (OpenCV may order the grid in any of
+// its flips), then solvePnP through the lens (kb4 via cv::fisheye).
+std::optional<geometry::Rigid3> OpenCvCamFromBoard(const SimScene& scene,
+                                                   const drivers::Frame& frame) {
+  const auto& cb = std::get<geometry::CheckerboardSpec>(scene.target.board);
+  const cv::Mat image(frame.height, frame.width, CV_8U, const_cast<uint8_t*>(frame.data.get()),
+                      size_t(frame.stride));
+  std::vector<cv::Point2f> found;
+  if (!cv::findChessboardCorners(image, cv::Size(cb.cols, cb.rows), found,
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
+    return std::nullopt;
+  }
+  cv::cornerSubPix(image, found, cv::Size(5, 5), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4));
+  const FrameTruth truth = TruthForFrame(scene, frame.sequence);
+  std::vector<cv::Point3d> corners_in_board;
+  for (const cv::Point2f& pixel : found) {
+    int nearest = 0;
+    double best = 1e30;
+    for (const CornerTruth& corner : truth.corners) {
+      const double d = std::hypot(pixel.x - corner.pixel[0], pixel.y - corner.pixel[1]);
+      if (d < best) {
+        best = d;
+        nearest = corner.id;
+      }
+    }
+    if (best > 1) return std::nullopt;  // not the corner the truth has there
+    const auto p = scene.target.CornerInBoard(nearest);
+    corners_in_board.emplace_back(p[0], p[1], p[2]);
+  }
+  const geometry::Camera& lens = scene.camera;
+  const cv::Matx33d k(lens.params[0], 0, lens.params[2], 0, lens.params[1], lens.params[3], 0, 0,
+                      1);
+  const std::vector<double> dist(lens.Distortion().begin(), lens.Distortion().end());
+  cv::Mat rvec, tvec;
+  if (lens.model == geometry::ModelId::kKannalaBrandt4) {
+    std::vector<cv::Point2f> undistorted;
+    cv::fisheye::undistortPoints(found, undistorted, k, dist);
+    if (!cv::solvePnP(corners_in_board, undistorted, cv::Matx33d::eye(), cv::noArray(), rvec,
+                      tvec)) {
+      return std::nullopt;
+    }
+  } else if (!cv::solvePnP(corners_in_board, found, k, dist, rvec, tvec)) {
+    return std::nullopt;
+  }
+  cv::Matx33d rotation;
+  cv::Rodrigues(rvec, rotation);
+  geometry::Rigid3 cam_from_board;
+  for (int i = 0; i < 9; ++i) cam_from_board.rotation[size_t(i)] = rotation.val[i];
+  for (int i = 0; i < 3; ++i) cam_from_board.translation[size_t(i)] = tvec.at<double>(i);
+  return cam_from_board;
+}
+
+TEST(SimRig, OpenCvRecoversTheExtrinsicsFromTheTwoCamerasImages) {
+  const SimRig rig = RigOrDie(
+      "sim:rig?baseline=0.08&toe_in_deg=6&motion=jump&seed=21&blur=0.7&noise=2"
+      "&dist=-0.2,0.05,0.0005,-0.0003,0&cam1.model=kb4&cam1.width=1024&cam1.height=768"
+      "&cam1.fx=600&cam1.fy=600&cam1.dist=0.02,-0.01,0.003,0");
+  auto renderer0 = Renderer::Create(rig.cameras[0]);
+  auto renderer1 = Renderer::Create(rig.cameras[1]);
+  ASSERT_TRUE(renderer0.ok() && renderer1.ok());
+  const int all = rig.cameras[1].target.NumCorners();
+  int views = 0;
+  for (uint64_t n = 0; n < 40 && views < 3; ++n) {
+    if (int(TruthForFrame(rig.cameras[1], n).corners.size()) < all) continue;
+    const auto cam0_from_board = OpenCvCamFromBoard(rig.cameras[0], (*renderer0)->Render(n, {}));
+    const auto cam1_from_board = OpenCvCamFromBoard(rig.cameras[1], (*renderer1)->Render(n, {}));
+    ASSERT_TRUE(cam0_from_board && cam1_from_board) << "frame " << n;
+    const geometry::Rigid3 cam1_from_cam0 = *cam1_from_board * cam0_from_board->Inverse();
+    const geometry::Rigid3 error = cam1_from_cam0 * rig.cam_from_rig[1].Inverse();
+    const auto angle_axis = error.AngleAxis();
+    const double angle_deg =
+        std::hypot(angle_axis[0], angle_axis[1], angle_axis[2]) * 180 / std::numbers::pi;
+    const double offset_m =
+        std::hypot(error.translation[0], error.translation[1], error.translation[2]);
+    std::cout << fmt::format("frame {}: OpenCV's cam1_from_cam0 is off by {:.4f} deg, {:.2f} mm\n",
+                             n, angle_deg, offset_m * 1e3);
+    EXPECT_LT(angle_deg, 0.3) << "frame " << n;
+    EXPECT_LT(offset_m, 0.003) << "frame " << n;
+    ++views;
+  }
+  EXPECT_EQ(views, 3);
 }
 
 TEST(SimRig, OpenedCamerasDeliverTheSameSequenceAndDeviceTime) {
