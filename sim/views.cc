@@ -198,8 +198,9 @@ geometry::Rigid3 CamFromRigPose(const SimScene& scene, const geometry::Rigid3& r
   return scene.rig ? scene.rig->cam_from_rig * rig_from_board : rig_from_board;
 }
 
-// Smooth motion (rig_from_board): view k is held from k * cycle for pause_s, then glides to
-// view k + 1, easing in and out (a hand starts and stops gently).
+// Smooth motion (rig_from_board): view k is held from k * cycle for pause_s,
+// then glides to view k + 1, easing in and out (a hand starts and stops
+// gently).
 geometry::Rigid3 SmoothPoseAt(const SimScene& scene, const ViewSampler& sampler, double t_s) {
   const double cycle = scene.pause_s + scene.move_s;
   const double k = std::floor(std::max(t_s, 0.0) / cycle);
@@ -248,8 +249,9 @@ std::vector<geometry::Rigid3> PosesDuringExposure(const SimScene& scene, uint64_
       int(std::clamp(std::ceil(travel / kMotionSampleStepPx), 1.0, double(kMaxMotionSamples)));
   if (samples == 1) return {pose_at(t)};
   std::vector<geometry::Rigid3> poses;
-  for (int i = 0; i < samples; ++i)
+  for (int i = 0; i < samples; ++i) {
     poses.push_back(pose_at(start + exposure_s * (i + 0.5) / samples));
+  }
   return poses;
 }
 
