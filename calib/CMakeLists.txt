@@ -2,7 +2,7 @@
 # Ceres refinement under solve/; target detection under detect/. Ceres stays out of the public headers.
 iris_add_library(NAME iris_calib ALIAS iris::calib
   SRCS solve/homography.cc solve/zhang.cc solve/projection_matrix.cc solve/calibrate.cc
-       solve/calibrate_rig.cc
+       solve/calibrate_rig.cc solve/stereo.cc
        detect/detect.cc detect/checkerboard.cc detect/saddle_refine.cc
   PUBLIC_DEPS iris::geometry Eigen3::Eigen absl::status absl::statusor
   PRIVATE_DEPS Ceres::ceres fmt::fmt iris::opencv)
@@ -10,7 +10,7 @@ iris_add_library(NAME iris_calib ALIAS iris::calib
 # Quality checks and exports (calib/quality/, calib/export/).
 target_sources(iris_calib PRIVATE
   quality/quality.cc quality/region.cc quality/model_choice.cc
-  export/record.cc export/opencv_yaml.cc export/ros_yaml.cc export/json.cc export/atomic_file.cc)
+  export/record.cc export/rig_export.cc export/opencv_yaml.cc export/ros_yaml.cc export/json.cc export/atomic_file.cc)
 target_link_libraries(iris_calib PRIVATE nlohmann_json::nlohmann_json)
 
 # Undistortion by precomputed fixed-point maps (calib/undistort/).

@@ -61,8 +61,15 @@ std::string ToRosYaml(const CalibrationRecord& record) {
   yaml += Matrix("camera_matrix", 3, 3, {fx, 0, cx, 0, fy, cy, 0, 0, 1});
   yaml += fmt::format("distortion_model: {}\n", RosDistortionModel(camera.model));
   yaml += Matrix("distortion_coefficients", 1, int(distortion.size()), distortion);
-  yaml += Matrix("rectification_matrix", 3, 3, {1, 0, 0, 0, 1, 0, 0, 0, 1});
-  yaml += Matrix("projection_matrix", 3, 4, {fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0});
+  if (const auto& rectified = record.rectified) {
+    yaml += Matrix("rectification_matrix", 3, 3,
+                   std::vector<double>(rectified->rotation.begin(), rectified->rotation.end()));
+    yaml += Matrix("projection_matrix", 3, 4,
+                   std::vector<double>(rectified->projection.begin(), rectified->projection.end()));
+  } else {
+    yaml += Matrix("rectification_matrix", 3, 3, {1, 0, 0, 0, 1, 0, 0, 0, 1});
+    yaml += Matrix("projection_matrix", 3, 4, {fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0});
+  }
   return yaml;
 }
 

@@ -27,6 +27,9 @@ constexpr double kDegreesPerRadian = 180 / std::numbers::pi;
 // Weighs a rotation against a translation when comparing relative poses: a
 // radian of it moves a point a metre away by about a metre.
 constexpr double kRotationMetresPerRadian = 1.0;
+// A camera whose RMS in the rig exceeds its RMS alone this many times (and by
+// 2 px) does not belong to one rig with the others: an error, not a warning.
+constexpr double kMisfitRatio = 10;
 
 struct Corner {
   int id;
@@ -39,7 +42,8 @@ struct Corner {
 // One camera's observation of one rig view.
 struct Sighting {
   std::vector<Corner> corners;
-  bool active = false;  // in the problem
+  bool active = false;   // in the problem
+  bool dropped = false;  // taken out by the outlier rounds (fewer than 4 inliers left)
 };
 
 struct RigCamera {
@@ -89,7 +93,6 @@ absl::StatusOr<RigCamera> CalibrateAlone(const geometry::TargetSpec& target,
   alone_options.model = views.model;
   alone_options.initial_camera.reset();
   alone_options.fix_aspect_ratio = alone_options.fix_principal_point = false;
-  alone_options.fixed_distortion.clear();
   alone_options.compute_covariance = false;
   absl::StatusOr<CalibrationResult> alone =
       Calibrate(target, views.views, views.width, views.height, alone_options);
@@ -218,7 +221,8 @@ struct RigProblem {
 
 RigProblem BuildProblem(std::vector<RigCamera>* cameras,
                         std::vector<std::optional<std::array<double, kPoseSize>>>* boards,
-                        double huber_px) {
+                        const CalibrationOptions& options) {
+  const double huber_px = options.huber_px;
   RigProblem rig{cameras, boards, std::make_unique<ceres::Problem>(),
                  std::make_shared<ceres::ParameterBlockOrdering>()};
   ceres::LossFunction* loss = huber_px > 0 ? new ceres::HuberLoss(huber_px) : nullptr;
@@ -227,6 +231,12 @@ RigProblem BuildProblem(std::vector<RigCamera>* cameras,
     RigCamera& camera = (*cameras)[c];
     double* intrinsics = camera.intrinsics.data();
     rig.problem->AddParameterBlock(intrinsics, geometry::NumParams(camera.model));
+    if (!options.fixed_distortion.empty()) {
+      std::vector<int> fixed;
+      for (int index : options.fixed_distortion) fixed.push_back(4 + index);
+      rig.problem->SetManifold(intrinsics,
+                               new ceres::SubsetManifold(geometry::NumParams(camera.model), fixed));
+    }
     rig.ordering->AddElementToGroup(intrinsics, 1);
     if (c > 0) {
       rig.problem->AddParameterBlock(camera.cam_from_rig.data(), kPoseSize);
@@ -310,6 +320,7 @@ bool ClassifyOutliers(const CalibrationOptions& options, std::vector<RigCamera>*
       }
       if (inliers < 4) {
         sighting.active = false;
+        sighting.dropped = true;
         for (Corner& corner : sighting.corners) corner.inlier = false;
         changed = true;
       }
@@ -358,7 +369,8 @@ RigCameraResult SummarizeCamera(
     view.rms_px = kNaN;
     view.corners_used = view.outliers = 0;
     if (!sighting.corners.empty()) ++result.views_seen;
-    if (!sighting.active || !boards[v]) continue;
+    // A dropped sighting keeps its residuals, all outliers (as Calibrate's views).
+    if (!boards[v] || !(sighting.active || sighting.dropped)) continue;
     view.cam_from_board = result.cam_from_rig * RigidFromPose(*boards[v]);
     double view_squared = 0;
     for (const Corner& corner : sighting.corners) {
@@ -383,10 +395,11 @@ RigCameraResult SummarizeCamera(
 }
 
 // Step 6's covariance: the intrinsics' and extrinsics' standard deviations.
-void ComputeCovariance(const Totals& totals, int active_boards, RigProblem* rig,
+void ComputeCovariance(const Totals& totals, int active_boards,
+                       const std::vector<int>& fixed_distortion, RigProblem* rig,
                        std::vector<RigCameraResult>* results) {
   std::vector<RigCamera>& cameras = *rig->cameras;
-  int free_params = kPoseSize * active_boards;
+  int free_params = kPoseSize * active_boards - int(fixed_distortion.size() * cameras.size());
   std::vector<std::pair<const double*, const double*>> blocks;
   for (size_t c = 0; c < cameras.size(); ++c) {
     free_params += geometry::NumParams(cameras[c].model) + (c > 0 ? kPoseSize : 0);
@@ -412,6 +425,8 @@ void ComputeCovariance(const Totals& totals, int active_boards, RigProblem* rig,
     for (int i = 0; have_intrinsics && i < num_params; ++i) {
       result.param_std[size_t(i)] = std::sqrt(std::max(0.0, sigma2 * intrinsics(i, i)));
     }
+    // Held terms have no spread (0, as Calibrate reports them) even unsolved.
+    for (int index : fixed_distortion) result.param_std[size_t(4 + index)] = 0;
     if (c == 0) continue;
     RowMajor extrinsics(kPoseSize, kPoseSize);
     const bool have_extrinsics = computed && covariance.GetCovarianceBlock(
@@ -526,9 +541,21 @@ absl::StatusOr<RigCalibrationResult> CalibrateRig(const geometry::TargetSpec& ta
 
   // 5. The joint solve, with outlier rounds.
   const ceres::Solver::Options solver_options_template = SolverOptions(options.solve);
-  RigProblem rig;
+  RigProblem rig = BuildProblem(&cameras, &boards, options.solve);
+  {
+    // First with every camera's intrinsics held: poses from views that do
+    // not fit one rig (unsynchronised frames) must not drag a lens away
+    // before the outlier rounds see them.
+    for (RigCamera& camera : cameras)
+      rig.problem->SetParameterBlockConstant(camera.intrinsics.data());
+    ceres::Solver::Options solver_options = solver_options_template;
+    solver_options.linear_solver_ordering = rig.ordering;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, rig.problem.get(), &summary);
+    result.iterations += int(summary.iterations.size()) - 1;
+  }
   for (int round = 0;; ++round) {
-    rig = BuildProblem(&cameras, &boards, options.solve.huber_px);
+    rig = BuildProblem(&cameras, &boards, options.solve);
     ceres::Solver::Options solver_options = solver_options_template;
     solver_options.linear_solver_ordering = rig.ordering;
     ceres::Solver::Summary summary;
@@ -548,6 +575,15 @@ absl::StatusOr<RigCalibrationResult> CalibrateRig(const geometry::TargetSpec& ta
     result.cameras.push_back(SummarizeCamera(inputs[c], cameras[c], boards, &totals));
     result.cameras.back().parent = parent[c];
   }
+  for (const RigCameraResult& camera : result.cameras) {
+    if (camera.rms_px > std::max(kMisfitRatio * camera.rms_alone_px, camera.rms_alone_px + 2.0)) {
+      return absl::FailedPreconditionError(fmt::format(
+          "CalibrateRig: the views do not fit one rig: camera {} has an RMS of {:.2f} px in the "
+          "rig against {:.3f} px alone. Were the cameras' frames taken at the same instants "
+          "(synchronised), and are the folders' images paired in the same order?",
+          camera.name, camera.rms_px, camera.rms_alone_px));
+    }
+  }
   int active_boards = 0;
   for (size_t v = 0; v < num_views; ++v) {
     bool used = false;
@@ -563,7 +599,7 @@ absl::StatusOr<RigCalibrationResult> CalibrateRig(const geometry::TargetSpec& ta
   result.corners_used = totals.used;
   result.outliers = totals.outliers;
   if (options.solve.compute_covariance) {
-    ComputeCovariance(totals, active_boards, &rig, &result.cameras);
+    ComputeCovariance(totals, active_boards, options.solve.fixed_distortion, &rig, &result.cameras);
   }
   result.warnings = CheckRig(inputs, options, result.shared_views, result.cameras);
   result.solve_seconds =

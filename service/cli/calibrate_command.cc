@@ -22,6 +22,9 @@
 #include "iris/calib/detect.h"
 #include "iris/calib/export.h"
 #include "iris/calib/quality.h"
+#include "iris/calib/rig.h"
+#include "iris/calib/rig_export.h"
+#include "iris/calib/stereo.h"
 #include "iris/calib/view_selector.h"
 #include "iris/geometry/camera_models.h"
 #include "iris/geometry/target.h"
@@ -35,11 +38,15 @@ namespace fs = std::filesystem;
 
 struct CalibrateOptions {
   std::string target_path;
-  std::string images_dir;
+  // One folder (one camera), or NAME=DIR per camera of a rig.
+  std::vector<std::string> images;
+  std::string images_dir;  // the one camera's folder
   std::string model = "radtan5";
   std::string out_yaml;
   std::string out_json;
   std::string out_ros;
+  std::string out_kalibr;  // rigs: Kalibr camchain.yaml
+  double baseline_m = 0;   // rigs: camera 1's nominal distance from camera 0; 0 none
   std::string camera_name = "camera";
   bool fix_principal_point = false;
   bool fix_aspect_ratio = false;
@@ -156,7 +163,7 @@ std::string UtcNow() {
 std::optional<Failure> CheckOutputs(const CalibrateOptions& options) {
   for (const auto& [flag, path] :
        {std::pair("--out", &options.out_yaml), std::pair("--json", &options.out_json),
-        std::pair("--ros", &options.out_ros)}) {
+        std::pair("--ros", &options.out_ros), std::pair("--kalibr", &options.out_kalibr)}) {
     if (path->empty()) continue;
     const fs::path parent = fs::path(*path).parent_path();
     std::error_code ec;
@@ -179,23 +186,33 @@ struct Inputs {
   calib::CalibrationOptions calibration;
 };
 
-std::optional<Failure> LoadInputs(const CalibrateOptions& options, Inputs* inputs) {
-  if (auto failure = ListImages(options.images_dir, &inputs->paths)) return failure;
-  if (auto failure = CheckOutputs(options)) return failure;
-
+// --target, or target.yaml in `images_dir`.
+absl::StatusOr<geometry::TargetSpec> LoadTarget(const CalibrateOptions& options,
+                                                const std::string& images_dir) {
   const std::string target_path = !options.target_path.empty()
                                       ? options.target_path
-                                      : (fs::path(options.images_dir) / "target.yaml").string();
+                                      : (fs::path(images_dir) / "target.yaml").string();
   if (options.target_path.empty() && !fs::exists(target_path)) {
-    return Failure{2, fmt::format("no --target given and {} does not exist (iris grab writes it "
-                                  "for sim cameras)",
-                                  target_path)};
+    return absl::InvalidArgumentError(
+        fmt::format("no --target given and {} does not exist (iris grab writes it for sim "
+                    "cameras)",
+                    target_path));
   }
   absl::StatusOr<geometry::TargetSpec> target = geometry::LoadTargetYaml(target_path);
   if (!target.ok()) {
     // The message starts with the path.
-    return Failure{2, fmt::format("target {}", std::string(target.status().message()))};
+    return absl::InvalidArgumentError(
+        fmt::format("target {}", std::string(target.status().message())));
   }
+  return target;
+}
+
+std::optional<Failure> LoadInputs(const CalibrateOptions& options, Inputs* inputs) {
+  if (auto failure = ListImages(options.images_dir, &inputs->paths)) return failure;
+  if (auto failure = CheckOutputs(options)) return failure;
+
+  absl::StatusOr<geometry::TargetSpec> target = LoadTarget(options, options.images_dir);
+  if (!target.ok()) return Failure{2, std::string(target.status().message())};
   inputs->target = *std::move(target);
 
   absl::StatusOr<std::vector<geometry::ModelId>> models = ParseModels(options.model);
@@ -261,13 +278,14 @@ std::string SkipReason(const fs::path& path, const absl::Status& status) {
 // to run (iris_detect_bench times both). Each image's header is read before
 // it is decoded: one too large or corrupt is skipped with the reason, one of
 // another size than the first readable image stops the run.
-std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs& inputs,
+std::optional<Failure> DetectViews(const CalibrateOptions& options,
+                                   const geometry::TargetSpec& target,
+                                   const std::vector<fs::path>& paths, const std::string& label,
                                    Detected* detected) {
   calib::DetectOptions detect;
   detect.sector_based_fallback = options.sector_based;
   const int64_t max_pixels = int64_t(options.max_megapixels) * 1'000'000;
   const bool interactive = isatty(STDERR_FILENO);
-  const std::vector<fs::path>& paths = inputs.paths;
   std::string first_image;
   int found = 0;
   for (size_t i = 0; i < paths.size(); ++i) {
@@ -309,7 +327,7 @@ std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs
       const calib::GreyImage pixels{grey->width, grey->height, grey->width, grey->pixels.data()};
       absl::StatusOr<calib::TargetDetection> detection = absl::InternalError("not run");
       try {
-        detection = calib::DetectTarget(inputs.target, pixels, detect);
+        detection = calib::DetectTarget(target, pixels, detect);
       } catch (const std::exception& e) {  // OpenCV's, e.g. out of memory
         detection = absl::InternalError(fmt::format("detection failed: {}", e.what()));
       }
@@ -323,7 +341,7 @@ std::optional<Failure> DetectViews(const CalibrateOptions& options, const Inputs
       }
     }
     const std::string progress =
-        fmt::format("detecting [{}/{}] {} target(s) found", i + 1, paths.size(), found);
+        fmt::format("{}detecting [{}/{}] {} target(s) found", label, i + 1, paths.size(), found);
     if (interactive) {
       std::cerr << "\r" << progress << std::flush;
     } else if ((i + 1) % 10 == 0 || i + 1 == paths.size()) {
@@ -463,10 +481,15 @@ std::optional<Failure> WriteOutputs(const CalibrateOptions& options,
 }
 
 int RunCalibrate(const CalibrateOptions& options) {
+  if (!options.out_kalibr.empty() || options.baseline_m > 0) {
+    return Report({2, "--kalibr and --baseline-m are for rigs: give --images NAME=DIR per camera"});
+  }
   Inputs inputs;
   if (auto failure = LoadInputs(options, &inputs)) return Report(*failure);
   Detected detected;
-  if (auto failure = DetectViews(options, inputs, &detected)) return Report(*failure);
+  if (auto failure = DetectViews(options, inputs.target, inputs.paths, "", &detected)) {
+    return Report(*failure);
+  }
 
   absl::StatusOr<calib::ViewsCalibration> calibration =
       calib::CalibrateViews(inputs.target, detected.views, detected.width, detected.height,
@@ -490,6 +513,249 @@ int RunCalibrate(const CalibrateOptions& options) {
   return 0;
 }
 
+// A rig: --images NAME=DIR per camera, the folders' images paired by name order.
+struct RigCameraInput {
+  std::string name;
+  std::string dir;
+  geometry::ModelId model = geometry::ModelId::kRadTan5;
+  std::vector<fs::path> paths;
+  Detected detected;
+};
+
+std::optional<Failure> ParseRigCameras(const CalibrateOptions& options,
+                                       std::vector<RigCameraInput>* cameras) {
+  for (const std::string& entry : options.images) {
+    const size_t equals = entry.find('=');
+    if (equals == std::string::npos || equals == 0 || equals + 1 == entry.size()) {
+      return Failure{2, fmt::format("--images {}: for a rig give NAME=DIR for every camera, e.g. "
+                                    "--images left=DIR0 --images right=DIR1",
+                                    entry)};
+    }
+    RigCameraInput camera{entry.substr(0, equals), entry.substr(equals + 1)};
+    for (const RigCameraInput& other : *cameras) {
+      if (other.name == camera.name) {
+        return Failure{2, fmt::format("--images: camera name '{}' is given twice", camera.name)};
+      }
+    }
+    cameras->push_back(std::move(camera));
+  }
+  if (cameras->size() < 2) {
+    return Failure{2, fmt::format("--images {}: a rig needs at least 2 cameras (NAME=DIR each); "
+                                  "for one camera give the folder alone",
+                                  options.images[0])};
+  }
+  // --model: one model for all, or NAME=MODEL per camera.
+  if (options.model.find('=') == std::string::npos) {
+    absl::StatusOr<geometry::ModelId> model = geometry::ParseModelName(options.model);
+    if (!model.ok()) {
+      return Failure{2, fmt::format("--model {}: a rig takes one model for every camera, or "
+                                    "NAME=MODEL per camera (e.g. left=radtan5,right=kb4): {}",
+                                    options.model, std::string(model.status().message()))};
+    }
+    for (RigCameraInput& camera : *cameras) camera.model = *model;
+    return std::nullopt;
+  }
+  std::vector<bool> given(cameras->size(), false);
+  for (size_t begin = 0; begin <= options.model.size();) {
+    const size_t end = std::min(options.model.find(',', begin), options.model.size());
+    const std::string item = options.model.substr(begin, end - begin);
+    begin = end + 1;
+    const size_t equals = item.find('=');
+    const std::string name = item.substr(0, equals);
+    auto it = std::find_if(cameras->begin(), cameras->end(),
+                           [&](const RigCameraInput& camera) { return camera.name == name; });
+    if (equals == std::string::npos || it == cameras->end()) {
+      return Failure{2, fmt::format("--model {}: '{}' is not NAME=MODEL for a camera of "
+                                    "--images",
+                                    options.model, item)};
+    }
+    absl::StatusOr<geometry::ModelId> model = geometry::ParseModelName(item.substr(equals + 1));
+    if (!model.ok()) {
+      return Failure{
+          2, fmt::format("--model {}: {}", options.model, std::string(model.status().message()))};
+    }
+    it->model = *model;
+    given[size_t(it - cameras->begin())] = true;
+  }
+  for (size_t c = 0; c < cameras->size(); ++c) {
+    if (!given[c]) {
+      return Failure{
+          2, fmt::format("--model {}: no model for camera {}", options.model, (*cameras)[c].name)};
+    }
+  }
+  return std::nullopt;
+}
+
+std::string DescribeRig(const std::vector<RigCameraInput>& inputs, const calib::RigRecord& record,
+                        const std::optional<std::string>& rectification_note) {
+  const calib::RigCalibrationResult& rig = record.rig;
+  std::string out = fmt::format(
+      "rig      {} cameras, {} views each; rms {:.4f} px over {} "
+      "corners, {} outlier(s), {:.2f} s\n",
+      rig.cameras.size(), rig.rig_from_board.size(), rig.rms_px, rig.corners_used, rig.outliers,
+      rig.solve_seconds);
+  for (size_t c = 0; c < rig.cameras.size(); ++c) {
+    const calib::RigCameraResult& camera = rig.cameras[c];
+    const auto p = camera.camera.Params();
+    out +=
+        fmt::format("{:<8} {} ({} images): target in {}, {} {}x{}, rms {:.4f} px ({:.4f} alone)\n",
+                    camera.name, inputs[c].dir, inputs[c].paths.size(), camera.views_seen,
+                    geometry::ModelName(camera.camera.model), camera.camera.width,
+                    camera.camera.height, camera.rms_px, camera.rms_alone_px);
+    out += fmt::format(
+        "         fx {:.3f} ± {:.3g}  fy {:.3f} ± {:.3g}  cx {:.3f} ± {:.3g}  cy "
+        "{:.3f} ± {:.3g} px\n",
+        p[0], camera.param_std[0], p[1], camera.param_std[1], p[2], camera.param_std[2], p[3],
+        camera.param_std[3]);
+    for (const calib::ViewRecord& view : record.cameras[c].views) {
+      if (view.rejected) out += fmt::format("  {:<24} rejected: {}\n", view.name, view.reason);
+    }
+    if (c == 0) continue;
+    const std::array<double, 3> angle_axis = camera.cam_from_rig.AngleAxis();
+    const double angle_deg =
+        std::sqrt(angle_axis[0] * angle_axis[0] + angle_axis[1] * angle_axis[1] +
+                  angle_axis[2] * angle_axis[2]) *
+        180 / 3.14159265358979323846;
+    const auto& t = camera.cam_from_rig.translation;
+    out += fmt::format(
+        "         from {}: baseline {:.2f} ± {:.3f} mm, t [{:.2f} {:.2f} {:.2f}] ± [{:.3f} {:.3f} "
+        "{:.3f}] mm, rotation {:.3f} deg (± [{:.4f} {:.4f} {:.4f}]), {} shared views\n",
+        rig.cameras[0].name, camera.baseline_m * 1e3, camera.baseline_std_mm, t[0] * 1e3,
+        t[1] * 1e3, t[2] * 1e3, camera.translation_std_mm[0], camera.translation_std_mm[1],
+        camera.translation_std_mm[2], angle_deg, camera.rotation_std_deg[0],
+        camera.rotation_std_deg[1], camera.rotation_std_deg[2], rig.shared_views[0][c]);
+  }
+  if (rectification_note) out += fmt::format("rectify  {}\n", *rectification_note);
+  if (rig.warnings.empty()) {
+    out += "warnings none\n";
+  } else {
+    out += fmt::format("warnings {}\n", rig.warnings.size());
+    for (const calib::Warning& warning : rig.warnings) {
+      out += fmt::format("  {}: {}\n", warning.code, warning.message);
+    }
+  }
+  return out;
+}
+
+std::optional<Failure> WriteRigOutputs(const CalibrateOptions& options,
+                                       const calib::RigRecord& record) {
+  std::vector<std::string> written;
+  auto write = [&](const std::string& path, const std::string& text) -> std::optional<Failure> {
+    if (absl::Status status = calib::WriteFileAtomically(path, text); !status.ok()) {
+      return Failure{1, std::string(status.message())};
+    }
+    written.push_back(path);
+    return std::nullopt;
+  };
+  if (!options.out_json.empty()) {
+    if (auto failure = write(options.out_json, calib::RigToJson(record))) return failure;
+  }
+  if (!options.out_yaml.empty()) {
+    absl::StatusOr<std::string> yaml = calib::ToStereoOpenCvYaml(record);
+    if (!yaml.ok())
+      return Failure{2, fmt::format("--out: {}", std::string(yaml.status().message()))};
+    if (auto failure = write(options.out_yaml, *yaml)) return failure;
+  }
+  if (!options.out_kalibr.empty()) {
+    absl::StatusOr<std::string> yaml = calib::ToKalibrCamchain(record);
+    if (!yaml.ok()) {
+      return Failure{2, fmt::format("--kalibr: {}", std::string(yaml.status().message()))};
+    }
+    if (auto failure = write(options.out_kalibr, *yaml)) return failure;
+  }
+  if (!options.out_ros.empty()) {
+    const fs::path ros(options.out_ros);
+    for (const calib::CalibrationRecord& camera : record.cameras) {
+      const fs::path path = ros.parent_path() / (ros.stem().string() + "_" + camera.camera_name +
+                                                 ros.extension().string());
+      if (auto failure = write(path.string(), calib::ToRosYaml(camera))) return failure;
+    }
+  }
+  std::cout << "wrote    "
+            << (written.empty() ? "nothing (use --json rig.json, --out stereo.yaml, --kalibr "
+                                  "camchain.yaml or --ros FILE)"
+                                : fmt::format("{}", fmt::join(written, ", ")))
+            << "\n";
+  return std::nullopt;
+}
+
+int RunCalibrateRig(const CalibrateOptions& options) {
+  std::vector<RigCameraInput> cameras;
+  if (auto failure = ParseRigCameras(options, &cameras)) return Report(*failure);
+  for (RigCameraInput& camera : cameras) {
+    if (auto failure = ListImages(camera.dir, &camera.paths)) {
+      return Report(
+          {failure->exit_code, fmt::format("camera {}: {}", camera.name, failure->message)});
+    }
+  }
+  for (const RigCameraInput& camera : cameras) {
+    if (camera.paths.size() != cameras[0].paths.size()) {
+      return Report({2, fmt::format("--images: {} has {} images but {} has {}: the folders must "
+                                    "hold one image per instant, paired by name order",
+                                    camera.dir, camera.paths.size(), cameras[0].dir,
+                                    cameras[0].paths.size())});
+    }
+  }
+  if (auto failure = CheckOutputs(options)) return Report(*failure);
+  if (options.fix_principal_point || options.fix_aspect_ratio) {
+    return Report({2,
+                   "--fix-principal-point and --fix-aspect-ratio are for one camera; a rig "
+                   "holds distortion terms only (--fix-k3, --fix-tangential, ...)"});
+  }
+  std::vector<geometry::ModelId> models;
+  for (const RigCameraInput& camera : cameras) models.push_back(camera.model);
+  absl::StatusOr<std::vector<int>> fixed = FixedDistortion(options.fixed_terms, models);
+  if (!fixed.ok()) return Report({2, std::string(fixed.status().message())});
+  absl::StatusOr<geometry::TargetSpec> target = LoadTarget(options, cameras[0].dir);
+  if (!target.ok()) return Report({2, std::string(target.status().message())});
+
+  std::vector<calib::RigCameraViews> views;
+  std::vector<std::vector<std::string>> not_found;
+  for (RigCameraInput& camera : cameras) {
+    if (auto failure =
+            DetectViews(options, *target, camera.paths, camera.name + ": ", &camera.detected)) {
+      return Report(*failure);
+    }
+    calib::RigCameraViews& out = views.emplace_back();
+    out.name = camera.name;
+    out.model = camera.model;
+    out.width = camera.detected.width;
+    out.height = camera.detected.height;
+    std::vector<std::string>& reasons = not_found.emplace_back();
+    for (const calib::CalibrationView& view : camera.detected.views) {
+      out.views.push_back(view.found ? view.observations
+                                     : calib::ViewObservations{view.observations.name, {}});
+      reasons.push_back(view.found ? "" : view.reason);
+    }
+  }
+  calib::RigCalibrationOptions rig_options;
+  rig_options.solve.fixed_distortion = *fixed;
+  if (options.baseline_m > 0) rig_options.nominal_baseline_m = options.baseline_m;
+  absl::StatusOr<calib::RigCalibrationResult> rig =
+      calib::CalibrateRig(*target, views, rig_options);
+  if (!rig.ok()) {
+    const int code = rig.status().code() == absl::StatusCode::kInternal ? 1 : 2;
+    return Report({code, std::string(rig.status().message())});
+  }
+  std::optional<calib::StereoRectification> rectification;
+  std::optional<std::string> rectification_note;
+  absl::StatusOr<calib::StereoRectification> rectified = calib::RectifyStereo(
+      rig->cameras[0].camera, rig->cameras[1].camera, rig->cameras[1].cam_from_rig);
+  if (rectified.ok()) {
+    rectification = *rectified;
+  } else {
+    rectification_note =
+        fmt::format("{} and {} not rectified: {}", rig->cameras[0].name, rig->cameras[1].name,
+                    std::string(rectified.status().message()));
+  }
+  calib::RigRecord record = calib::MakeRigRecord(*rig, not_found, rectification);
+  record.calibration_time = UtcNow();
+  std::cout << fmt::format("target   {}\n", DescribeTarget(*target))
+            << DescribeRig(cameras, record, rectification_note);
+  if (auto failure = WriteRigOutputs(options, record)) return Report(*failure);
+  return 0;
+}
+
 }  // namespace
 
 void AddCalibrateCommand(CLI::App& app, int* exit_code) {
@@ -499,8 +765,9 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
       "on an irisd (--camera)");
   auto options = std::make_shared<CalibrateOptions>();
   calibrate->add_option(
-      "--images", options->images_dir,
-      "Folder of PNG and JPEG images, read in name order (bmp, tif: skipped, with the reason)");
+      "--images", options->images,
+      "Folder of PNG and JPEG images, read in name order (bmp, tif: skipped, with the reason); "
+      "for a rig, NAME=DIR once per camera, the folders' images paired by name order");
   calibrate->add_option("--target", options->target_path,
                         "Kalibr target.yaml (default: target.yaml in the images folder, as "
                         "`iris grab` writes for sim cameras)");
@@ -515,7 +782,15 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                         "distortion_coefficients, ...)");
   calibrate->add_option("--json", options->out_json,
                         "Write JSON with the parameters, their std, views, warnings, coverage");
-  calibrate->add_option("--ros", options->out_ros, "Write a ROS camera_info YAML");
+  calibrate->add_option("--ros", options->out_ros,
+                        "Write a ROS camera_info YAML (a rig: one per camera, FILE's name + _NAME, "
+                        "the first two rectified)");
+  calibrate->add_option("--kalibr", options->out_kalibr, "Rigs: write Kalibr's camchain.yaml");
+  calibrate
+      ->add_option("--baseline-m", options->baseline_m,
+                   "Rigs: the nominal distance from the first camera to the second, metres: "
+                   "warn when the calibrated one is far from it")
+      ->check(CLI::PositiveNumber);
   calibrate->add_option("--camera-name", options->camera_name, "camera_name in the ROS file")
       ->capture_default_str();
   calibrate->add_flag("--fix-principal-point", options->fix_principal_point,
@@ -549,10 +824,13 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
           *live, {options->target_path, options->model, options->out_json, options->out_yaml,
                   options->out_ros, options->fix_principal_point, options->fix_aspect_ratio,
                   options->fixed_terms});
-    } else if (options->images_dir.empty()) {
+    } else if (options->images.empty()) {
       *exit_code = Report({2, "give --images DIR (offline) or --camera ID (live, over gRPC)"});
-    } else {
+    } else if (options->images.size() == 1 && options->images[0].find('=') == std::string::npos) {
+      options->images_dir = options->images[0];
       *exit_code = RunCalibrate(*options);
+    } else {
+      *exit_code = RunCalibrateRig(*options);
     }
   });
 }

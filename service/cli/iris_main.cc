@@ -1,3 +1,5 @@
+#include <glog/logging.h>
+
 #include <CLI/CLI.hpp>
 #include <exception>
 #include <iostream>
@@ -5,6 +7,9 @@
 #include "commands.h"
 
 int main(int argc, char** argv) {
+  // Ceres reports through glog, e.g. a rank-deficient covariance as a
+  // warning; the commands report that themselves (a standard deviation of inf).
+  FLAGS_minloglevel = google::GLOG_ERROR;
   CLI::App app{"iris: camera acquisition and calibration"};
   app.set_version_flag("--version", "iris " IRIS_VERSION);
   app.require_subcommand(1);

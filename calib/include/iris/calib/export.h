@@ -12,8 +12,9 @@
 // - ROS camera_info YAML (camera_calibration_parsers): image_width,
 //   image_height, camera_name, camera_matrix, distortion_model (plumb_bob for
 //   pinhole and radtan5, rational_polynomial for radtan8, equidistant for
-//   kb4), distortion_coefficients, rectification_matrix (identity),
-//   projection_matrix ([K | 0]: a monocular camera, not rectified).
+//   kb4), distortion_coefficients, rectification_matrix and
+//   projection_matrix (the identity and [K | 0] for a monocular camera; a
+//   stereo pair's R1 and P1, or R2 and P2, when the record has them).
 // - JSON with everything: model, width, height, fx, fy, cx, cy, distortion
 //   (a superset of the sim's camera.json), rms_px, std {fx fy cx cy
 //   distortion[]} (null for an infinite std), calibration_time, camera_name,
@@ -30,6 +31,7 @@
 // one, never half of one.
 #pragma once
 
+#include <array>
 #include <limits>
 #include <optional>
 #include <string>
@@ -66,6 +68,14 @@ struct CalibrationRecord {
   std::vector<ViewRecord> views;
   std::vector<Warning> warnings;
   std::optional<QualityReport> quality;  // JSON only; not read back
+  // A rectified camera of a stereo pair (stereo.h), for the ROS file's
+  // rectification_matrix and projection_matrix (row-major); unset, the ROS
+  // file has the identity and [K | 0]. Not read back.
+  struct Rectified {
+    std::array<double, 9> rotation;
+    std::array<double, 12> projection;
+  };
+  std::optional<Rectified> rectified;
 };
 
 // "fx" "fy" "cx" "cy" then the model's distortion terms as OpenCV names them

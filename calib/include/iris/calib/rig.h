@@ -59,8 +59,10 @@ struct RigCameraViews {
 
 struct RigCalibrationOptions {
   // Robust loss, outlier rounds, iterations and covariance, for each camera
-  // alone and for the joint solve. Its model is ignored (each camera has
-  // its own), and so are initial_camera and the fix_* options.
+  // alone and for the joint solve; fixed_distortion for every camera (each
+  // camera's model must have those indices). Its model is ignored (each
+  // camera has its own), and so are initial_camera, fix_aspect_ratio and
+  // fix_principal_point.
   CalibrationOptions solve;
   // A spanning-tree edge (two cameras) with fewer shared views than this is
   // warned of: the relative pose rests on too few instants.
