@@ -16,6 +16,14 @@ if(IRIS_BUILD_TESTS)
   set_tests_properties(calib_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
 endif()
 
+# Rig (stereo) calibration beside OpenCV's stereoCalibrate and stereoRectify (--quick).
+iris_add_executable(NAME iris_rig_bench SRCS rig_bench.cc
+  DEPS iris_bench_support iris::calib iris::sim iris::opencv fmt::fmt)
+if(IRIS_BUILD_TESTS)
+  add_test(NAME rig_bench_smoke COMMAND iris_rig_bench --quick)
+  set_tests_properties(rig_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 300)
+endif()
+
 # Target detection accuracy and speed beside OpenCV's checkerboard detectors
 # and the AprilTag library, on the same simulated images (--quick).
 iris_add_executable(NAME iris_detect_bench SRCS detect_bench.cc

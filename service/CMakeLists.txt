@@ -61,6 +61,7 @@ iris_add_library(NAME iris_client ALIAS iris::client
 
 iris_add_executable(NAME iris
   SRCS cli/iris_main.cc cli/grab_command.cc cli/list_command.cc cli/calibrate_command.cc
+       cli/image_files.cc cli/rectify_command.cc
   DEPS iris::camera_backends iris::sim iris::calib iris::drivers iris::image iris::opencv CLI11::CLI11
        nlohmann_json::nlohmann_json fmt::fmt glog::glog)
 

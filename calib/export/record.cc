@@ -9,9 +9,8 @@
 #include "iris/calib/export.h"
 
 namespace iris::calib {
-namespace {
 
-absl::StatusOr<std::string> ReadFile(const std::string& path) {
+absl::StatusOr<std::string> ReadTextFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     return absl::Status(
@@ -22,6 +21,8 @@ absl::StatusOr<std::string> ReadFile(const std::string& path) {
   text << in.rdbuf();
   return text.str();
 }
+
+namespace {
 
 absl::StatusOr<CalibrationRecord> Prefixed(const std::string& path,
                                            absl::StatusOr<CalibrationRecord> record) {
@@ -76,13 +77,13 @@ CalibrationRecord MakeCalibrationRecord(const CalibrationResult& result,
 }
 
 absl::StatusOr<CalibrationRecord> LoadOpenCvYaml(const std::string& path) {
-  absl::StatusOr<std::string> text = ReadFile(path);
+  absl::StatusOr<std::string> text = ReadTextFile(path);
   if (!text.ok()) return text.status();
   return Prefixed(path, ParseOpenCvYaml(*text));
 }
 
 absl::StatusOr<CalibrationRecord> LoadJson(const std::string& path) {
-  absl::StatusOr<std::string> text = ReadFile(path);
+  absl::StatusOr<std::string> text = ReadTextFile(path);
   if (!text.ok()) return text.status();
   return Prefixed(path, ParseJson(*text));
 }

@@ -214,4 +214,74 @@ absl::StatusOr<std::string> ToKalibrCamchain(const RigRecord& record) {
   return yaml;
 }
 
+absl::StatusOr<RigCalibrationResult> ParseRigJson(std::string_view text) {
+  const json root = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (root.is_discarded()) return absl::InvalidArgumentError("not valid JSON");
+  if (!root.is_object() || !root.contains("cameras") || !root["cameras"].is_array() ||
+      root["cameras"].size() < 2) {
+    return absl::InvalidArgumentError(
+        "a rig.json needs \"cameras\": a list of at least 2 (iris calibrate --images NAME=DIR "
+        "... --json writes one)");
+  }
+  RigCalibrationResult rig;
+  for (size_t c = 0; c < root["cameras"].size(); ++c) {
+    const json& entry = root["cameras"][c];
+    const auto bad = [&](std::string_view what) {
+      return absl::InvalidArgumentError(fmt::format("cameras[{}]: {}", c, what));
+    };
+    if (!entry.is_object() || !entry.contains("name") || !entry["name"].is_string() ||
+        entry["name"].get<std::string>().empty()) {
+      return bad("needs a \"name\"");
+    }
+    const std::string name = entry["name"].get<std::string>();
+    for (const RigCameraResult& other : rig.cameras) {
+      if (other.name == name) return bad(fmt::format("name '{}' is given twice", name));
+    }
+    absl::StatusOr<CalibrationRecord> lens = ParseJson(entry.dump());
+    if (!lens.ok()) return bad(fmt::format("{}: {}", name, std::string(lens.status().message())));
+    const json pose = entry.value("camera_from_rig", json());
+    const json rotation = pose.is_object() ? pose.value("rotation", json()) : json();
+    const json translation = pose.is_object() ? pose.value("translation_m", json()) : json();
+    const auto numbers = [](const json& list, size_t count) {
+      if (!list.is_array() || list.size() != count) return false;
+      for (const json& value : list) {
+        if (!value.is_number() || !std::isfinite(value.get<double>())) return false;
+      }
+      return true;
+    };
+    if (!numbers(rotation, 9) || !numbers(translation, 3)) {
+      return bad(
+          fmt::format("{}: camera_from_rig needs \"rotation\" (9 numbers, row-major) and "
+                      "\"translation_m\" (3 numbers)",
+                      name));
+    }
+    RigCameraResult& camera = rig.cameras.emplace_back();
+    camera.name = name;
+    camera.camera = lens->camera;
+    camera.param_std = lens->param_std;
+    for (size_t i = 0; i < 9; ++i) camera.cam_from_rig.rotation[i] = rotation[i].get<double>();
+    for (size_t i = 0; i < 3; ++i)
+      camera.cam_from_rig.translation[i] = translation[i].get<double>();
+    const Eigen::Matrix3d r = Rotation(camera.cam_from_rig);
+    if (!((r * r.transpose() - Eigen::Matrix3d::Identity()).norm() < 1e-6) ||
+        !(std::abs(r.determinant() - 1) < 1e-6)) {
+      return bad(fmt::format("{}: camera_from_rig's rotation is not a rotation matrix", name));
+    }
+    camera.baseline_m = Eigen::Vector3d(camera.cam_from_rig.translation.data()).norm();
+    camera.parent = c == 0 ? -1 : 0;
+  }
+  return rig;
+}
+
+absl::StatusOr<RigCalibrationResult> LoadRigJson(const std::string& path) {
+  absl::StatusOr<std::string> text = ReadTextFile(path);
+  if (!text.ok()) return text.status();
+  absl::StatusOr<RigCalibrationResult> rig = ParseRigJson(*text);
+  if (!rig.ok()) {
+    return absl::Status(rig.status().code(),
+                        fmt::format("{}: {}", path, std::string(rig.status().message())));
+  }
+  return rig;
+}
+
 }  // namespace iris::calib

@@ -395,50 +395,120 @@ RigCameraResult SummarizeCamera(
 }
 
 // Step 6's covariance: the intrinsics' and extrinsics' standard deviations.
+// (J^T J)^-1 over the cameras' blocks, the boards eliminated: J^T J's board
+// blocks are 6x6 and independent of each other, so the cameras' part of the
+// inverse is the inverse of the Schur complement S = H_cc - sum_b H_cb
+// H_bb^-1 H_bc, a few dozen rows. Ceres's Covariance factors the whole
+// matrix instead, which took half the calibration's time. The columns are
+// the blocks' tangent spaces (held terms left out); nullopt when S is
+// singular (some combination of the cameras' parameters is not observed).
+std::optional<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem,
+                                                const std::vector<double*>& camera_blocks,
+                                                const std::vector<double*>& boards,
+                                                int camera_columns) {
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.parameter_blocks = camera_blocks;
+  evaluate.parameter_blocks.insert(evaluate.parameter_blocks.end(), boards.begin(), boards.end());
+  // The information matrix of the least-squares fit, not Huber-reweighted.
+  evaluate.apply_loss_function = false;
+  ceres::CRSMatrix jacobian;
+  if (!problem->Evaluate(evaluate, nullptr, nullptr, nullptr, &jacobian)) return std::nullopt;
+  const int n = camera_columns;
+  Eigen::MatrixXd h_cc = Eigen::MatrixXd::Zero(n, n);
+  std::vector<Eigen::Matrix<double, Eigen::Dynamic, kPoseSize>> h_cb(
+      boards.size(), Eigen::Matrix<double, Eigen::Dynamic, kPoseSize>::Zero(n, kPoseSize));
+  std::vector<Eigen::Matrix<double, kPoseSize, kPoseSize>> h_bb(
+      boards.size(), Eigen::Matrix<double, kPoseSize, kPoseSize>::Zero());
+  std::vector<std::pair<int, double>> camera_part;
+  for (int row = 0; row < jacobian.num_rows; ++row) {
+    camera_part.clear();
+    Eigen::Matrix<double, kPoseSize, 1> board_part = Eigen::Matrix<double, kPoseSize, 1>::Zero();
+    int board = -1;
+    for (int k = jacobian.rows[size_t(row)]; k < jacobian.rows[size_t(row) + 1]; ++k) {
+      const int column = jacobian.cols[size_t(k)];
+      const double value = jacobian.values[size_t(k)];
+      if (column < n) {
+        camera_part.emplace_back(column, value);
+      } else {
+        board = (column - n) / kPoseSize;  // a residual sees one board at most
+        board_part((column - n) % kPoseSize) = value;
+      }
+    }
+    for (const auto& [i, a] : camera_part) {
+      for (const auto& [j, b] : camera_part) h_cc(i, j) += a * b;
+      if (board >= 0) h_cb[size_t(board)].row(i) += a * board_part.transpose();
+    }
+    if (board >= 0) h_bb[size_t(board)] += board_part * board_part.transpose();
+  }
+  Eigen::MatrixXd schur = h_cc;
+  for (size_t b = 0; b < boards.size(); ++b) {
+    const Eigen::LDLT<Eigen::Matrix<double, kPoseSize, kPoseSize>> board_inverse(h_bb[b]);
+    if (board_inverse.info() != Eigen::Success) return std::nullopt;
+    schur -= h_cb[b] * board_inverse.solve(h_cb[b].transpose());
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(schur);
+  const Eigen::VectorXd& values = eigen.eigenvalues();
+  // As Ceres's default: singular below a reciprocal condition number of 1e-14.
+  if (!(values.minCoeff() > 1e-14 * values.maxCoeff())) return std::nullopt;
+  return eigen.eigenvectors() * values.cwiseInverse().asDiagonal() *
+         eigen.eigenvectors().transpose();
+}
+
 void ComputeCovariance(const Totals& totals, int active_boards,
                        const std::vector<int>& fixed_distortion, RigProblem* rig,
                        std::vector<RigCameraResult>* results) {
   std::vector<RigCamera>& cameras = *rig->cameras;
-  int free_params = kPoseSize * active_boards - int(fixed_distortion.size() * cameras.size());
-  std::vector<std::pair<const double*, const double*>> blocks;
+  int free_params = kPoseSize * active_boards;
+  // The cameras' blocks and where their tangent columns start; the ambient
+  // index of each intrinsics column (the held terms have none).
+  std::vector<double*> camera_blocks;
+  std::vector<int> intrinsics_column(cameras.size()), extrinsics_column(cameras.size(), -1);
+  std::vector<std::vector<int>> free_terms(cameras.size());
+  int columns = 0;
   for (size_t c = 0; c < cameras.size(); ++c) {
-    free_params += geometry::NumParams(cameras[c].model) + (c > 0 ? kPoseSize : 0);
-    blocks.emplace_back(cameras[c].intrinsics.data(), cameras[c].intrinsics.data());
-    if (c > 0) blocks.emplace_back(cameras[c].cam_from_rig.data(), cameras[c].cam_from_rig.data());
+    const int num_params = geometry::NumParams(cameras[c].model);
+    for (int i = 0; i < num_params; ++i) {
+      const bool held = std::find(fixed_distortion.begin(), fixed_distortion.end(), i - 4) !=
+                        fixed_distortion.end();
+      if (!held) free_terms[c].push_back(i);
+    }
+    camera_blocks.push_back(cameras[c].intrinsics.data());
+    intrinsics_column[c] = columns;
+    columns += int(free_terms[c].size());
+    if (c > 0) {
+      camera_blocks.push_back(cameras[c].cam_from_rig.data());
+      extrinsics_column[c] = columns;
+      columns += kPoseSize;
+    }
+  }
+  free_params += columns;
+  std::vector<double*> boards;
+  for (std::optional<std::array<double, kPoseSize>>& board : *rig->boards) {
+    if (board && rig->problem->HasParameterBlock(board->data())) boards.push_back(board->data());
   }
   const int dof = 2 * totals.used - free_params;
-  ceres::Covariance::Options covariance_options;
-  // The information matrix of the least-squares fit, not Huber-reweighted.
-  covariance_options.apply_loss_function = false;
-  ceres::Covariance covariance(covariance_options);
-  const bool computed = dof > 0 && covariance.Compute(blocks, rig->problem.get());
+  const std::optional<Eigen::MatrixXd> unscaled =
+      dof > 0 ? CameraCovariance(rig->problem.get(), camera_blocks, boards, columns) : std::nullopt;
   const double sigma2 = dof > 0 ? totals.squared / dof : kInfinity;
-  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   for (size_t c = 0; c < cameras.size(); ++c) {
     RigCameraResult& result = (*results)[c];
     const int num_params = geometry::NumParams(cameras[c].model);
-    RowMajor intrinsics(num_params, num_params);
-    const bool have_intrinsics =
-        computed && covariance.GetCovarianceBlock(cameras[c].intrinsics.data(),
-                                                  cameras[c].intrinsics.data(), intrinsics.data());
-    result.param_std.assign(size_t(num_params), kInfinity);
-    for (int i = 0; have_intrinsics && i < num_params; ++i) {
-      result.param_std[size_t(i)] = std::sqrt(std::max(0.0, sigma2 * intrinsics(i, i)));
-    }
     // Held terms have no spread (0, as Calibrate reports them) even unsolved.
-    for (int index : fixed_distortion) result.param_std[size_t(4 + index)] = 0;
+    result.param_std.assign(size_t(num_params), 0.0);
+    for (size_t k = 0; k < free_terms[c].size(); ++k) {
+      const int column = intrinsics_column[c] + int(k);
+      result.param_std[size_t(free_terms[c][k])] =
+          unscaled ? std::sqrt(std::max(0.0, sigma2 * (*unscaled)(column, column))) : kInfinity;
+    }
     if (c == 0) continue;
-    RowMajor extrinsics(kPoseSize, kPoseSize);
-    const bool have_extrinsics = computed && covariance.GetCovarianceBlock(
-                                                 cameras[c].cam_from_rig.data(),
-                                                 cameras[c].cam_from_rig.data(), extrinsics.data());
-    if (!have_extrinsics) {
+    if (!unscaled) {
       result.rotation_std_deg.fill(kInfinity);
       result.translation_std_mm.fill(kInfinity);
       result.baseline_std_mm = kInfinity;
       continue;
     }
-    extrinsics *= sigma2;
+    const Eigen::Matrix<double, kPoseSize, kPoseSize> extrinsics =
+        sigma2 * unscaled->block<kPoseSize, kPoseSize>(extrinsics_column[c], extrinsics_column[c]);
     for (int i = 0; i < 3; ++i) {
       result.rotation_std_deg[size_t(i)] =
           std::sqrt(std::max(0.0, extrinsics(i, i))) * kDegreesPerRadian;

@@ -300,13 +300,22 @@ absl::Status CheckMapCameras(const geometry::Camera& source, const geometry::Cam
 // The fold radius of `source` within the rays the output's corners ask for:
 // rays beyond the corners are never asked for; beyond the fold radius they
 // would alias pixels nearer the centre.
-double FoldRadiusForOutput(const geometry::Camera& source, const geometry::Camera& output) {
+double FoldRadiusForOutput(const geometry::Camera& source, const geometry::Camera& output,
+                           const std::array<double, 9>& r) {
   const double ofx = output.params[0], ofy = output.params[1];
   const double ocx = output.params[2], ocy = output.params[3];
   double max_radius = 0;
   for (double u : {-0.5, output.width - 0.5}) {
     for (double v : {-0.5, output.height - 0.5}) {
-      max_radius = std::max(max_radius, std::hypot((u - ocx) / ofx, (v - ocy) / ofy));
+      // The corner's ray in the source frame: R^T (x, y, 1).
+      const double x = (u - ocx) / ofx, y = (v - ocy) / ofy;
+      const double sx = r[0] * x + r[3] * y + r[6], sy = r[1] * x + r[4] * y + r[7];
+      const double sz = r[2] * x + r[5] * y + r[8];
+      if (!(sz > 0)) {  // turned beyond 90 degrees: search as far as a ray can go
+        max_radius = std::max(max_radius, 100.0);
+        continue;
+      }
+      max_radius = std::max(max_radius, std::hypot(sx / sz, sy / sz));
     }
   }
   return geometry::VisitModel(source.model, [&](auto model) {
@@ -338,13 +347,18 @@ class UndistortMap::Builder {
     const double ofx = output.params[0], ofy = output.params[1];
     const double ocx = output.params[2], ocy = output.params[3];
     const double fold_radius2 = fold_radius * fold_radius;
+    const std::array<double, 9>& r = map_.output_from_source_;
     for (int y = 0; y < output.height; ++y) {
       BeginRow();
       for (int x = 0; x < output.width; ++x) {
-        const double ray_x = (x - ocx) / ofx, ray_y = (y - ocy) / ofy;
+        const double out_x = (x - ocx) / ofx, out_y = (y - ocy) / ofy;
+        // The output ray in the source frame: R^T (x, y, 1), at z = 1.
+        const double point[3] = {r[0] * out_x + r[3] * out_y + r[6],
+                                 r[1] * out_x + r[4] * out_y + r[7],
+                                 r[2] * out_x + r[5] * out_y + r[8]};
+        const double ray_x = point[0] / point[2], ray_y = point[1] / point[2];
         double pixel[2] = {-1e9, -1e9};
-        const double point[3] = {ray_x, ray_y, 1};
-        const bool seen = ray_x * ray_x + ray_y * ray_y <= fold_radius2 &&
+        const bool seen = point[2] > 0 && ray_x * ray_x + ray_y * ray_y <= fold_radius2 &&
                           Model::ImgFromCam(source.params.data(), point, pixel) &&
                           pixel[0] >= -0.5 && pixel[0] <= width - 0.5 && pixel[1] >= -0.5 &&
                           pixel[1] <= height - 0.5;
@@ -446,11 +460,37 @@ class UndistortMap::Builder {
 
 absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source,
                                                   const geometry::Camera& output) {
+  return Create(source, output, {1, 0, 0, 0, 1, 0, 0, 0, 1});
+}
+
+absl::StatusOr<UndistortMap> UndistortMap::Create(const geometry::Camera& source,
+                                                  const geometry::Camera& output,
+                                                  const std::array<double, 9>& output_from_source) {
   if (absl::Status status = CheckMapCameras(source, output); !status.ok()) return status;
+  // R R^T = I and det R = 1, to rounding.
+  const std::array<double, 9>& r = output_from_source;
+  double off = 0;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      const double dot = r[size_t(3 * i)] * r[size_t(3 * j)] +
+                         r[size_t(3 * i + 1)] * r[size_t(3 * j + 1)] +
+                         r[size_t(3 * i + 2)] * r[size_t(3 * j + 2)];
+      off = std::max(off, std::abs(dot - (i == j ? 1 : 0)));
+    }
+  }
+  const double det = r[0] * (r[4] * r[8] - r[5] * r[7]) - r[1] * (r[3] * r[8] - r[5] * r[6]) +
+                     r[2] * (r[3] * r[7] - r[4] * r[6]);
+  if (!(off < 1e-6) || !(std::abs(det - 1) < 1e-6)) {
+    return absl::InvalidArgumentError(
+        fmt::format("output_from_source must be a rotation (R R^T = I, det R = 1); it is off by "
+                    "{:.3g}, det {:.6g}",
+                    off, det));
+  }
   UndistortMap map;
   map.source_ = source;
   map.output_ = output;
-  const double fold_radius = FoldRadiusForOutput(source, output);
+  map.output_from_source_ = output_from_source;
+  const double fold_radius = FoldRadiusForOutput(source, output, output_from_source);
   Builder builder(map);
   geometry::VisitModel(source.model,
                        [&](auto model) { builder.AddRows<decltype(model)>(fold_radius); });

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "image_files.h"
 #include "iris/calib/calibrate.h"
 #include "iris/calib/calibrate_views.h"
 #include "iris/calib/detect.h"
@@ -66,28 +67,10 @@ int Report(const Failure& failure) {
   return failure.exit_code;
 }
 
-bool IsImageFile(const fs::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return char(std::tolower(c)); });
-  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" ||
-         ext == ".tiff";
-}
-
 std::optional<Failure> ListImages(const std::string& dir, std::vector<fs::path>* images) {
-  std::error_code ec;
-  if (!fs::exists(dir, ec)) return Failure{2, fmt::format("--images {}: no such folder", dir)};
-  if (!fs::is_directory(dir, ec)) {
-    return Failure{2, fmt::format("--images {}: not a folder", dir)};
-  }
-  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
-    if (it->is_regular_file(ec) && IsImageFile(it->path())) images->push_back(it->path());
-  }
-  if (ec) return Failure{2, fmt::format("--images {}: cannot list: {}", dir, ec.message())};
-  if (images->empty()) {
-    return Failure{2, fmt::format("--images {}: no images (png, jpg, jpeg) in the folder", dir)};
-  }
-  std::sort(images->begin(), images->end());
+  absl::StatusOr<std::vector<fs::path>> listed = ListImageFiles(dir);
+  if (!listed.ok()) return Failure{2, std::string(listed.status().message())};
+  *images = *std::move(listed);
   return std::nullopt;
 }
 
@@ -238,41 +221,6 @@ struct Detected {
   int width = 0;  // of every readable image
   int height = 0;
 };
-
-// An image file's bytes. Files larger than any PNG or JPEG of
-// `max_pixels` grey pixels could be are not read into memory.
-absl::StatusOr<std::vector<uint8_t>> ReadImageFile(const fs::path& path, int64_t max_pixels) {
-  std::error_code ec;
-  const uintmax_t size = fs::file_size(path, ec);
-  if (ec) return absl::NotFoundError(fmt::format("cannot be read: {}", ec.message()));
-  // A PNG of 16-bit RGBA, uncompressed, with room for chunks.
-  if (size > uintmax_t(8 * max_pixels + (16 << 20))) {
-    return absl::ResourceExhaustedError(
-        fmt::format("the file is {} MiB, more than an image of at most {:.0f} MP needs", size >> 20,
-                    double(max_pixels) * 1e-6));
-  }
-  std::ifstream in(path, std::ios::binary);
-  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)),
-                             std::istreambuf_iterator<char>());
-  if (!in.good() && !in.eof()) return absl::NotFoundError("cannot be read");
-  return bytes;
-}
-
-// Why an image is skipped, for the list of views, from its reading's error.
-std::string SkipReason(const fs::path& path, const absl::Status& status) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return char(std::tolower(c)); });
-  if (ext == ".bmp" || ext == ".tif" || ext == ".tiff") {
-    return "cannot be read as an image: only PNG and JPEG are read (their size is checked "
-           "before decoding); convert it";
-  }
-  if (status.code() == absl::StatusCode::kResourceExhausted) {
-    return fmt::format("too large: {} (--max-megapixels)", std::string(status.message()));
-  }
-  return fmt::format("cannot be read as an image (corrupt, truncated or not an image): {}",
-                     std::string(status.message()));
-}
 
 // Detection, with progress: slow per image when the fallback detector has
 // to run (iris_detect_bench times both). Each image's header is read before

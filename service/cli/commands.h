@@ -16,6 +16,8 @@ void AddGrabCommand(CLI::App& app, int* exit_code);
 void AddCamerasCommand(CLI::App& app, int* exit_code);
 void AddStreamCommand(CLI::App& app, int* exit_code);
 void AddCalibrateCommand(CLI::App& app, int* exit_code);
+// `iris rectify RIG.json`: rectified image pairs of two cameras of a rig.
+void AddRectifyCommand(CLI::App& app, int* exit_code);
 // `iris intrinsics ID`: a camera's stored calibration, over gRPC.
 void AddIntrinsicsCommand(CLI::App& app, int* exit_code);
 

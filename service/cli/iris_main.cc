@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   iris::cli::AddCamerasCommand(app, &exit_code);
   iris::cli::AddStreamCommand(app, &exit_code);
   iris::cli::AddCalibrateCommand(app, &exit_code);
+  iris::cli::AddRectifyCommand(app, &exit_code);
   iris::cli::AddIntrinsicsCommand(app, &exit_code);
   try {
     app.parse(argc, argv);

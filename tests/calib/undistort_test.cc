@@ -79,18 +79,19 @@ cv::Matx33d CameraMatrix(const Camera& camera) {
 
 // OpenCV's undistortion of `image` by the same lens into the map's output
 // camera, with fixed-point CV_16SC2 maps.
-cv::Mat OpenCvUndistort(const UndistortMap& map, const cv::Mat& image) {
+cv::Mat OpenCvUndistort(const UndistortMap& map, const cv::Mat& image,
+                        const cv::Matx33d& rotation = cv::Matx33d::eye()) {
   const Camera& lens = map.source();
   const auto distortion = lens.Distortion();
   const std::vector<double> d(distortion.begin(), distortion.end());
   const cv::Size size(map.output().width, map.output().height);
   cv::Mat map1, map2;
   if (lens.model == ModelId::kKannalaBrandt4) {
-    cv::fisheye::initUndistortRectifyMap(CameraMatrix(lens), d, cv::Matx33d::eye(),
+    cv::fisheye::initUndistortRectifyMap(CameraMatrix(lens), d, rotation,
                                          CameraMatrix(map.output()), size, CV_16SC2, map1, map2);
   } else {
-    cv::initUndistortRectifyMap(CameraMatrix(lens), d, cv::noArray(), CameraMatrix(map.output()),
-                                size, CV_16SC2, map1, map2);
+    cv::initUndistortRectifyMap(CameraMatrix(lens), d, rotation, CameraMatrix(map.output()), size,
+                                CV_16SC2, map1, map2);
   }
   cv::Mat out;
   cv::remap(image, out, map1, map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
@@ -132,11 +133,12 @@ Difference CompareInterior(const UndistortMap& map, const cv::Mat& ours, const c
   return d;
 }
 
-void ExpectMatchesOpenCv(const UndistortMap& map, int channels) {
+void ExpectMatchesOpenCv(const UndistortMap& map, int channels,
+                         const cv::Matx33d& rotation = cv::Matx33d::eye()) {
   const cv::Mat image = Texture(map.source().width, map.source().height, channels, 11);
   auto ours = map.Apply(ToFrame(image));
   ASSERT_TRUE(ours.ok()) << ours.status();
-  const Difference d = CompareInterior(map, ToMat(*ours), OpenCvUndistort(map, image));
+  const Difference d = CompareInterior(map, ToMat(*ours), OpenCvUndistort(map, image, rotation));
   // Most of the output must be compared, not just a sliver.
   EXPECT_GT(d.compared, channels * map.output().width * map.output().height / 2);
   EXPECT_LT(d.mean, 0.5);
@@ -193,6 +195,31 @@ TEST(UndistortMap, Kb4MatchesOpenCvFisheye) {
   ASSERT_TRUE(map.ok()) << map.status();
   ExpectMatchesOpenCv(*map, 1);
   ExpectMatchesOpenCv(*map, 3);
+}
+
+TEST(UndistortMap, RectifyingMapsMatchOpenCvsWithTheSameRotation) {
+  // A rectifying rotation as stereoRectify gives one: a few degrees.
+  cv::Matx33d rotation;
+  cv::Rodrigues(cv::Vec3d(0.01, -0.05, 0.02), rotation);
+  std::array<double, 9> output_from_source{};
+  for (int i = 0; i < 9; ++i) output_from_source[size_t(i)] = rotation.val[i];
+  for (const Camera& lens : {BarrelLens(), FisheyeLens()}) {
+    auto output = UndistortedCamera(lens, {.balance = 0});
+    ASSERT_TRUE(output.ok()) << output.status();
+    auto map = UndistortMap::Create(lens, *output, output_from_source);
+    ASSERT_TRUE(map.ok()) << map.status();
+    ExpectMatchesOpenCv(*map, 1, rotation);
+  }
+  // A matrix that is not a rotation is refused.
+  std::array<double, 9> scaled = output_from_source;
+  for (double& value : scaled) value *= 1.01;
+  auto output = UndistortedCamera(BarrelLens(), {.balance = 0});
+  ASSERT_TRUE(output.ok());
+  const auto refused = UndistortMap::Create(BarrelLens(), *output, scaled);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("must be a rotation"), std::string::npos)
+      << refused.status();
 }
 
 TEST(UndistortMap, SourcePositionsAreTheLensWithinTheFixedPointStep) {

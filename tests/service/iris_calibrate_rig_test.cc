@@ -203,6 +203,54 @@ TEST(IrisCalibrateRig, CalibratesOpenCvsStereoSampleAndRectifiesItNoWorseThanOpe
   EXPECT_TRUE(Contains(chain, "distortion_model: radtan")) << chain;
   EXPECT_TRUE(fs::exists(dir.File("ros_left.yaml")));
   EXPECT_TRUE(fs::exists(dir.File("ros_right.yaml")));
+
+  // iris rectify on the rig.json: in the rectified pairs OpenCV's detector
+  // finds the corners of each pair on the same rows.
+  const CommandResult rectified = iris::test_support::RunCommand(
+      std::string(IRIS_CLI_PATH) + " rectify " + dir.File("rig.json") + " --images left=" +
+      kLeftImages + " --images right=" + kRightImages + " --out " + dir.File("rectified"));
+  ASSERT_EQ(rectified.exit_code, 0) << rectified.output;
+  EXPECT_TRUE(Contains(rectified.output, "wrote    13 pairs")) << rectified.output;
+  double squared = 0;
+  int count = 0;
+  for (const fs::path& left_path : Jpegs(kLeftImages)) {
+    const std::string stem = left_path.stem().string();
+    const std::string right_stem = "right" + stem.substr(4);
+    const cv::Mat left_image =
+        cv::imread(dir.File("rectified/left/" + stem + ".png"), cv::IMREAD_GRAYSCALE);
+    const cv::Mat right_image =
+        cv::imread(dir.File("rectified/right/" + right_stem + ".png"), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(left_image.empty() || right_image.empty()) << stem;
+    EXPECT_TRUE(fs::exists(dir.File("rectified/side_by_side/" + stem + ".png")));
+    std::vector<cv::Point2f> a, b;
+    if (!cv::findChessboardCorners(left_image, cv::Size(9, 6), a) ||
+        !cv::findChessboardCorners(right_image, cv::Size(9, 6), b)) {
+      continue;
+    }
+    const cv::TermCriteria until(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 30, 0.01);
+    cv::cornerSubPix(left_image, a, cv::Size(11, 11), cv::Size(-1, -1), until);
+    cv::cornerSubPix(right_image, b, cv::Size(11, 11), cv::Size(-1, -1), until);
+    for (size_t k = 0; k < a.size(); ++k) {
+      squared += std::pow(a[k].y - b[k].y, 2);
+      ++count;
+    }
+  }
+  ASSERT_GT(count, 54 * 10);
+  std::cout << "rows of OpenCV's corners in the rectified pairs differ by "
+            << std::sqrt(squared / count) << " px RMS over " << count << " corners\n";
+  EXPECT_LT(std::sqrt(squared / count), 0.5);
+
+  // A pair of cameras the rig does not have, and a file that is not a rig.
+  const CommandResult unknown = iris::test_support::RunCommand(
+      std::string(IRIS_CLI_PATH) + " rectify " + dir.File("rig.json") +
+      " --pair left,middle --images left=" + kLeftImages + " --out " + dir.File("bad"));
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
+  EXPECT_TRUE(Contains(unknown.output, "give two cameras of")) << unknown.output;
+  const CommandResult not_a_rig =
+      iris::test_support::RunCommand(std::string(IRIS_CLI_PATH) + " rectify " + target +
+                                     " --images left=" + kLeftImages + " --out " + dir.File("bad"));
+  EXPECT_EQ(not_a_rig.exit_code, 2) << not_a_rig.output;
+  EXPECT_TRUE(Contains(not_a_rig.output, "not valid JSON")) << not_a_rig.output;
 }
 
 // A simulated stereo pair's frames, rendered in process at the same

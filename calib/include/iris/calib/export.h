@@ -120,6 +120,10 @@ absl::Status WriteOpenCvYaml(const CalibrationRecord& record, const std::string&
 absl::Status WriteRosYaml(const CalibrationRecord& record, const std::string& path);
 absl::Status WriteJson(const CalibrationRecord& record, const std::string& path);
 
+// The whole of a file; NotFound when it does not exist, InvalidArgument when
+// it cannot be read (the message names the path and the reason).
+absl::StatusOr<std::string> ReadTextFile(const std::string& path);
+
 // Replaces `path` by `contents` atomically (see above). The folder must
 // exist.
 absl::Status WriteFileAtomically(const std::string& path, std::string_view contents);

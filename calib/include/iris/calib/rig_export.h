@@ -58,4 +58,11 @@ absl::StatusOr<std::string> ToStereoOpenCvYaml(const RigRecord& record);
 // InvalidArgument for a camera Kalibr has no model for (radtan8).
 absl::StatusOr<std::string> ToKalibrCamchain(const RigRecord& record);
 
+// rig.json read back: each camera's name, lens, param_std and cam_from_rig
+// (the rest of RigCalibrationResult is left empty). InvalidArgument, naming
+// the camera and field, for malformed JSON, fewer than 2 cameras, a repeated
+// name, or a camera_from_rig that is not a rotation and a translation.
+absl::StatusOr<RigCalibrationResult> ParseRigJson(std::string_view text);
+absl::StatusOr<RigCalibrationResult> LoadRigJson(const std::string& path);
+
 }  // namespace iris::calib

@@ -102,6 +102,13 @@ class UndistortMap {
   // camera (geometry::ModelId::kPinhole) of positive size.
   static absl::StatusOr<UndistortMap> Create(const geometry::Camera& source,
                                              const geometry::Camera& output);
+  // The same, with the output camera turned by `output_from_source` (a
+  // rotation, row-major): a rectified view, as cv::initUndistortRectifyMap
+  // takes R (e.g. StereoRectification's R1, stereo.h) and P's left 3x3 as
+  // the output camera. InvalidArgument when it is not a rotation.
+  static absl::StatusOr<UndistortMap> Create(const geometry::Camera& source,
+                                             const geometry::Camera& output,
+                                             const std::array<double, 9>& output_from_source);
   // Shorthand for Create(source, UndistortedCamera(source, options)).
   static absl::StatusOr<UndistortMap> Create(const geometry::Camera& source,
                                              const UndistortedCameraOptions& options = {});
@@ -139,6 +146,7 @@ class UndistortMap {
 
   geometry::Camera source_;
   geometry::Camera output_;
+  std::array<double, 9> output_from_source_{1, 0, 0, 0, 1, 0, 0, 0, 1};
   // Per output row y, its runs are runs_[row_runs_[y] .. row_runs_[y + 1]).
   std::vector<Run> runs_;
   std::vector<int32_t> row_runs_;
