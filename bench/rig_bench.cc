@@ -330,7 +330,8 @@ void RenderedStereo(bool quick) {
       "| seed | views | baseline err mm (4) | | | | rotation err deg (4) | | | | vertical "
       "disparity px (4) | | | |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   const int views = quick ? 10 : 20;
-  const std::vector<int> seeds = quick ? std::vector<int>{1} : std::vector<int>{1, 2, 3, 4, 5};
+  const std::vector<int> seeds =
+      quick ? std::vector<int>{1} : std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
   // Per pipeline (Iris, Iris's solver on OpenCV's corners, OpenCV fixed, OpenCV joint).
   std::vector<std::vector<double>> baseline(4), rotation_errors(4), disparity(4);
   int opencv_misdetections = 0;

@@ -1,7 +1,7 @@
 # The frame-grabber abstraction.
 iris_add_library(NAME iris_drivers ALIAS iris::drivers
   SRCS clock.cc frame.cc frame_source.cc camera_uri.cc camera_registry.cc frame_queue.cc grabber.cc
-    convert.cc worker_pool.cc
+    convert.cc worker_pool.cc frame_set.cc
   PUBLIC_DEPS absl::status absl::statusor absl::time
   PRIVATE_DEPS fmt::fmt iris::image iris::opencv)
 

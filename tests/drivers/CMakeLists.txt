@@ -6,6 +6,7 @@ iris_add_test(NAME camera_registry_test SRCS camera_registry_test.cc DEPS iris::
 iris_add_test(NAME convert_test SRCS convert_test.cc DEPS iris::drivers iris::opencv)
 iris_add_test(NAME worker_pool_test SRCS worker_pool_test.cc DEPS iris::drivers)
 iris_add_test(NAME grabber_test SRCS grabber_test.cc DEPS iris::drivers iris::test_support fmt::fmt)
+iris_add_test(NAME frame_set_test SRCS frame_set_test.cc DEPS iris::drivers iris::sim)
 
 if(IRIS_WITH_ARAVIS)
   iris_add_test(NAME aravis_frame_ids_test SRCS aravis_frame_ids_test.cc DEPS iris::aravis)
