@@ -79,19 +79,31 @@ absl::StatusOr<StereoRectification> RectifyStereo(const geometry::Camera& first,
   const cv::Size size(first.width, first.height);
   cv::Mat r1, r2, p1, p2, q;
   StereoRectification out;
-  if (first_fisheye) {
-    cv::fisheye::stereoRectify(k1, DistortionCoefficients(first), k2,
-                               DistortionCoefficients(second), size, rotation, translation, r1, r2,
-                               p1, p2, q, cv::CALIB_ZERO_DISPARITY, size, alpha);
-    // cv::fisheye gives no valid regions: the whole image.
-    out.first_valid = out.second_valid = {0, 0, first.width, first.height};
-  } else {
-    cv::Rect first_valid, second_valid;
-    cv::stereoRectify(k1, DistortionCoefficients(first), k2, DistortionCoefficients(second), size,
-                      rotation, translation, r1, r2, p1, p2, q, cv::CALIB_ZERO_DISPARITY, alpha,
-                      size, &first_valid, &second_valid);
-    out.first_valid = Region(first_valid);
-    out.second_valid = Region(second_valid);
+  // OpenCV throws on input it cannot use (a rig.json is anyone's file).
+  try {
+    if (first_fisheye) {
+      cv::fisheye::stereoRectify(k1, DistortionCoefficients(first), k2,
+                                 DistortionCoefficients(second), size, rotation, translation, r1,
+                                 r2, p1, p2, q, cv::CALIB_ZERO_DISPARITY, size, alpha);
+      // cv::fisheye gives no valid regions: the whole image.
+      out.first_valid = out.second_valid = {0, 0, first.width, first.height};
+    } else {
+      cv::Rect first_valid, second_valid;
+      cv::stereoRectify(k1, DistortionCoefficients(first), k2, DistortionCoefficients(second), size,
+                        rotation, translation, r1, r2, p1, p2, q, cv::CALIB_ZERO_DISPARITY, alpha,
+                        size, &first_valid, &second_valid);
+      out.first_valid = Region(first_valid);
+      out.second_valid = Region(second_valid);
+    }
+  } catch (const cv::Exception& e) {
+    return absl::InvalidArgumentError(
+        fmt::format("RectifyStereo: OpenCV cannot rectify this pair: {}", e.what()));
+  }
+  if (!(r1.total() == 9 && p1.total() == 12 && q.total() == 16) || !cv::checkRange(r1) ||
+      !cv::checkRange(r2) || !cv::checkRange(p1) || !cv::checkRange(p2)) {
+    return absl::InvalidArgumentError(
+        "RectifyStereo: the rectification of this pair is not finite: check the cameras' "
+        "intrinsics and relative pose");
   }
   cv::cv2eigen(r1, out.first_rotation);
   cv::cv2eigen(r2, out.second_rotation);
