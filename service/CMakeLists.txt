@@ -6,7 +6,7 @@ iris_add_library(NAME iris_store ALIAS iris::store
   PUBLIC_DEPS iris::calib Eigen3::Eigen absl::status absl::statusor
   PRIVATE_DEPS fmt::fmt nlohmann_json::nlohmann_json OpenSSL::Crypto)
 iris_add_library(NAME iris_session ALIAS iris::session
-  SRCS session/calibration_session.cc session/camera_feed.cc
+  SRCS session/calibration_session.cc session/camera_feed.cc session/rig_session.cc
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/session/include
   PUBLIC_DEPS iris::store iris::calib iris::drivers iris::image absl::time
   PRIVATE_DEPS fmt::fmt)

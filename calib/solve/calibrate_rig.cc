@@ -54,7 +54,17 @@ struct RigCamera {
   CalibrationResult alone;
 };
 
-absl::Status CheckCameras(std::span<const RigCameraViews> cameras) {
+absl::Status CheckInputs(std::span<const RigCameraViews> cameras,
+                         const RigCalibrationOptions& options) {
+  if (options.min_shared_views < 1 || !(options.disagreement_ratio >= 1) ||
+      (options.nominal_baseline_m &&
+       !(*options.nominal_baseline_m > 0 && std::isfinite(*options.nominal_baseline_m)))) {
+    return absl::InvalidArgumentError(fmt::format(
+        "CalibrateRig: options out of range: min_shared_views={} (>= 1), disagreement_ratio={} "
+        "(>= 1), nominal_baseline_m={} (> 0, finite)",
+        options.min_shared_views, options.disagreement_ratio,
+        options.nominal_baseline_m ? fmt::format("{}", *options.nominal_baseline_m) : "none"));
+  }
   if (cameras.size() < 2) {
     return absl::InvalidArgumentError(
         fmt::format("CalibrateRig: a rig needs at least 2 cameras, got {}", cameras.size()));
@@ -580,7 +590,7 @@ absl::StatusOr<RigCalibrationResult> CalibrateRig(const geometry::TargetSpec& ta
                                                   std::span<const RigCameraViews> inputs,
                                                   const RigCalibrationOptions& options) {
   const auto start_time = std::chrono::steady_clock::now();
-  if (absl::Status status = CheckCameras(inputs); !status.ok()) return status;
+  if (absl::Status status = CheckInputs(inputs, options); !status.ok()) return status;
 
   // 1. Each camera alone.
   std::vector<RigCamera> cameras;

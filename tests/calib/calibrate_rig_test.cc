@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -262,6 +263,20 @@ TEST(CalibrateRig, RefusesInputsThatCannotMakeARig) {
   cameras = good;
   cameras[1].width = 0;
   expect_error(cameras, absl::StatusCode::kInvalidArgument, "camera 'cam1'");
+
+  // Camera 1's views paired with the wrong instants (its folder sorted
+  // another way): no rig fits them.
+  cameras = good;
+  std::rotate(cameras[1].views.begin(), cameras[1].views.begin() + 5, cameras[1].views.end());
+  expect_error(cameras, absl::StatusCode::kFailedPrecondition, "the views do not fit one rig");
+
+  RigCalibrationOptions bad_options;
+  bad_options.nominal_baseline_m = -0.1;
+  absl::StatusOr<RigCalibrationResult> refused = CalibrateRig(target, good, bad_options);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("nominal_baseline_m=-0.1"), std::string::npos)
+      << refused.status();
 }
 
 }  // namespace

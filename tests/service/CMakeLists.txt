@@ -11,6 +11,7 @@ iris_add_test(NAME iris_calibrate_rig_test SRCS iris_calibrate_rig_test.cc
   DEPS iris::test_support iris::sim iris::opencv nlohmann_json::nlohmann_json)
 target_compile_definitions(iris_calibrate_rig_test PRIVATE IRIS_CLI_PATH="$<TARGET_FILE:iris>")
 add_dependencies(iris_calibrate_rig_test iris)
+iris_add_test(NAME rig_session_test SRCS rig_session_test.cc DEPS iris::session iris::sim)
 
 # irisd: CameraService in process, the binary (token, TLS, health), the gRPC
 # subcommands of the CLI, and a Python client.

@@ -123,11 +123,14 @@ struct RigCalibrationResult {
 //
 // Errors:
 // - InvalidArgument: fewer than 2 cameras, an empty or repeated name, views
-//   counts that differ between cameras, a non-positive image size, Calibrate's
-//   (corner ids outside the target, ...). Messages name the camera.
+//   counts that differ between cameras, a non-positive image size, options
+//   out of range, Calibrate's (corner ids outside the target, ...). Messages
+//   name the camera.
 // - FailedPrecondition: a camera that found the target in fewer views than
 //   its calibration needs, a camera that shares no view with the others
-//   (the message names it and the cameras it is cut off from), Calibrate's.
+//   (the message names it and the cameras it is cut off from), views that fit
+//   no rig (a camera's RMS in the rig 10 times its RMS alone, and 2 px more:
+//   unsynchronised or misordered views), Calibrate's.
 // - Internal: the solver failed.
 //
 // WARNING: frames of a moving board that were not taken at the same instant
