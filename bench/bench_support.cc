@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -130,6 +131,24 @@ void CountTagsFound(const std::map<int, std::array<double, 2>>& truth,
 
 std::string Num(double value, const char* format) {
   return std::isfinite(value) ? fmt::format(fmt::runtime(format), value) : "-";
+}
+
+BenchArgs ParseBenchArgs(int argc, char** argv, int sections) {
+  BenchArgs args;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--quick") == 0) {
+      args.quick = true;
+    } else if (std::strcmp(argv[i], "--section") == 0 && i + 1 < argc) {
+      args.section = std::atoi(argv[++i]);
+    } else {
+      args.section = -1;
+    }
+    if (args.section < 0 || args.section > sections) {
+      fmt::print(stderr, "usage: {} [--quick] [--section 1..{}]\n", argv[0], sections);
+      std::exit(2);
+    }
+  }
+  return args;
 }
 
 }  // namespace iris::bench

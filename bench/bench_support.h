@@ -81,6 +81,15 @@ std::map<int, std::array<double, 2>> TruthById(const sim::FrameTruth& truth);
 void CountTagsFound(const std::map<int, std::array<double, 2>>& truth,
                     const std::set<int>& found_tags, int num_tags, int* in_view, int* found);
 
+// The arguments of a benchmark in sections: [--quick] [--section N]. A bad
+// one prints the usage and ends the process with 2.
+struct BenchArgs {
+  bool quick = false;
+  int section = 0;  // 0: all
+  bool Runs(int n) const { return section == 0 || section == n; }
+};
+BenchArgs ParseBenchArgs(int argc, char** argv, int sections);
+
 // `value` by `format`, or "-" when it is not finite.
 std::string Num(double value, const char* format = "{:.4f}");
 

@@ -718,22 +718,10 @@ void FromImages(bool quick) {
 }  // namespace iris::bench
 
 int main(int argc, char** argv) {
-  bool quick = false;
-  int only_section = 0;  // 0 = all
-  for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--quick") == 0) {
-      quick = true;
-    } else if (std::strcmp(argv[i], "--section") == 0 && i + 1 < argc) {
-      only_section = std::atoi(argv[++i]);
-    } else {
-      fmt::print(stderr, "usage: {} [--quick] [--section 1..4]\n", argv[0]);
-      return 2;
-    }
-  }
-  const auto run = [&](int section) { return only_section == 0 || only_section == section; };
-  if (run(1)) iris::bench::SolveTime(quick);
-  if (run(2)) iris::bench::Accuracy(quick);
-  if (run(3)) iris::bench::CramerRao(quick);
-  if (run(4)) iris::bench::FromImages(quick);
+  const iris::bench::BenchArgs args = iris::bench::ParseBenchArgs(argc, argv, 4);
+  if (args.Runs(1)) iris::bench::SolveTime(args.quick);
+  if (args.Runs(2)) iris::bench::Accuracy(args.quick);
+  if (args.Runs(3)) iris::bench::CramerRao(args.quick);
+  if (args.Runs(4)) iris::bench::FromImages(args.quick);
   return 0;
 }

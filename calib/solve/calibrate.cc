@@ -18,6 +18,7 @@
 #include "pose_block.h"
 #include "rational_prior.h"
 #include "reprojection_cost.h"
+#include "solver_options.h"
 
 namespace iris::calib {
 namespace {
@@ -202,20 +203,6 @@ absl::StatusOr<std::vector<View>> CollectCorners(const geometry::TargetSpec& tar
     }
   }
   return result;
-}
-
-ceres::Solver::Options SolverOptions(const CalibrationOptions& options) {
-  ceres::Solver::Options solver;
-  solver.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  // After eliminating the poses the reduced system is the intrinsics block
-  // alone: tiny and dense.
-  solver.linear_solver_type = ceres::DENSE_SCHUR;
-  solver.max_num_iterations = options.max_iterations;
-  solver.function_tolerance = 1e-12;
-  solver.gradient_tolerance = 1e-12;
-  solver.parameter_tolerance = 1e-12;
-  solver.logging_type = ceres::SILENT;
-  return solver;
 }
 
 // One least-squares problem over the inlier corners of the active views.
@@ -594,7 +581,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const geometry::TargetSpec& target,
       options,
       *homographies,
       FreeDirections(geometry::NumParams(model), options, aspect_ratio),
-      SolverOptions(options),
+      SchurSolverOptions(options.max_iterations),
       min_views,
   };
   int iterations = 0;

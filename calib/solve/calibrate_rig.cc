@@ -16,6 +16,7 @@
 #include "pose_block.h"
 #include "rational_prior.h"
 #include "reprojection_cost.h"
+#include "solver_options.h"
 
 namespace iris::calib {
 namespace {
@@ -339,20 +340,6 @@ bool ClassifyOutliers(const CalibrationOptions& options, std::vector<RigCamera>*
   return changed;
 }
 
-ceres::Solver::Options SolverOptions(const CalibrationOptions& options) {
-  ceres::Solver::Options solver;
-  solver.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  // With the boards eliminated the reduced system is the cameras' blocks
-  // alone: a few dozen parameters, dense.
-  solver.linear_solver_type = ceres::DENSE_SCHUR;
-  solver.max_num_iterations = options.max_iterations;
-  solver.function_tolerance = 1e-12;
-  solver.gradient_tolerance = 1e-12;
-  solver.parameter_tolerance = 1e-12;
-  solver.logging_type = ceres::SILENT;
-  return solver;
-}
-
 // Step 5's outcome per camera, and the totals.
 struct Totals {
   double squared = 0;
@@ -620,7 +607,8 @@ absl::StatusOr<RigCalibrationResult> CalibrateRig(const geometry::TargetSpec& ta
   std::vector<std::optional<std::array<double, kPoseSize>>> boards = InitialiseBoards(cameras);
 
   // 5. The joint solve, with outlier rounds.
-  const ceres::Solver::Options solver_options_template = SolverOptions(options.solve);
+  const ceres::Solver::Options solver_options_template =
+      SchurSolverOptions(options.solve.max_iterations);
   RigProblem rig = BuildProblem(&cameras, &boards, options.solve);
   {
     // First with every camera's intrinsics held: poses from views that do

@@ -353,6 +353,16 @@ std::string DescribeViews(const std::string& images_dir, const geometry::TargetS
   return out;
 }
 
+// "warnings none", or their count and one line each.
+std::string DescribeWarnings(const std::vector<calib::Warning>& warnings) {
+  if (warnings.empty()) return "warnings none\n";
+  std::string out = fmt::format("warnings {}\n", warnings.size());
+  for (const calib::Warning& warning : warnings) {
+    out += fmt::format("  {}: {}\n", warning.code, warning.message);
+  }
+  return out;
+}
+
 // The lens, its uncertainty, and how well the views support it.
 std::string DescribeFit(const calib::CalibrationResult& result, const calib::QualityReport& quality,
                         const std::string& model_note) {
@@ -394,15 +404,7 @@ std::string DescribeFit(const calib::CalibrationResult& result, const calib::Qua
                      quality.distortion.monotonic ? "monotonic over the image"
                                                   : fmt::format("folds back at {:.0f} px",
                                                                 quality.distortion.fold_radius_px));
-  if (quality.warnings.empty()) {
-    out += "warnings none\n";
-  } else {
-    out += fmt::format("warnings {}\n", quality.warnings.size());
-    for (const calib::Warning& warning : quality.warnings) {
-      out += fmt::format("  {}: {}\n", warning.code, warning.message);
-    }
-  }
-  return out;
+  return out + DescribeWarnings(quality.warnings);
 }
 
 // The record to every file asked for, and which were written.
@@ -574,15 +576,7 @@ std::string DescribeRig(const std::vector<RigCameraInput>& inputs, const calib::
         camera.rotation_std_deg[1], camera.rotation_std_deg[2], rig.shared_views[0][c]);
   }
   if (rectification_note) out += fmt::format("rectify  {}\n", *rectification_note);
-  if (rig.warnings.empty()) {
-    out += "warnings none\n";
-  } else {
-    out += fmt::format("warnings {}\n", rig.warnings.size());
-    for (const calib::Warning& warning : rig.warnings) {
-      out += fmt::format("  {}: {}\n", warning.code, warning.message);
-    }
-  }
-  return out;
+  return out + DescribeWarnings(rig.warnings);
 }
 
 std::optional<Failure> WriteRigOutputs(const CalibrateOptions& options,

@@ -126,6 +126,15 @@ int RunRectify(const RectifyOptions& options) {
                                names[0], paths[0].size(), names[1], paths[1].size()));
   }
 
+  // A rig.json is anyone's file: its sizes decide the maps' memory.
+  const int64_t max_pixels = int64_t(options.max_megapixels) * 1'000'000;
+  for (const calib::RigCameraResult* camera : {first, second}) {
+    if (int64_t(camera->camera.width) * camera->camera.height > max_pixels) {
+      return Fail(2,
+                  fmt::format("{}: camera {} is {}x{}, over {} MP", options.rig_json, camera->name,
+                              camera->camera.width, camera->camera.height, options.max_megapixels));
+    }
+  }
   const geometry::Rigid3 second_from_first = second->cam_from_rig * first->cam_from_rig.Inverse();
   absl::StatusOr<calib::StereoRectification> rectification =
       calib::RectifyStereo(first->camera, second->camera, second_from_first, options.alpha);
@@ -148,7 +157,6 @@ int RunRectify(const RectifyOptions& options) {
     fs::create_directories(dir, ec);
     if (ec) return Fail(1, fmt::format("--out: cannot create {}: {}", dir.string(), ec.message()));
   }
-  const int64_t max_pixels = int64_t(options.max_megapixels) * 1'000'000;
   int written = 0, skipped = 0;
   for (size_t i = 0; i < paths[0].size(); ++i) {
     cv::Mat rectified[2];
@@ -224,6 +232,12 @@ void AddRectifyCommand(CLI::App& app, int* exit_code) {
                    "0: only valid pixels; 1: every source pixel (cv::stereoRectify's alpha)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  rectify
+      ->add_option("--max-megapixels", options->max_megapixels,
+                   "Refuse cameras and images of more pixels (read from the header, before "
+                   "decoding)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   rectify->callback([options, exit_code] { *exit_code = RunRectify(*options); });
 }
 

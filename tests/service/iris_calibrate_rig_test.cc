@@ -251,6 +251,16 @@ TEST(IrisCalibrateRig, CalibratesOpenCvsStereoSampleAndRectifiesItNoWorseThanOpe
                                      " --images left=" + kLeftImages + " --out " + dir.File("bad"));
   EXPECT_EQ(not_a_rig.exit_code, 2) << not_a_rig.output;
   EXPECT_TRUE(Contains(not_a_rig.output, "not valid JSON")) << not_a_rig.output;
+  // A rig.json whose camera claims 10^10 pixels: refused before any map is made.
+  nlohmann::json huge = rig;
+  huge["cameras"][0]["width"] = 100000;
+  huge["cameras"][0]["height"] = 100000;
+  const std::string huge_path = dir.File("huge.json", huge.dump());
+  const CommandResult refused = iris::test_support::RunCommand(
+      std::string(IRIS_CLI_PATH) + " rectify " + huge_path + " --images left=" + kLeftImages +
+      " --images right=" + kRightImages + " --out " + dir.File("bad"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.output;
+  EXPECT_TRUE(Contains(refused.output, "is 100000x100000, over 50 MP")) << refused.output;
 }
 
 // A simulated stereo pair's frames, rendered in process at the same

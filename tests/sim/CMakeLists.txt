@@ -5,4 +5,4 @@ iris_add_test(NAME sim_renderer_test SRCS renderer_test.cc
 iris_add_test(NAME sim_camera_test SRCS sim_camera_test.cc DEPS iris::sim iris::test_support fmt::fmt)
 iris_add_test(NAME sim_print_effects_test SRCS print_effects_test.cc
   DEPS iris::sim iris::drivers iris::opencv fmt::fmt)
-iris_add_test(NAME sim_rig_test SRCS rig_test.cc DEPS iris::sim iris::opencv fmt::fmt)
+iris_add_test(NAME sim_rig_test SRCS rig_test.cc DEPS iris::sim iris::opencv iris::test_support fmt::fmt)

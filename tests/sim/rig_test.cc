@@ -4,11 +4,8 @@
 #include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <stdlib.h>
 
 #include <cmath>
-#include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <memory>
 #include <numbers>
@@ -24,11 +21,11 @@
 #include "iris/sim/renderer.h"
 #include "iris/sim/scene.h"
 #include "iris/sim/sim_camera.h"
+#include "test_support.h"
 
 namespace iris::sim {
 namespace {
 
-namespace fs = std::filesystem;
 using ::testing::AllOf;
 using ::testing::HasSubstr;
 
@@ -79,23 +76,6 @@ void ExpectNear(const geometry::Rigid3& a, const geometry::Rigid3& b, double tol
   for (int i = 0; i < 9; ++i) EXPECT_NEAR(a.rotation[i], b.rotation[i], tolerance) << i;
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(a.translation[i], b.translation[i], tolerance) << i;
 }
-
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "iris_rig_test_XXXXXX").string();
-    path_ = mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string Write(const std::string& name, const std::string& text) const {
-    const std::string path = (fs::path(path_) / name).string();
-    std::ofstream(path) << text;
-    return path;
-  }
-
- private:
-  std::string path_;
-};
 
 TEST(RigFromUri, DefaultRigIsTwoCamerasSideBySideAtTheBaseline) {
   const SimRig rig = RigOrDie("sim:rig");
@@ -450,8 +430,8 @@ rig:
 )";
 
 TEST(SimRig, ASceneFileDescribesTheRigAndQueryKeysOverrideItsCameras) {
-  TempDir dir;
-  const std::string path = dir.Write("lab_rig.yaml", kRigYaml);
+  test_support::TempDir dir;
+  const std::string path = dir.File("lab_rig.yaml", kRigYaml);
   const SimRig rig = RigOrDie("sim:" + path);
   ASSERT_EQ(rig.cameras.size(), 2u);
   EXPECT_EQ(rig.cameras[0].camera.width, 320);
@@ -474,11 +454,11 @@ TEST(SimRig, ASceneFileDescribesTheRigAndQueryKeysOverrideItsCameras) {
 }
 
 TEST(SimRig, ScriptedPosesOfARigAreRigFromBoard) {
-  TempDir dir;
+  test_support::TempDir dir;
   const std::string path =
-      dir.Write("scripted.yaml",
-                std::string(kRigYaml) +
-                    "poses:\n  - {angle_axis: [0, 0, 0], translation: [-0.1, -0.07, 0.5]}\n");
+      dir.File("scripted.yaml",
+               std::string(kRigYaml) +
+                   "poses:\n  - {angle_axis: [0, 0, 0], translation: [-0.1, -0.07, 0.5]}\n");
   const SimRig rig = RigOrDie("sim:" + path);
   const geometry::Rigid3 rig_from_board =
       geometry::Rigid3::FromAngleAxis({0, 0, 0}, {-0.1, -0.07, 0.5});
@@ -489,7 +469,7 @@ TEST(SimRig, ScriptedPosesOfARigAreRigFromBoard) {
 }
 
 TEST(SimRig, SceneFileRigErrorsNameTheFileAndTheProblem) {
-  TempDir dir;
+  test_support::TempDir dir;
   struct Case {
     std::string yaml;
     std::string query;
@@ -507,7 +487,7 @@ TEST(SimRig, SceneFileRigErrorsNameTheFileAndTheProblem) {
   };
   int n = 0;
   for (const Case& c : cases) {
-    const std::string path = dir.Write(fmt::format("bad{}.yaml", n++), c.yaml);
+    const std::string path = dir.File(fmt::format("bad{}.yaml", n++), c.yaml);
     const std::string message = InvalidArgumentMessage("sim:" + path + c.query);
     EXPECT_THAT(message, HasSubstr(path)) << c.yaml;
     for (const std::string& part : c.message) EXPECT_THAT(message, HasSubstr(part)) << c.yaml;
