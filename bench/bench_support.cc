@@ -85,7 +85,7 @@ int DetectWithWidenedLibrary(int border_bits, int max_tags, const cv::Mat& image
   calib::AprilTagOptions options;
   options.border_bits = border_bits;
   options.quad_decimate = 2;
-  options.nthreads = 2;
+  options.nthreads = 1;  // as Iris (DetectOptions::apriltag_threads)
   const auto tags = calib::DetectAprilTags(Grey(image), options);
   if (!tags.ok()) return -1;
   int kept = 0;

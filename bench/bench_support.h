@@ -63,7 +63,7 @@ bool DetectWithIris(const geometry::TargetSpec& target, const calib::DetectOptio
 // Corners without ids (OpenCV's checkerboard detectors).
 void AppendPoints(const std::vector<cv::Point2f>& points, std::vector<Found>* found);
 // calib::DetectAprilTags as Iris hands the library a board of `border_bits`
-// (quad_decimate 2, 2 threads), nothing else; tag t's corners as ids 4t + k.
+// (quad_decimate 2, 1 thread), nothing else; tag t's corners as ids 4t + k.
 // With `max_tags` >= 0, tags with ids from `max_tags` on are left out.
 // Returns how many tags were kept, or -1 when the call failed.
 int DetectWithWidenedLibrary(int border_bits, int max_tags, const cv::Mat& image,

@@ -197,7 +197,7 @@ class StockAprilTag {
   StockAprilTag() : family_(tag36h11_create()), detector_(apriltag_detector_create()) {
     apriltag_detector_add_family(detector_, family_);
     detector_->quad_decimate = 2;
-    detector_->nthreads = 2;
+    detector_->nthreads = 1;  // as Iris (DetectOptions::apriltag_threads)
   }
   ~StockAprilTag() {
     apriltag_detector_destroy(detector_);
@@ -436,7 +436,8 @@ void AprilGrids(const Plan& plan, Summary* summary) {
   }
   fmt::print(
       "\ntags found: of the tags wholly in view, those with a corner reported; off-grid: tags "
-      "read with an id beyond the 6x6 grid; library: quad_decimate 2, 2 threads, otherwise "
+      "read with an id beyond the 6x6 grid; library: quad_decimate 2, 1 thread (as Iris), "
+      "otherwise "
       "its defaults\n");
 }
 

@@ -132,7 +132,7 @@ void ExpectEveryTagFoundAccurately(const sim::SimScene& scene, const char* label
   AprilTagOptions stock, widened, parted;
   for (AprilTagOptions* o : {&stock, &widened, &parted}) {
     o->quad_decimate = 2;
-    o->nthreads = 2;
+    o->nthreads = 1;  // see DetectOptions::apriltag_threads
   }
   widened.border_bits = parted.border_bits = Grid(scene).border_bits;
   parted.separate_touching_squares = true;
@@ -163,7 +163,7 @@ std::optional<double> FirstPassWorstCornerPx(const sim::SimScene& scene, const c
   AprilTagOptions first_pass;
   first_pass.border_bits = Grid(scene).border_bits;
   first_pass.separate_touching_squares = true;
-  first_pass.nthreads = 2;
+  first_pass.nthreads = 1;
   const auto tags = DetectAprilTags(Grey(image), first_pass);
   EXPECT_TRUE(tags.ok()) << tags.status();
   if (!tags.ok()) return std::nullopt;
@@ -268,7 +268,7 @@ TEST(AprilGridDetect, FindsEveryTagOfBoardsWithoutCrossingSquaresMoreAccuratelyT
       AprilTagOptions library;
       library.border_bits = border_bits;
       library.quad_decimate = 2;
-      library.nthreads = 2;
+      library.nthreads = 1;
       TagStats stats;
       RmsAccumulator library_rms;
       for (uint64_t sequence = 0; sequence < kFrames; ++sequence) {

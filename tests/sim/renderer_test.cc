@@ -183,7 +183,7 @@ void DetectTagsAndCompare(const SimScene& scene, const drivers::Frame& frame,
   apriltag_detector_t* detector = apriltag_detector_create();
   apriltag_detector_add_family(detector, family);
   detector->quad_decimate = 1;
-  detector->nthreads = 2;
+  detector->nthreads = 1;  // see DetectOptions::apriltag_threads
   image_u8_t image{.width = frame.width,
                    .height = frame.height,
                    .stride = frame.stride,

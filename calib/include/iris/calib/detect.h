@@ -96,7 +96,10 @@ struct DetectOptions {
 
   // AprilTag grids.
   float apriltag_decimate = 2;  // quads found at 1/2 resolution, then refined at full
-  int apriltag_threads = 2;
+  // The AprilTag library's clustering shares a union-find between its
+  // worker threads without locks (AprilRobotics/apriltag#387, open); a test
+  // calling it with 2 threads crashed once in CI. One thread until it is fixed.
+  int apriltag_threads = 1;
   int min_tags = 4;  // fewer board tags than this: the view is rejected (Kalibr's default)
 
   // ChArUco boards: fewer corners than this and the view is rejected (four
