@@ -761,7 +761,13 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
   auto live = std::make_shared<LiveCalibrateOptions>();
   AddLiveCalibrateOptions(calibrate, live.get());
   calibrate->callback([exit_code, options, live] {
-    if (!live->camera_id.empty()) {
+    if (live->camera_id.find(',') != std::string::npos) {
+      *exit_code = Report(
+          {2, fmt::format("--camera {}: live rig sessions are not in irisd yet; save "
+                          "synchronised frames of each camera (iris grab) and calibrate them "
+                          "with --images NAME=DIR per camera",
+                          live->camera_id)});
+    } else if (!live->camera_id.empty()) {
       *exit_code = RunLiveCalibrate(
           *live, {options->target_path, options->model, options->out_json, options->out_yaml,
                   options->out_ros, options->fix_principal_point, options->fix_aspect_ratio,

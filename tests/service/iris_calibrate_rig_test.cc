@@ -415,6 +415,8 @@ TEST_F(IrisCalibrateSimRig, RefusesBadRigInputsWithTheReason) {
                  "for a rig give NAME=DIR for every camera");
   expect_refused(Target() + Images(0) + Images(1) + " --model radtan5,radtan8",
                  "a rig takes one model for every camera");
+  // A live rig: not in irisd yet, and said so before any connection.
+  expect_refused(Target() + " --camera cam0,cam1", "live rig sessions are not in irisd yet");
   // Rig-only options on one camera.
   expect_refused(
       Target() + " --images " + frames_->File("cam0") + " --kalibr " + out.File("camchain.yaml"),
