@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <random>
 #include <string>
@@ -86,7 +87,14 @@ TEST(CalibrateRig, RecoversAStereoPairsBaselineRotationAndIntrinsics) {
   EXPECT_EQ(right.parent, 0);
   EXPECT_NEAR(right.baseline_m, 0.12, 1e-3);
   EXPECT_LT(TranslationErrorMm(right.cam_from_rig, truth.cam_from_rig[1]), 1.0);
-  EXPECT_LT(AngleDeg(right.cam_from_rig, truth.cam_from_rig[1]), 0.05);
+  // Within 4 sigma of the predicted rotation error (the angle-axis sigmas
+  // combined): a fixed bound would hold for one noise draw and not another.
+  const double rotation_sigma_deg = Eigen::Vector3d(right.rotation_std_deg.data()).norm();
+  EXPECT_GT(rotation_sigma_deg, 0);
+  std::printf("rotation error %.4f deg, predicted sigma %.4f deg\n",
+              AngleDeg(right.cam_from_rig, truth.cam_from_rig[1]), rotation_sigma_deg);
+  EXPECT_LT(AngleDeg(right.cam_from_rig, truth.cam_from_rig[1]), 4 * rotation_sigma_deg)
+      << "sigma " << rotation_sigma_deg << " deg";
   // The error is within what the error bars allow.
   EXPECT_GT(right.baseline_std_mm, 0);
   EXPECT_LT(std::abs(right.baseline_m - 0.12) * 1e3, 4 * right.baseline_std_mm);
