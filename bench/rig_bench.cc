@@ -314,10 +314,7 @@ double VerticalDisparityRms(const std::vector<calib::RigCameraViews>& truth, con
 }
 
 cv::Mat DistortionOf(const geometry::Camera& camera) {
-  const auto p = camera.Params();
-  std::vector<double> terms(p.begin() + 4, p.end());
-  if (terms.empty()) terms.assign(5, 0.0);
-  return cv::Mat(terms, true).reshape(1, 1);
+  return cv::Mat(calib::OpenCvDistortion(camera), true).reshape(1, 1);
 }
 
 void RenderedStereo(bool quick) {

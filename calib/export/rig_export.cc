@@ -24,10 +24,6 @@ json Numbers(std::span<const double> values) {
   return out;
 }
 
-Eigen::Matrix3d Rotation(const geometry::Rigid3& pose) {
-  return Eigen::Matrix<double, 3, 3, Eigen::RowMajor>(pose.rotation.data());
-}
-
 template <int kRows, int kCols>
 std::array<double, size_t(kRows* kCols)> RowMajor(const Eigen::Matrix<double, kRows, kCols>& m) {
   std::array<double, size_t(kRows * kCols)> out{};
@@ -44,10 +40,7 @@ cv::Mat Mat(const Eigen::MatrixXd& m) {
 }
 
 cv::Mat Distortion(const geometry::Camera& camera) {
-  const auto params = camera.Params();
-  std::vector<double> terms(params.begin() + 4, params.end());
-  if (terms.empty()) terms.assign(5, 0.0);
-  return cv::Mat(terms, true).reshape(1, 1);
+  return cv::Mat(OpenCvDistortion(camera), true).reshape(1, 1);
 }
 
 }  // namespace
@@ -145,7 +138,7 @@ absl::StatusOr<std::string> ToStereoOpenCvYaml(const RigRecord& record) {
   storage << "camera_names" << std::vector<std::string>{first.name, second.name};
   storage << "M1" << Mat(CameraMatrix(first.camera)) << "D1" << Distortion(first.camera);
   storage << "M2" << Mat(CameraMatrix(second.camera)) << "D2" << Distortion(second.camera);
-  storage << "R" << Mat(Rotation(second_from_first));
+  storage << "R" << Mat(RotationMatrix(second_from_first));
   storage << "T" << Mat(Eigen::Vector3d(second_from_first.translation.data()));
   storage << "E" << Mat(epipolar.essential) << "F" << Mat(epipolar.fundamental);
   storage << "R1" << Mat(rectification.first_rotation) << "R2"
@@ -262,7 +255,7 @@ absl::StatusOr<RigCalibrationResult> ParseRigJson(std::string_view text) {
     for (size_t i = 0; i < 9; ++i) camera.cam_from_rig.rotation[i] = rotation[i].get<double>();
     for (size_t i = 0; i < 3; ++i)
       camera.cam_from_rig.translation[i] = translation[i].get<double>();
-    const Eigen::Matrix3d r = Rotation(camera.cam_from_rig);
+    const Eigen::Matrix3d r = RotationMatrix(camera.cam_from_rig);
     if (!((r * r.transpose() - Eigen::Matrix3d::Identity()).norm() < 1e-6) ||
         !(std::abs(r.determinant() - 1) < 1e-6)) {
       return bad(fmt::format("{}: camera_from_rig's rotation is not a rotation matrix", name));

@@ -12,17 +12,8 @@
 namespace iris::calib {
 namespace {
 
-Eigen::Matrix3d Rotation(const geometry::Rigid3& pose) {
-  return Eigen::Matrix<double, 3, 3, Eigen::RowMajor>(pose.rotation.data());
-}
-
-// OpenCV's distortion terms: k1 k2 p1 p2 k3 (pinhole: zeros), the rational
-// model's 8, or the fisheye model's 4; Iris's terms are in OpenCV's order.
 cv::Mat DistortionCoefficients(const geometry::Camera& camera) {
-  const int terms = geometry::NumParams(camera.model) - 4;
-  cv::Mat distortion = cv::Mat::zeros(1, terms == 0 ? 5 : terms, CV_64F);
-  for (int i = 0; i < terms; ++i) distortion.at<double>(0, i) = camera.params[size_t(4 + i)];
-  return distortion;
+  return cv::Mat(OpenCvDistortion(camera), true).reshape(1, 1);
 }
 
 std::array<int, 4> Region(const cv::Rect& rect) {
@@ -30,6 +21,17 @@ std::array<int, 4> Region(const cv::Rect& rect) {
 }
 
 }  // namespace
+
+std::vector<double> OpenCvDistortion(const geometry::Camera& camera) {
+  const auto params = camera.Params();
+  std::vector<double> terms(params.begin() + 4, params.end());
+  if (terms.empty()) terms.assign(5, 0.0);
+  return terms;
+}
+
+Eigen::Matrix3d RotationMatrix(const geometry::Rigid3& pose) {
+  return Eigen::Matrix<double, 3, 3, Eigen::RowMajor>(pose.rotation.data());
+}
 
 Eigen::Matrix3d CameraMatrix(const geometry::Camera& camera) {
   Eigen::Matrix3d k;
@@ -43,7 +45,7 @@ EpipolarGeometry EpipolarFromPose(const geometry::Camera& first, const geometry:
   Eigen::Matrix3d t_cross;
   t_cross << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
   EpipolarGeometry epipolar;
-  epipolar.essential = t_cross * Rotation(second_from_first);
+  epipolar.essential = t_cross * RotationMatrix(second_from_first);
   epipolar.fundamental = CameraMatrix(second).inverse().transpose() * epipolar.essential *
                          CameraMatrix(first).inverse();
   return epipolar;
@@ -74,7 +76,7 @@ absl::StatusOr<StereoRectification> RectifyStereo(const geometry::Camera& first,
   cv::Mat k1, k2, rotation, translation;
   cv::eigen2cv(CameraMatrix(first), k1);
   cv::eigen2cv(CameraMatrix(second), k2);
-  cv::eigen2cv(Rotation(second_from_first), rotation);
+  cv::eigen2cv(RotationMatrix(second_from_first), rotation);
   cv::eigen2cv(t, translation);
   const cv::Size size(first.width, first.height);
   cv::Mat r1, r2, p1, p2, q;

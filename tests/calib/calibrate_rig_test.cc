@@ -235,6 +235,19 @@ TEST(CalibrateRig, WarnsOfCamerasThatShareTooFewViews) {
   EXPECT_EQ(rig->warnings[0].code, "few_shared_views");
 }
 
+TEST(CalibrateRig, HoldsTheDistortionTermsAskedForInEveryCamera) {
+  RigCalibrationOptions options;
+  options.solve.fixed_distortion = {4};  // radtan5's k3
+  absl::StatusOr<RigCalibrationResult> rig =
+      CalibrateRig(Checkerboard9x6(), Observe(Stereo(), 0.2, 8), options);
+  ASSERT_TRUE(rig.ok()) << rig.status();
+  for (const RigCameraResult& camera : rig->cameras) {
+    EXPECT_EQ(camera.camera.params[8], 0.0) << camera.name;
+    EXPECT_EQ(camera.param_std[8], 0.0) << camera.name;
+    EXPECT_GT(camera.param_std[4], 0.0) << camera.name;  // k1 still solved, with its sigma
+  }
+}
+
 TEST(CalibrateRig, RefusesInputsThatCannotMakeARig) {
   const std::vector<RigCameraViews> good = Observe(Stereo(), 0.2, 7);
   const geometry::TargetSpec target = Checkerboard9x6();

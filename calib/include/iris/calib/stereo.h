@@ -12,6 +12,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "iris/geometry/camera_models.h"
@@ -58,5 +59,10 @@ absl::StatusOr<StereoRectification> RectifyStereo(const geometry::Camera& first,
 
 // The camera matrix K: fx 0 cx / 0 fy cy / 0 0 1.
 Eigen::Matrix3d CameraMatrix(const geometry::Camera& camera);
+// OpenCV's distortion coefficients of a camera: k1 k2 p1 p2 k3 (pinhole: five
+// zeros), radtan8's 8 or kb4's 4 (Iris keeps its terms in OpenCV's order).
+std::vector<double> OpenCvDistortion(const geometry::Camera& camera);
+// A pose's rotation as a matrix.
+Eigen::Matrix3d RotationMatrix(const geometry::Rigid3& pose);
 
 }  // namespace iris::calib
